@@ -44,12 +44,35 @@ fn setup(e: impl std::fmt::Display) -> ExperimentError {
     ExperimentError::Setup(e.to_string())
 }
 
-/// Load `path`, or the built-in default scenario when `None`.
-pub fn load_scenario(path: Option<&Path>) -> Result<Scenario, ScenarioError> {
-    match path {
-        Some(p) => Scenario::from_file(p),
-        None => Scenario::from_toml_str(DEFAULT_SCENARIO_TOML, Path::new(DEFAULT_SCENARIO_LABEL)),
+/// A validated scenario with the text it came from (the sweeps' fingerprint covers the text,
+/// so shards of one sweep cannot be merged with another's).
+#[derive(Debug, Clone)]
+pub struct LoadedScenario {
+    /// Validated scenario.
+    pub scenario: Scenario,
+    /// Its TOML text.
+    pub text: String,
+}
+
+impl LoadedScenario {
+    /// Fingerprint of text + seed.
+    pub fn fingerprint(&self) -> String {
+        crate::sweep::fingerprint(&self.text, self.scenario.seed)
     }
+}
+
+/// Load `path`, or the built-in default scenario when `None`.
+pub fn load_scenario(path: Option<&Path>) -> Result<LoadedScenario, ScenarioError> {
+    let (text, label) = match path {
+        Some(p) => (
+            std::fs::read_to_string(p)
+                .map_err(|source| ScenarioError::Read { file: p.to_path_buf(), source })?,
+            p,
+        ),
+        None => (DEFAULT_SCENARIO_TOML.to_string(), Path::new(DEFAULT_SCENARIO_LABEL)),
+    };
+    let scenario = Scenario::from_toml_str(&text, label)?;
+    Ok(LoadedScenario { scenario, text })
 }
 
 /// A scenario simulated once: the world + base station data set and the rover's measured

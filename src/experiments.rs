@@ -29,7 +29,7 @@ use crate::output::{ensure_dir, write_atomic, OutputError};
 use crate::pipeline::{run_rover, Dataset, PipelineError, RunSpec};
 use crate::plot::{LineChart, PlotError, Series};
 use crate::report::summarize;
-use crate::sweep::{collect, fingerprint, run_jobs, Manifest, RunOptions, SweepError};
+use crate::sweep::{collect, run_jobs, Manifest, RunOptions, SweepError};
 use estimator::ddiff::NoiseModel;
 use estimator::dgnss::{correction_error, CorrectionHistory, CorrectionKind};
 use estimator::filter::RoverFilter;
@@ -45,11 +45,6 @@ use std::sync::OnceLock;
 
 /// Base-station warm-up excluded from every statistic, s (seed §VI-A: L = 500 s).
 pub const WARMUP_S: f64 = 500.0;
-
-/// The built-in default scenario, embedded so the binary runs from anywhere.
-pub const DEFAULT_SCENARIO_TOML: &str = include_str!("../scenarios/columbia-ave.toml");
-/// The name the embedded default is reported under.
-pub const DEFAULT_SCENARIO_PATH: &str = "scenarios/columbia-ave.toml";
 
 /// Command names (also the manifest's `command`).
 pub const LATENCY_COMMAND: &str = "sweep-latency";
@@ -87,37 +82,7 @@ pub enum ExperimentError {
     Invalid(String),
 }
 
-/// A scenario with the text it came from (for the sweep fingerprint).
-#[derive(Debug, Clone)]
-pub struct LoadedScenario {
-    /// Validated scenario.
-    pub scenario: Scenario,
-    /// Its TOML text.
-    pub text: String,
-}
-
-impl LoadedScenario {
-    /// Fingerprint of text + seed.
-    pub fn fingerprint(&self) -> String {
-        fingerprint(&self.text, self.scenario.seed)
-    }
-}
-
-/// Load `path`, or the embedded default when `None`.
-pub fn load_scenario(path: Option<&Path>) -> Result<LoadedScenario, ExperimentError> {
-    match path {
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .map_err(|source| sim::scenario::ScenarioError::Read { file: p.to_path_buf(), source })?;
-            let scenario = Scenario::from_toml_str(&text, p)?;
-            Ok(LoadedScenario { scenario, text })
-        }
-        None => {
-            let scenario = Scenario::from_toml_str(DEFAULT_SCENARIO_TOML, Path::new(DEFAULT_SCENARIO_PATH))?;
-            Ok(LoadedScenario { scenario, text: DEFAULT_SCENARIO_TOML.to_string() })
-        }
-    }
-}
+pub use crate::experiment::{load_scenario, LoadedScenario};
 
 /// Simulate the scenario (world, base station, rover IMU: [`crate::experiment::prepare`])
 /// over `duration_s` from its start (the scenario's own span is replaced).

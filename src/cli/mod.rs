@@ -83,6 +83,31 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
     }
 }
 
+/// Options every sweep command shares: where results go, which shard, progress bar.
+#[derive(Debug, clap::Args)]
+pub struct SweepArgs {
+    /// Output directory (default out/<scenario>/<latency|outliers>).
+    #[arg(long)]
+    pub out: Option<std::path::PathBuf>,
+    /// Run only the K-th of N slices of the jobs (merge the shard directories with `dgnss merge`).
+    #[arg(long, default_value = "1/1")]
+    pub shard: dgnss::sweep::Shard,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+impl SweepArgs {
+    /// `--out`, or out/<scenario>/<sub>.
+    fn out_dir(&self, scenario: &str, sub: &str) -> std::path::PathBuf {
+        self.out.clone().unwrap_or_else(|| std::path::Path::new("out").join(scenario).join(sub))
+    }
+
+    fn options(&self) -> dgnss::sweep::RunOptions {
+        dgnss::sweep::RunOptions { shard: self.shard, quiet: self.quiet }
+    }
+}
+
 /// Tell the user what a sweep did (stderr, so stdout stays clean for piping).
 fn report_sweep(
     command: &str,
@@ -130,7 +155,10 @@ pub fn main_with_args(args: impl IntoIterator<Item = OsString>) -> i32 {
             return 2;
         }
     };
-    // A panic is a bug; still report it as one line and exit 2, without a backtrace.
+    // A panic is a bug; still report it as one line and exit 2, without a backtrace. The
+    // exception is stdout closed by the reader (`dgnss sky | head`): std's print macros
+    // panic on EPIPE, and a Unix tool then stops quietly.
+    static STDOUT_CLOSED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
     std::panic::set_hook(Box::new(|info| {
         let msg = info
             .payload()
@@ -138,6 +166,10 @@ pub fn main_with_args(args: impl IntoIterator<Item = OsString>) -> i32 {
             .map(|s| s.to_string())
             .or_else(|| info.payload().downcast_ref::<String>().cloned())
             .unwrap_or_default();
+        if msg.starts_with("failed printing to stdout") && msg.contains("Broken pipe") {
+            STDOUT_CLOSED.store(true, std::sync::atomic::Ordering::SeqCst);
+            return;
+        }
         let at = info.location().map(|l| format!(" at {}:{}", l.file(), l.line())).unwrap_or_default();
         eprintln!("error: internal error{at}: {}", one_line(&msg));
     }));
@@ -147,6 +179,7 @@ pub fn main_with_args(args: impl IntoIterator<Item = OsString>) -> i32 {
             eprintln!("error: {}", one_line(&e.0));
             2
         }
+        Err(_) if STDOUT_CLOSED.load(std::sync::atomic::Ordering::SeqCst) => 0,
         Err(_) => 2,
     }
 }

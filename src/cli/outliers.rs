@@ -2,7 +2,6 @@
 
 use super::CliError;
 use dgnss::experiments::{load_scenario, outliers, parse_list, parse_mu, OutlierParams, DEFAULT_MU_GRID_M};
-use dgnss::sweep::{RunOptions, Shard};
 use std::path::PathBuf;
 
 /// Arguments of `dgnss outliers`.
@@ -23,15 +22,9 @@ pub struct Args {
     /// Analysed span after the 500 s base warm-up, s (seed §IX: N_d = 300 s).
     #[arg(long, default_value_t = 300.0)]
     pub duration: f64,
-    /// Output directory (default out/<scenario>/outliers).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Run only the K-th of N slices of the jobs (merge the shard directories with `dgnss merge`).
-    #[arg(long, default_value = "1/1")]
-    pub shard: Shard,
-    /// No progress bar.
-    #[arg(long)]
-    pub quiet: bool,
+    /// Output, shard and progress options.
+    #[command(flatten)]
+    pub sweep: super::SweepArgs,
 }
 
 /// Run the command.
@@ -43,14 +36,14 @@ pub fn run(a: Args) -> Result<(), CliError> {
     };
     let gammas = parse_list("--gamma", &a.gamma).map_err(CliError::msg)?;
     let params = OutlierParams { trials: a.trials, mu_m, gammas, duration_s: a.duration };
-    let out = a.out.unwrap_or_else(|| PathBuf::from("out").join(&loaded.scenario.name).join("outliers"));
-    let opts = RunOptions { shard: a.shard, quiet: a.quiet };
+    let out = a.sweep.out_dir(&loaded.scenario.name, "outliers");
+    let opts = a.sweep.options();
     let n = outliers(&loaded, &params, &out, opts).map_err(CliError::msg)?;
     super::report_sweep(
         "outliers",
         n,
         &out,
-        a.shard,
+        a.sweep.shard,
         &["outliers.csv", "outliers_error.png", "outliers_used.png"],
     );
     Ok(())

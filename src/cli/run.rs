@@ -59,7 +59,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
             return Err(CliError(format!("--gamma {g}: must be > 0")));
         }
     }
-    let sc = dgnss::experiment::load_scenario(args.scenario.as_deref()).map_err(CliError::msg)?;
+    let sc = dgnss::experiment::load_scenario(args.scenario.as_deref()).map_err(CliError::msg)?.scenario;
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(&sc.name));
     ensure_dir(&out).map_err(CliError::msg)?;
     let talk = !args.quiet && std::io::stderr().is_terminal();

@@ -70,6 +70,38 @@ pub const COLUMNS: [&str; 13] = [
     "iono_m", "tropo_m",
 ];
 
+/// Column widths of the table output, in [`COLUMNS`] order.
+const WIDTHS: [usize; 13] = [4, 4, 15, 15, 15, 10, 10, 10, 16, 7, 6, 7, 7];
+
+impl Row {
+    /// The fields as text in [`COLUMNS`] order: CSV keeps the full clock precision (ps) and
+    /// mdeg angles, the table shows ns-level clocks and centidegrees.
+    fn cells(&self, csv: bool) -> [String; 13] {
+        let (clock_digits, angle_digits) = if csv { (12, 3) } else { (9, 2) };
+        let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:.3}"));
+        [
+            self.prn.clone(),
+            self.iode.to_string(),
+            format!("{:.3}", self.pos_m[0]),
+            format!("{:.3}", self.pos_m[1]),
+            format!("{:.3}", self.pos_m[2]),
+            format!("{:.4}", self.vel_m_s[0]),
+            format!("{:.4}", self.vel_m_s[1]),
+            format!("{:.4}", self.vel_m_s[2]),
+            format!("{:.clock_digits$e}", self.clock_s),
+            format!("{:.angle_digits$}", self.az_deg),
+            format!("{:.angle_digits$}", self.el_deg),
+            opt(self.iono_m),
+            opt(self.tropo_m),
+        ]
+    }
+}
+
+/// One right-aligned table line.
+fn table_line(cells: &[String; 13]) -> String {
+    cells.iter().zip(WIDTHS).map(|(c, w)| format!("{c:>w$}")).collect::<Vec<_>>().join(" ")
+}
+
 fn parse_site(s: &str) -> Result<Geodetic, CliError> {
     let bad = || CliError(format!("--site {s:?}: expected LAT_DEG,LON_DEG,H_M (e.g. 33.97,-117.33,250)"));
     let v: Vec<f64> =
@@ -144,26 +176,10 @@ pub fn run(args: Args) -> Result<(), CliError> {
         };
         return Err(CliError(format!("{source}: no satellite has a valid ephemeris at {t}{span}")));
     }
-    let opt = |v: Option<f64>, prec: usize| v.map_or(String::new(), |x| format!("{x:.prec$}"));
     if args.csv {
         println!("{}", COLUMNS.join(","));
         for r in &rows {
-            println!(
-                "{},{},{:.3},{:.3},{:.3},{:.4},{:.4},{:.4},{:.12e},{:.3},{:.3},{},{}",
-                r.prn,
-                r.iode,
-                r.pos_m[0],
-                r.pos_m[1],
-                r.pos_m[2],
-                r.vel_m_s[0],
-                r.vel_m_s[1],
-                r.vel_m_s[2],
-                r.clock_s,
-                r.az_deg,
-                r.el_deg,
-                opt(r.iono_m, 3),
-                opt(r.tropo_m, 3)
-            );
+            println!("{}", r.cells(true).join(","));
         }
         return Ok(());
     }
@@ -176,39 +192,9 @@ pub fn run(args: Args) -> Result<(), CliError> {
         rows.len(),
         if args.all { "" } else { " above the horizon" }
     );
-    println!(
-        "{:>4} {:>4} {:>15} {:>15} {:>15} {:>10} {:>10} {:>10} {:>16} {:>7} {:>6} {:>7} {:>7}",
-        COLUMNS[0],
-        COLUMNS[1],
-        COLUMNS[2],
-        COLUMNS[3],
-        COLUMNS[4],
-        COLUMNS[5],
-        COLUMNS[6],
-        COLUMNS[7],
-        COLUMNS[8],
-        COLUMNS[9],
-        COLUMNS[10],
-        COLUMNS[11],
-        COLUMNS[12]
-    );
+    println!("{}", table_line(&COLUMNS.map(String::from)));
     for r in &rows {
-        println!(
-            "{:>4} {:>4} {:>15.3} {:>15.3} {:>15.3} {:>10.4} {:>10.4} {:>10.4} {:>16.9e} {:>7.2} {:>6.2} {:>7} {:>7}",
-            r.prn,
-            r.iode,
-            r.pos_m[0],
-            r.pos_m[1],
-            r.pos_m[2],
-            r.vel_m_s[0],
-            r.vel_m_s[1],
-            r.vel_m_s[2],
-            r.clock_s,
-            r.az_deg,
-            r.el_deg,
-            opt(r.iono_m, 3),
-            opt(r.tropo_m, 3)
-        );
+        println!("{}", table_line(&r.cells(false)));
     }
     Ok(())
 }

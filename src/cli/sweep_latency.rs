@@ -3,7 +3,6 @@
 
 use super::CliError;
 use dgnss::experiments::{latency_grid, load_scenario, parse_kind, sweep_latency, LatencyParams};
-use dgnss::sweep::{RunOptions, Shard};
 use std::path::PathBuf;
 
 /// Arguments of `dgnss sweep-latency`.
@@ -23,15 +22,9 @@ pub struct Args {
     /// Correction kinds, comma separated: line-fit, rtcm.
     #[arg(long, default_value = "line-fit,rtcm")]
     pub kinds: String,
-    /// Output directory (default out/<scenario>/latency).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Run only the K-th of N slices of the jobs (merge the shard directories with `dgnss merge`).
-    #[arg(long, default_value = "1/1")]
-    pub shard: Shard,
-    /// No progress bar.
-    #[arg(long)]
-    pub quiet: bool,
+    /// Output, shard and progress options.
+    #[command(flatten)]
+    pub sweep: super::SweepArgs,
 }
 
 /// Run the command.
@@ -43,14 +36,14 @@ pub fn run(a: Args) -> Result<(), CliError> {
         kinds.push(dgnss::experiments::kind_name(parse_kind(k).map_err(CliError::msg)?).to_string());
     }
     let params = LatencyParams { latencies_s, kinds };
-    let out = a.out.unwrap_or_else(|| PathBuf::from("out").join(&loaded.scenario.name).join("latency"));
-    let opts = RunOptions { shard: a.shard, quiet: a.quiet };
+    let out = a.sweep.out_dir(&loaded.scenario.name, "latency");
+    let opts = a.sweep.options();
     let n = sweep_latency(&loaded, &params, &out, opts).map_err(CliError::msg)?;
     super::report_sweep(
         "sweep-latency",
         n,
         &out,
-        a.shard,
+        a.sweep.shard,
         &["latency.csv", "correction_error.png", "latency_horizontal.png"],
     );
     Ok(())
