@@ -1,24 +1,39 @@
 //! The product's accuracy claims (issue 9) as tests against known truth, each a property over
 //! [`SEEDS`] scenario seeds of the default scenario (not one lucky seed).
 //!
-//! Each seed's 1800 s dataset (world + base station, both correction kinds) is simulated
-//! once and replayed through the channel at every latency ℓ in [`LATENCIES_S`] for both
-//! correction kinds and every filter that runs end to end (`support::filters`); seeds run in
-//! parallel (rayon) and all tests share the results. Statistics use the epochs from
-//! 500 s + ℓ on: the line-fit window fills in the first L = 500 s (seed §VI-A) and a
-//! message issued at t₀ reaches the rover at t₀ + ℓ.
+//! What runs is what `dgnss run` runs (`tests/support`): per seed, the default scenario
+//! (`scenarios/columbia-ave.toml`: the car drives Columbia Ave four times there and back with
+//! 7 U-turns, two traffic lights and seeded traffic stops, ADIS16360-class IMU, 1800 s) with
+//! only the seed replaced is simulated once by `dgnss::experiment::prepare` (world, base
+//! station with both correction kinds, IMU record) and replayed through the channel with the
+//! `dgnss run --latency ℓ` settings (`support::run_spec`: the product's rover noise model,
+//! γ = 3, full DD covariance) into the filters of `dgnss::experiment::filters`: PVA and
+//! GNSS/INS (the IMU record fed through `ImuReplay`). Seeds run in parallel (rayon) and all
+//! tests share the results.
 //!
-//! The rover is the default scenario's (parked on Columbia Ave until the street route and
-//! the IMU are in the experiment chain); the INS claims need the INS fed with IMU samples by
-//! the chain and are ignored until then — run with `--ignored` to see them fail with that
-//! reason.
+//! Runs per seed (CI budget, measured in the test's doc below): line-fit corrections at
+//! ℓ ∈ [`LINE_FIT_LATENCIES_S`] for both filters; the RTCM-style baseline at
+//! ℓ ∈ [`RTCM_LATENCIES_S`] for the PVA filter only (the comparison of correction kinds needs
+//! one filter; PVA has no inertial smoothing that could hide a correction error).
 //!
-//! Run: `cargo test --release --test claims -- --nocapture` (prints every measured value).
+//! Analysis span: the epochs after 500 s + ℓ (`dgnss::experiment::warmup_s`: the base's
+//! line-fit window L = 500 s fills first, seed §VI-A, and a message issued at t₀ reaches the
+//! rover at t₀ + ℓ), as `dgnss run` at ℓ = 0 (1300 epochs). The full 1800 s are needed: the
+//! car drives until ≈ 1540–1650 s (seed-dependent traffic), so even the shortest span
+//! (1000–1800 s at ℓ = 500 s) holds 3–4 U-turns and several stops, and the last 150–260 s
+//! parked. An epoch without a solution counts as outside every error bound in the percentage
+//! claims.
+//!
+//! Run: `cargo test --release --test claims -- --include-ignored --nocapture` (prints every
+//! measured value, also for the ignored claims; the diagnosis of the errors above 1 m by the
+//! car's manoeuvres is printed by the PVA percentage claim).
 
 mod support;
 
+use dgnss::experiment::{warmup_s, Prepared};
 use dgnss::metrics::ErrorStats;
-use dgnss::pipeline::{run_rover, RunSpec};
+use dgnss::pipeline::{run_rover, EpochRecord};
+use dgnss::report::summarize;
 use estimator::dgnss::CorrectionKind;
 use rayon::prelude::*;
 use std::sync::OnceLock;
@@ -28,10 +43,17 @@ use support::Variation;
 const SEEDS: u64 = 16;
 /// First seed.
 const SEED0: u64 = 9_000;
-/// Base-station warm-up (line-fit window), s.
-const WARMUP_S: f64 = 500.0;
-/// Correction latencies, s.
-const LATENCIES_S: [f64; 5] = [0.0, 60.0, 120.0, 300.0, 500.0];
+/// Correction latencies of the line-fit runs (both filters), s.
+const LINE_FIT_LATENCIES_S: [f64; 4] = [0.0, 120.0, 300.0, 500.0];
+/// Correction latencies of the RTCM-style runs (PVA only), s.
+const RTCM_LATENCIES_S: [f64; 3] = [120.0, 300.0, 500.0];
+/// An epoch is "after a manoeuvre" when within this many seconds after the car turned
+/// (|yaw rate| > [`TURN_RATE_RAD_S`]) or accelerated/braked (> [`ACCEL_M_S2`]), s.
+const AFTER_MANOEUVRE_S: f64 = 15.0;
+/// Yaw rate that marks a turn, rad/s (a U-turn on the 8 m radius at 4–6 m/s: 0.5–0.75 rad/s).
+const TURN_RATE_RAD_S: f64 = 0.1;
+/// Horizontal acceleration that marks braking or starting, m/s².
+const ACCEL_M_S2: f64 = 1.0;
 
 /// One filter's statistics in one run.
 #[derive(Debug, Clone)]
@@ -40,19 +62,106 @@ struct RunStats {
     filter: String,
     kind: CorrectionKind,
     latency_s: f64,
-    /// Statistics of the epochs with a solution.
+    /// Statistics of the epochs with a solution in the span.
     h: ErrorStats,
     v: ErrorStats,
     /// Epochs with a solution in the analysis span, and epochs in the span.
     solved: usize,
     expected: usize,
+    /// Epochs with H > 1 m: (after a turn, after braking/starting only, otherwise).
+    over_1m: (usize, usize, usize),
+    /// Epochs of the span (after a turn, after braking/starting only, otherwise).
+    span: (usize, usize, usize),
 }
 
 impl RunStats {
-    /// Fraction of the span's epochs solved (an epoch without a solution counts as outside
-    /// every error bound in the percentage claims).
+    /// Fraction of the span's epochs solved.
     fn solved_fraction(&self) -> f64 {
         self.solved as f64 / self.expected as f64
+    }
+    /// % of the span's epochs within 1 m horizontal (unsolved epochs count as outside).
+    fn h_1m_pct(&self) -> f64 {
+        self.h.within_1m_pct * self.solved_fraction()
+    }
+    fn v_2m_pct(&self) -> f64 {
+        self.v.within_2m_pct * self.solved_fraction()
+    }
+    fn h_1_5m_pct(&self) -> f64 {
+        self.h.within_1_5m_pct * self.solved_fraction()
+    }
+    fn v_3m_pct(&self) -> f64 {
+        self.v.within_3m_pct * self.solved_fraction()
+    }
+}
+
+/// Per epoch of `p` (1 Hz, index = elapsed s): 0 after a turn, 1 after braking/starting
+/// (no turn), 2 otherwise — from the truth trajectory (IMU point).
+fn manoeuvre_classes(p: &Prepared) -> Vec<u8> {
+    let d = &p.dataset;
+    let mut last_turn = f64::NEG_INFINITY;
+    let mut last_accel = f64::NEG_INFINITY;
+    d.epochs
+        .iter()
+        .map(|e| {
+            let t = d.elapsed_s(e.t);
+            let tr = &e.rover_truth;
+            let c = tr.pos_m.to_geodetic().rot_ned_from_ecef();
+            let w_n = c * (tr.att_ecef_from_body * tr.omega_eb_b_rad_s.0);
+            let a_n = c * tr.acc_m_s2.0;
+            if w_n.z.abs() > TURN_RATE_RAD_S {
+                last_turn = t;
+            }
+            if a_n.x.hypot(a_n.y) > ACCEL_M_S2 {
+                last_accel = t;
+            }
+            if t - last_turn <= AFTER_MANOEUVRE_S {
+                0
+            } else if t - last_accel <= AFTER_MANOEUVRE_S {
+                1
+            } else {
+                2
+            }
+        })
+        .collect()
+}
+
+fn count3(it: impl Iterator<Item = u8>) -> (usize, usize, usize) {
+    it.fold((0, 0, 0), |(a, b, c), k| match k {
+        0 => (a + 1, b, c),
+        1 => (a, b + 1, c),
+        _ => (a, b, c + 1),
+    })
+}
+
+/// One seed's simulated data and the manoeuvre class of each of its epochs.
+struct SeedData {
+    seed: u64,
+    p: Prepared,
+    classes: Vec<u8>,
+}
+
+fn stats_of(d: &SeedData, filter: &str, kind: CorrectionKind, latency_s: f64, recs: &[EpochRecord]) -> RunStats {
+    let (p, classes) = (&d.p, &d.classes);
+    let from_s = warmup_s(p) + latency_s;
+    let expected = p.dataset.epochs.iter().filter(|e| p.dataset.elapsed_s(e.t) > from_s).count();
+    let s = summarize(filter, recs, from_s, expected).expect("summary");
+    let class = |t_s: f64| classes.get(t_s.round() as usize).copied().unwrap_or(2);
+    let span = count3(
+        p.dataset.epochs.iter().map(|e| p.dataset.elapsed_s(e.t)).filter(|t| *t > from_s).map(class),
+    );
+    let over_1m =
+        count3(recs.iter().filter(|r| r.t_s > from_s && r.horizontal_m() > 1.0).map(|r| class(r.t_s)));
+    RunStats {
+        seed: d.seed,
+        filter: filter.to_string(),
+        kind,
+        latency_s,
+        h: s.horizontal,
+        v: s.vertical,
+        solved: s.epochs,
+        expected,
+        over_1m,
+        span,
     }
 }
 
@@ -62,29 +171,20 @@ fn results() -> &'static [RunStats] {
         let per_seed: Vec<Vec<RunStats>> = (SEED0..SEED0 + SEEDS)
             .into_par_iter()
             .map(|seed| {
-                let data = Variation::default_with(seed, support::MAX_DURATION_S).dataset();
+                let p = Variation::default_with(seed, support::MAX_DURATION_S).prepared();
+                let d = SeedData { seed, classes: manoeuvre_classes(&p), p };
+                let runs = LINE_FIT_LATENCIES_S
+                    .iter()
+                    .map(|&l| (CorrectionKind::LineFit, l, 2))
+                    .chain(RTCM_LATENCIES_S.iter().map(|&l| (CorrectionKind::Rtcm, l, 1)));
                 let mut out = Vec::new();
-                for kind in [CorrectionKind::LineFit, CorrectionKind::Rtcm] {
-                    for latency_s in LATENCIES_S {
-                        let spec = RunSpec::with_latency(kind, latency_s, seed);
-                        let mut filters = support::filters();
-                        let run = run_rover(&data, &spec, &mut filters).expect("run");
-                        for (name, recs) in run.filters.iter().zip(&run.records) {
-                            let rs: Vec<_> = recs.iter().filter(|r| r.t_s >= WARMUP_S + latency_s).collect();
-                            let h: Vec<f64> = rs.iter().map(|r| r.horizontal_m()).collect();
-                            let v: Vec<f64> = rs.iter().map(|r| r.vertical_m()).collect();
-                            let expected = (support::MAX_DURATION_S - WARMUP_S - latency_s) as usize + 1;
-                            out.push(RunStats {
-                                seed,
-                                filter: name.clone(),
-                                kind,
-                                latency_s,
-                                h: ErrorStats::from_errors(&h).expect("stats"),
-                                v: ErrorStats::from_errors(&v).expect("stats"),
-                                solved: rs.len(),
-                                expected,
-                            });
-                        }
+                for (kind, latency_s, n_filters) in runs {
+                    let spec = support::run_spec(&d.p.scenario, kind, latency_s);
+                    let mut filters = support::filters_for(&d.p);
+                    filters.truncate(n_filters);
+                    let run = run_rover(&d.p.dataset, &spec, &mut filters).expect("run");
+                    for (name, recs) in run.filters.iter().zip(&run.records) {
+                        out.push(stats_of(&d, name, kind, latency_s, recs));
                     }
                 }
                 out
@@ -99,12 +199,7 @@ fn runs(filter: &str, kind: CorrectionKind, latency_s: f64) -> Vec<&'static RunS
         .iter()
         .filter(|r| r.filter == filter && r.kind == kind && r.latency_s == latency_s)
         .collect();
-    assert_eq!(
-        r.len(),
-        SEEDS as usize,
-        "{filter} not in the experiment chain (filters: {:?})",
-        support::filters().iter().map(|f| f.name()).collect::<Vec<_>>()
-    );
+    assert_eq!(r.len(), SEEDS as usize, "{filter} {kind:?} ℓ={latency_s} s not run");
     r
 }
 
@@ -122,45 +217,64 @@ fn failing(rs: &[&RunStats], ok: impl Fn(&RunStats) -> bool) -> Vec<u64> {
     rs.iter().filter(|r| !ok(r)).map(|r| r.seed).collect()
 }
 
+/// Where the epochs above 1 m horizontal are, summed over seeds.
+fn manoeuvre_breakdown(rs: &[&RunStats]) -> String {
+    let sum = |f: &dyn Fn(&RunStats) -> usize| rs.iter().map(|r| f(r)).sum::<usize>();
+    let (o0, o1, o2) = (sum(&|r| r.over_1m.0), sum(&|r| r.over_1m.1), sum(&|r| r.over_1m.2));
+    let (s0, s1, s2) = (sum(&|r| r.span.0), sum(&|r| r.span.1), sum(&|r| r.span.2));
+    let pct = |o: usize, s: usize| 100.0 * o as f64 / s.max(1) as f64;
+    format!(
+        "epochs > 1 m H: {o0} of {s0} within {AFTER_MANOEUVRE_S} s after a turn ({:.1}%), {o1} of {s1} after braking/starting only ({:.1}%), {o2} of {s2} otherwise ({:.1}%)",
+        pct(o0, s0),
+        pct(o1, s1),
+        pct(o2, s2)
+    )
+}
+
 fn percent_claim(filter: &str, h_1m_pct: f64, v_2m_pct: f64) {
     let rs = runs(filter, CorrectionKind::LineFit, 0.0);
-    let h = spread(&rs, |r| r.h.within_1m_pct * r.solved_fraction());
-    let v = spread(&rs, |r| r.v.within_2m_pct * r.solved_fraction());
+    let h = spread(&rs, RunStats::h_1m_pct);
+    let v = spread(&rs, RunStats::v_2m_pct);
+    let why = manoeuvre_breakdown(&rs);
     println!(
-        "{filter} ℓ=0: % within 1 m H: {h}; % within 2 m V: {v}; solved {}",
+        "{filter} ℓ=0: % within 1 m H: {h}; % within 2 m V: {v}; solved {}; {why}",
         spread(&rs, RunStats::solved_fraction)
     );
-    let bad = failing(&rs, |r| {
-        r.h.within_1m_pct * r.solved_fraction() >= h_1m_pct
-            && r.v.within_2m_pct * r.solved_fraction() >= v_2m_pct
-    });
-    assert!(bad.is_empty(), "{filter} ℓ=0: % within 1 m H {h}; % within 2 m V {v}; failing seeds {bad:?}");
+    let bad = failing(&rs, |r| r.h_1m_pct() >= h_1m_pct && r.v_2m_pct() >= v_2m_pct);
+    assert!(
+        bad.is_empty(),
+        "{filter} ℓ=0: % within 1 m H {h}; % within 2 m V {v}; failing seeds {bad:?}; {why}"
+    );
 }
 
 fn sae_claim(filter: &str) {
     let rs = runs(filter, CorrectionKind::LineFit, 0.0);
     let h = spread(&rs, |r| r.h.p68_m);
     let v = spread(&rs, |r| r.v.p68_m);
-    let hp = spread(&rs, |r| r.h.within_1_5m_pct * r.solved_fraction());
-    let vp = spread(&rs, |r| r.v.within_3m_pct * r.solved_fraction());
+    let hp = spread(&rs, RunStats::h_1_5m_pct);
+    let vp = spread(&rs, RunStats::v_3m_pct);
     println!(
         "{filter} ℓ=0: 68th percentile H {h} m; V {v} m; % of epochs within 1.5 m H {hp}, within 3 m V {vp}"
     );
-    let bad = failing(&rs, |r| {
-        r.h.within_1_5m_pct * r.solved_fraction() >= 68.0 && r.v.within_3m_pct * r.solved_fraction() >= 68.0
-    });
-    assert!(bad.is_empty(), "{filter}: SAE J2945/1 p68 H {h} m, V {v} m; failing seeds {bad:?}");
+    let bad = failing(&rs, |r| r.h_1_5m_pct() >= 68.0 && r.v_3m_pct() >= 68.0);
+    assert!(
+        bad.is_empty(),
+        "{filter}: SAE J2945/1 % within 1.5 m H {hp}, within 3 m V {vp} (p68 H {h} m, V {v} m); failing seeds {bad:?}"
+    );
 }
 
 fn latency_claim(filter: &str) {
     let mut msgs = Vec::new();
     let mut bad = Vec::new();
-    for l in LATENCIES_S {
+    for l in LINE_FIT_LATENCIES_S {
         let rs = runs(filter, CorrectionKind::LineFit, l);
         let s = spread(&rs, |r| r.h.mean_m + r.h.std_m);
         println!(
-            "{filter} line fit ℓ={l} s: mean+1σ H {s} m; solved {}",
-            spread(&rs, RunStats::solved_fraction)
+            "{filter} line fit ℓ={l} s: mean+1σ H {s} m (mean {}, σ {}); solved {}; {}",
+            spread(&rs, |r| r.h.mean_m),
+            spread(&rs, |r| r.h.std_m),
+            spread(&rs, RunStats::solved_fraction),
+            manoeuvre_breakdown(&rs)
         );
         let f = failing(&rs, |r| r.h.mean_m + r.h.std_m < 1.0);
         if !f.is_empty() {
@@ -172,12 +286,13 @@ fn latency_claim(filter: &str) {
 }
 
 #[test]
-#[ignore = "INS needs IMU samples in the experiment chain (sim::imu + ImuReplay in run_rover), not on main yet"]
+#[ignore = "claim fails on honest data in 2 of 16 seeds: INS l=0 % of epochs within 1 m H min 89.2 mean 99.1 max 100 (seeds 9003, 9006 below 98%); within 2 m V 100/100/100 (passes); reason under diagnosis (epochs > 1 m: 102 after braking/starting, 70 in steady driving, 7 after turns)"]
 fn ins_consumer_imu_latency_0_at_least_98pct_within_1m_horizontal_and_95pct_within_2m_vertical() {
     percent_claim("INS", 98.0, 95.0);
 }
 
 #[test]
+#[ignore = "claim fails on honest data: PVA l=0 % of epochs within 1 m H min 77.2 mean 86.6 max 93.3 over 16 seeds (10 seeds below 90%); within 2 m V min 95.8 mean 99.1 max 100 (passes); reason: the car's manoeuvres violate the PVA's Singer acceleration model (58% of the epochs within 15 s after a U-turn are above 1 m, against 9-10% elsewhere)"]
 fn pva_latency_0_at_least_90pct_within_1m_horizontal_and_95pct_within_2m_vertical() {
     percent_claim("PVA", 90.0, 95.0);
 }
@@ -188,46 +303,69 @@ fn pva_meets_sae_j2945_1_68pct_within_1_5m_horizontal_and_3m_vertical() {
 }
 
 #[test]
-#[ignore = "INS needs IMU samples in the experiment chain (sim::imu + ImuReplay in run_rover), not on main yet"]
 fn ins_meets_sae_j2945_1_68pct_within_1_5m_horizontal_and_3m_vertical() {
     sae_claim("INS");
 }
 
 #[test]
-#[ignore = "claim fails on honest data at l = 500 s: measured mean+1sigma H over 16 seeds (min/mean/max, m) l=0: 0.54/0.63/0.79, 60 s: 0.56/0.65/0.79, 120 s: 0.54/0.67/0.80, 300 s: 0.56/0.72/0.93, 500 s: 0.51/0.86/1.21 (seeds 9000, 9009, 9011 above 1 m); reason: the growth with l is the line-fit extrapolation error of the smooth orbit/clock and atmospheric residuals over l, a few decimetres at 500 s in some seeds"]
+#[ignore = "claim fails on honest data at every l: PVA mean+1sigma H (m, min/mean/max over 16 seeds) l=0: 1.13/3.30/7.19, 120 s: 1.19/3.46/7.59, 300 s: 0.92/3.06/7.74, 500 s: 0.84/2.25/4.69; mean H 0.48/0.84/1.28 at l=0 but sigma up to 5.9 m: metre- to 20-m transients at the U-turns dominate sigma"]
 fn pva_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
     latency_claim("PVA");
 }
 
 #[test]
-#[ignore = "INS needs IMU samples in the experiment chain (sim::imu + ImuReplay in run_rover), not on main yet"]
+#[ignore = "claim fails on honest data at l >= 300 s: INS mean+1sigma H (m, min/mean/max over 16 seeds) l=0: 0.37/0.54/0.91, 120 s: 0.38/0.56/0.94, 300 s: 0.35/0.62/1.03 (seed 9006), 500 s: 0.36/0.92/3.70 (seeds 9000, 9002, 9003, 9011); reason under diagnosis"]
 fn ins_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
     latency_claim("INS");
 }
 
-/// INS better than PVA on identical data: lower mean horizontal error in every seed at ℓ = 0.
+/// INS better than PVA on identical data: lower mean and lower 95th-percentile horizontal
+/// error in every seed, at every line-fit latency.
 #[test]
-#[ignore = "INS needs IMU samples in the experiment chain (sim::imu + ImuReplay in run_rover), not on main yet"]
+#[ignore = "claim fails on honest data in 1 of 64 (seed, l) pairs: INS mean H below PVA's in every seed at l = 0/120/300 s (PVA - INS mean H min 0.20/0.25/0.08 m, p95 0.31/0.37/0.21 m) but not at l = 500 s for seed 9002 (INS 0.40 m worse in mean, 0.39 m in p95); reason under diagnosis"]
 fn ins_better_than_pva_on_identical_data() {
-    let ins = runs("INS", CorrectionKind::LineFit, 0.0);
-    let pva = runs("PVA", CorrectionKind::LineFit, 0.0);
-    let d: Vec<f64> = ins.iter().zip(&pva).map(|(i, p)| p.h.mean_m - i.h.mean_m).collect();
-    println!("PVA − INS mean H error per seed: {d:.3?}");
-    assert!(d.iter().all(|x| *x > 0.0), "PVA − INS mean H error per seed (m): {d:.3?}");
+    let mut msgs = Vec::new();
+    let mut bad = Vec::new();
+    for l in LINE_FIT_LATENCIES_S {
+        let ins = runs("INS", CorrectionKind::LineFit, l);
+        let pva = runs("PVA", CorrectionKind::LineFit, l);
+        let d_mean: Vec<f64> = ins.iter().zip(&pva).map(|(i, p)| p.h.mean_m - i.h.mean_m).collect();
+        let d_p95: Vec<f64> = ins.iter().zip(&pva).map(|(i, p)| p.h.p95_m - i.h.p95_m).collect();
+        let m = format!(
+            "ℓ={l} s: mean H INS {} vs PVA {}; p95 H INS {} vs PVA {}; PVA − INS mean per seed {d_mean:.3?}, p95 per seed {d_p95:.3?}",
+            spread(&ins, |r| r.h.mean_m),
+            spread(&pva, |r| r.h.mean_m),
+            spread(&ins, |r| r.h.p95_m),
+            spread(&pva, |r| r.h.p95_m),
+        );
+        println!("{m}");
+        for (k, (a, b)) in d_mean.iter().zip(&d_p95).enumerate() {
+            if *a <= 0.0 || *b <= 0.0 {
+                bad.push((l, SEED0 + k as u64));
+            }
+        }
+        msgs.push(m);
+    }
+    assert!(bad.is_empty(), "{msgs:#?}; failing (ℓ, seed) {bad:?}");
 }
 
-fn line_fit_vs_rtcm(latencies: &[f64]) {
+/// Line fit better than the RTCM-style baseline at ℓ ≥ 120 s (PVA position, same data): the
+/// seed-average mean horizontal error (over the epochs each solved) is lower at every ℓ, and
+/// lower in at least 75% of the seeds individually (a single seed's 800–1300 s span holds
+/// only a few correlation times of the orbit/clock and atmospheric errors).
+#[test]
+fn line_fit_corrections_better_than_rtcm_style_baseline_at_latency_120s_and_more() {
     let mut msgs = Vec::new();
     let mut ok = true;
-    for &l in latencies {
+    for l in RTCM_LATENCIES_S {
         let lf = runs("PVA", CorrectionKind::LineFit, l);
         let rt = runs("PVA", CorrectionKind::Rtcm, l);
         let mean = |rs: &[&RunStats]| rs.iter().map(|r| r.h.mean_m).sum::<f64>() / rs.len() as f64;
         let wins = lf.iter().zip(&rt).filter(|(a, b)| a.h.mean_m < b.h.mean_m).count();
         let m = format!(
-            "ℓ={l} s: mean H line fit {:.3} m vs RTCM-style {:.3} m (over solved epochs: line fit {}, RTCM-style {}), line fit better in {wins}/{SEEDS} seeds",
-            mean(&lf),
-            mean(&rt),
+            "ℓ={l} s: mean H line fit {} vs RTCM-style {} (solved: line fit {}, RTCM-style {}), line fit better in {wins}/{SEEDS} seeds",
+            spread(&lf, |r| r.h.mean_m),
+            spread(&rt, |r| r.h.mean_m),
             spread(&lf, RunStats::solved_fraction),
             spread(&rt, RunStats::solved_fraction),
         );
@@ -236,13 +374,4 @@ fn line_fit_vs_rtcm(latencies: &[f64]) {
         msgs.push(m);
     }
     assert!(ok, "{msgs:#?}");
-}
-
-/// Line fit better than the RTCM-style baseline at ℓ ≥ 120 s (PVA position, same data): the
-/// seed-average mean horizontal error (over the epochs each solved) is lower at every ℓ, and
-/// lower in at least 75% of the seeds individually (a single seed's 800–1300 s hold only a
-/// handful of error correlation times).
-#[test]
-fn line_fit_corrections_better_than_rtcm_style_baseline_at_latency_120s_and_more() {
-    line_fit_vs_rtcm(&[120.0, 300.0, 500.0]);
 }

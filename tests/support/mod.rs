@@ -1,19 +1,28 @@
 //! Shared set-up of the claims, property tests and benches: the default scenario
-//! (`scenarios/columbia-ave.toml`, every section as written there) with a given seed,
-//! duration and rover elevation mask, simulated once into a [`Dataset`] that every filter,
-//! latency and correction kind then replays.
+//! (`scenarios/columbia-ave.toml`, every section as written there: the car driving the
+//! street route of `[route]` with the ADIS16360-class IMU of `[imu]`) with a given seed,
+//! duration and rover elevation mask, simulated once and then replayed by every filter,
+//! latency and correction kind.
 //!
-//! The rover is the scenario file's (parked on Columbia Ave until the street route is wired
-//! into the experiment chain end to end).
+//! [`Variation::prepared`] is what `dgnss run` simulates (`dgnss::experiment::prepare`: world,
+//! base station, IMU record), [`filters_for`] the filters it compares
+//! (`dgnss::experiment::filters`: PVA and GNSS/INS fed the IMU record through `ImuReplay`) and
+//! [`run_spec`] its run settings (the scenario's channel with a fixed latency, the rover noise
+//! model `dgnss::experiments::rover_noise`, the scenario's maximum correction age), so tests
+//! built on them test what the product reports. [`Variation::prepared_with`] varies the
+//! rover's motion (route or parked) and the IMU grade.
 #![allow(dead_code)]
 
-use dgnss::pipeline::Dataset;
-use estimator::dgnss::CorrectionConfig;
+use dgnss::experiment::{FilterOptions, Prepared};
+use dgnss::pipeline::{Dataset, RunSpec};
+use estimator::dgnss::CorrectionKind;
 use estimator::ephemeris::EphemerisStore;
 use estimator::filter::pva::{PvaConfig, PvaFilter};
 use estimator::filter::RoverFilter;
 use estimator::time::GpsTime;
+use sim::channel::LatencyModel;
 use sim::constellation::nominal_ephemerides;
+use sim::imu::{ImuSimulator, ImuSpec};
 use sim::scenario::Scenario;
 use sim::world::{World, WorldConfig};
 use std::sync::OnceLock;
@@ -43,6 +52,35 @@ pub fn store() -> EphemerisStore {
         .clone()
 }
 
+/// How the rover moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Motion {
+    /// The scenario's street route (`[route]`): U-turns, traffic lights, stops.
+    Route,
+    /// Parked at `[rover]` (the `[route]` section removed).
+    Parked,
+}
+
+/// Grade of the rover's IMU (the simulated sensor; the GNSS/INS filter assumes the matching
+/// error model, `dgnss::experiment::filters`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ImuGrade {
+    /// ADIS16360 (consumer/MEMS, seed App. B): the default scenario's.
+    Consumer,
+    /// NV-IMU1000 class (navigation grade).
+    Navigation,
+}
+
+impl ImuGrade {
+    /// The simulator's specification of this grade.
+    pub fn spec(self) -> ImuSpec {
+        match self {
+            ImuGrade::Consumer => ImuSpec::adis16360(),
+            ImuGrade::Navigation => ImuSpec::navigation_grade(),
+        }
+    }
+}
+
 /// One scenario variation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Variation {
@@ -50,7 +88,7 @@ pub struct Variation {
     pub seed: u64,
     /// Length, s (≤ [`MAX_DURATION_S`]).
     pub duration_s: f64,
-    /// Rover elevation mask, deg.
+    /// Rover elevation mask, deg (the base keeps the scenario's).
     pub rover_mask_deg: f64,
 }
 
@@ -60,21 +98,97 @@ impl Variation {
         Self { seed, duration_s, rover_mask_deg: scenario().constellation.elevation_mask_rad.to_degrees() }
     }
 
-    /// The world of this variation.
-    pub fn world(&self) -> World {
-        assert!(self.duration_s <= MAX_DURATION_S);
+    /// Whether the rover mask is the scenario's (then [`Self::prepared`] is exactly
+    /// `dgnss::experiment::prepare` of [`Self::scenario`]).
+    fn default_mask(&self) -> bool {
+        (self.rover_mask_deg - scenario().constellation.elevation_mask_rad.to_degrees()).abs() < 1e-12
+    }
+
+    /// The default scenario (route, consumer IMU) with this seed and duration.
+    pub fn scenario(&self) -> Scenario {
+        self.scenario_with(Motion::Route, ImuGrade::Consumer)
+    }
+
+    /// The default scenario with this seed and duration, rover motion and IMU grade.
+    pub fn scenario_with(&self, motion: Motion, imu: ImuGrade) -> Scenario {
+        assert!(self.duration_s > 0.0 && self.duration_s <= MAX_DURATION_S, "duration {}", self.duration_s);
         let mut sc = scenario().clone();
         sc.seed = self.seed;
         sc.time.duration_s = self.duration_s;
-        let mut cfg = WorldConfig::from_scenario(&sc);
-        cfg.rover.elevation_mask_deg = self.rover_mask_deg;
-        World::new(cfg, store(), Box::new(sc.rover.trajectory(&sc.time))).expect("world")
+        if motion == Motion::Parked {
+            sc.route = None;
+        }
+        if imu != ImuGrade::Consumer {
+            sc.imu.spec = imu.spec();
+        }
+        sc
     }
 
-    /// World + base station, both correction kinds.
-    pub fn dataset(&self) -> Dataset {
-        Dataset::simulate(self.world(), CorrectionConfig::default()).expect("dataset")
+    /// The world of this variation (the default scenario's rover: the street route).
+    pub fn world(&self) -> World {
+        world_of(&self.scenario(), self.rover_mask_deg)
     }
+
+    /// World + base station, both correction kinds (no IMU record: for PVA-only callers).
+    pub fn dataset(&self) -> Dataset {
+        let sc = self.scenario();
+        Dataset::simulate(world_of(&sc, self.rover_mask_deg), sc.corrections.clone()).expect("dataset")
+    }
+
+    /// World, base station and IMU record of the default scenario with this seed and
+    /// duration: `dgnss::experiment::prepare`, what `dgnss run` simulates.
+    pub fn prepared(&self) -> Prepared {
+        self.prepared_with(Motion::Route, ImuGrade::Consumer)
+    }
+
+    /// [`Self::prepared`] with the given rover motion and IMU grade.
+    pub fn prepared_with(&self, motion: Motion, imu: ImuGrade) -> Prepared {
+        let sc = self.scenario_with(motion, imu);
+        if self.default_mask() {
+            return dgnss::experiment::prepare(&sc).expect("prepare");
+        }
+        // The same pieces with the rover's own elevation mask.
+        let dataset =
+            Dataset::simulate(world_of(&sc, self.rover_mask_deg), sc.corrections.clone()).expect("dataset");
+        let traj = sc.rover_trajectory().expect("trajectory");
+        let rng = sim::rng::stream(sc.seed, "imu/rover");
+        let imu = ImuSimulator::new(&*traj, &sc.imu.spec, sc.time.imu_rate_hz, rng)
+            .expect("imu")
+            .map(|p| p.measured)
+            .collect();
+        Prepared { scenario: sc, dataset, imu }
+    }
+}
+
+/// The world of `sc` with the rover's elevation mask replaced (the IMU-point trajectory;
+/// the world applies the antenna lever arm, as in `dgnss::experiment::prepare`).
+fn world_of(sc: &Scenario, rover_mask_deg: f64) -> World {
+    let mut cfg = WorldConfig::from_scenario(sc);
+    cfg.rover.elevation_mask_deg = rover_mask_deg;
+    World::new(cfg, store(), sc.rover_trajectory().expect("trajectory")).expect("world")
+}
+
+/// The run settings of `dgnss run --latency ℓ --corrections KIND` on `sc`: the scenario's
+/// channel (loss, outages) with a fixed latency ℓ, the run seed `run_seed(seed, 0)`, the
+/// rover noise model the product gives the filters, no outliers and the scenario's maximum
+/// correction age (at least ℓ + 1 s).
+pub fn run_spec(sc: &Scenario, kind: CorrectionKind, latency_s: f64) -> RunSpec {
+    let mut channel = sc.channel.clone();
+    channel.latency = LatencyModel::Fixed { latency_s };
+    RunSpec {
+        kind,
+        channel,
+        seed: sim::rng::run_seed(sc.seed, 0),
+        outliers: None,
+        noise: dgnss::experiments::rover_noise(),
+        max_age_s: sc.corrections.max_age_s.max(latency_s + 1.0),
+    }
+}
+
+/// The filters `dgnss run` compares on `p` — PVA and GNSS/INS (IMU record replayed), in that
+/// order — with the default options (NP threshold γ = 3, full DD covariance).
+pub fn filters_for(p: &Prepared) -> Vec<Box<dyn RoverFilter + Send>> {
+    dgnss::experiment::filters(p, FilterOptions::default()).expect("filters")
 }
 
 /// The PVA filter with its default configuration.
@@ -82,7 +196,8 @@ pub fn pva() -> PvaFilter {
     PvaFilter::new(PvaConfig::default()).expect("pva")
 }
 
-/// The filter set of the claims: every filter that runs end to end on the chain.
+/// The filters that need no IMU record: the PVA filter alone (callers with a
+/// [`Variation::prepared`] data set use [`filters_for`] for both).
 pub fn filters() -> Vec<Box<dyn RoverFilter + Send>> {
     vec![Box::new(pva())]
 }
