@@ -140,15 +140,20 @@ struct SeedData {
     classes: Vec<u8>,
 }
 
-fn stats_of(d: &SeedData, filter: &str, kind: CorrectionKind, latency_s: f64, recs: &[EpochRecord]) -> RunStats {
+fn stats_of(
+    d: &SeedData,
+    filter: &str,
+    kind: CorrectionKind,
+    latency_s: f64,
+    recs: &[EpochRecord],
+) -> RunStats {
     let (p, classes) = (&d.p, &d.classes);
     let from_s = warmup_s(p) + latency_s;
     let expected = p.dataset.epochs.iter().filter(|e| p.dataset.elapsed_s(e.t) > from_s).count();
     let s = summarize(filter, recs, from_s, expected).expect("summary");
     let class = |t_s: f64| classes.get(t_s.round() as usize).copied().unwrap_or(2);
-    let span = count3(
-        p.dataset.epochs.iter().map(|e| p.dataset.elapsed_s(e.t)).filter(|t| *t > from_s).map(class),
-    );
+    let span =
+        count3(p.dataset.epochs.iter().map(|e| p.dataset.elapsed_s(e.t)).filter(|t| *t > from_s).map(class));
     let over_1m =
         count3(recs.iter().filter(|r| r.t_s > from_s && r.horizontal_m() > 1.0).map(|r| class(r.t_s)));
     RunStats {
