@@ -19,6 +19,8 @@
 //! - `clocks.csv`: `t_s, base_bias_s, base_drift_s_s, rover_bias_s, rover_drift_s_s`;
 //! - `nav.json`: the broadcast Klobuchar coefficients and every broadcast set with the epoch
 //!   it became available (`available_t_s`);
+//! - `base.obs`, `rover.obs`, `brdc.nav`: the same observations and broadcast sets as RINEX
+//!   2.11 files (C1 L1 D1 S1; [`estimator::rinex::write`]) for other GNSS software;
 //! - `imu.csv` / `imu_truth.csv` ([`write_imu`]): the rover IMU's output and its error-free
 //!   increments at the IMU rate, columns `sim::imu::IMU_CSV_HEADER` (interval-end time,
 //!   interval-average specific force and angular rate, body axes).
@@ -222,22 +224,29 @@ pub fn write_imu(
     Ok((n, vec![pm, pt]))
 }
 
-/// Why the IMU files could not be written.
+/// Why the run's files could not be written.
 #[derive(Debug, thiserror::Error)]
 pub enum WriteError {
     /// Writing a file failed.
     #[error(transparent)]
     Output(#[from] OutputError),
+    /// A RINEX file could not be formatted.
+    #[error("RINEX: {0}")]
+    Rinex(#[from] estimator::rinex::write::WriteError),
     /// The IMU model could not be built.
     #[error(transparent)]
     Imu(#[from] sim::imu::ImuError),
 }
 
 /// Run `world` to the end and write its files into `dir` (created if needed).
-pub fn write_run(world: World, dir: &Path) -> Result<RunSummary, OutputError> {
+pub fn write_run(world: World, dir: &Path) -> Result<RunSummary, WriteError> {
     ensure_dir(dir)?;
     let start = world.config().start;
     let klobuchar = world.klobuchar();
+    let (seed, interval_s) = (world.config().seed, world.config().epoch_interval_s);
+    let base_pos = world.config().base_site.to_ecef();
+    let (mut base_epochs, mut rover_epochs) = (Vec::new(), Vec::new());
+    let mut rover_pos = None;
     let mut w = Writers {
         start,
         obs: format!("{OBSERVATIONS_HEADER}\n"),
@@ -254,6 +263,9 @@ pub fn write_run(world: World, dir: &Path) -> Result<RunSummary, OutputError> {
     let mut last_bias = 0.0;
     for e in world {
         w.add(&e);
+        rover_pos.get_or_insert(e.rover_antenna_pos_m);
+        base_epochs.push(e.base.clone());
+        rover_epochs.push(e.rover.clone());
         nav.extend(e.nav.iter().map(|n| (e.t.seconds_since(start), n.clone())));
         base_n.push(e.base.obs.len());
         rover_n.push(e.rover.obs.len());
@@ -280,8 +292,27 @@ pub fn write_run(world: World, dir: &Path) -> Result<RunSummary, OutputError> {
     };
     let nav_json =
         serde_json::to_string_pretty(&nav_out).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
+    use estimator::rinex::write::{write_nav, write_obs, ObsHeader};
+    let comments = vec![
+        format!("simulated by dgnss {}, seed {seed}", env!("CARGO_PKG_VERSION")),
+        "truth of every observation: errors.csv, truth.csv".to_string(),
+    ];
+    let header = |name: &str, pos| ObsHeader {
+        marker_name: name.to_string(),
+        approx_position_m: pos,
+        interval_s,
+        program: "dgnss".to_string(),
+        comments: comments.clone(),
+    };
+    let base_obs = write_obs(&header("BASE", base_pos), &base_epochs)?;
+    let rover_obs = write_obs(&header("ROVER", rover_pos.unwrap_or(base_pos)), &rover_epochs)?;
+    let sets: Vec<BroadcastEphemeris> = nav.iter().map(|(_, e)| e.clone()).collect();
+    let brdc = write_nav(Some(&klobuchar), &sets, "dgnss", &comments)?;
     let mut files = Vec::new();
     for (name, body) in [
+        ("base.obs", base_obs.as_bytes()),
+        ("rover.obs", rover_obs.as_bytes()),
+        ("brdc.nav", brdc.as_bytes()),
         ("observations.csv", w.obs.as_bytes()),
         ("errors.csv", w.err.as_bytes()),
         ("truth.csv", w.truth.as_bytes()),

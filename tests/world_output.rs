@@ -43,3 +43,94 @@ fn simulate_files_have_documented_columns_and_consistent_rows() {
     assert!(summary.sisre_rms_m > 0.0 && summary.sisre_rms_m < 3.0);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The RINEX 2.11 files of a run read back through the estimator's own readers (validated on
+/// real IGS files in rinex_obs_real.rs / rinex_nav_real.rs) give the simulated observations to
+/// the files' resolution (F14.3: 0.5 mm, 0.5 mcycle, 0.5 mHz) and broadcast sets whose
+/// satellite positions agree to < 1 mm (D19.12 keeps 12 significant digits: 5e-12 relative
+/// on √A ≈ 5154 √m is 0.3 mm on the radius).
+#[test]
+fn rinex_files_round_trip_through_the_readers() {
+    use estimator::observation::ReceiverRole;
+    use estimator::rinex::nav::NavFile;
+    use estimator::rinex::obs::ObsFile;
+    let start = GpsTime::from_calendar(2026, 3, 20, 18, 0, 0.0);
+    let make = || {
+        let store = nominal_ephemerides(start, 30.0).unwrap();
+        let cfg = WorldConfig::with_defaults(5, start, 30.0);
+        let traj = Box::new(Static::new(start.add_seconds(-1.0), 32.0, default_rover_site(), 1.0));
+        World::new(cfg, store, traj).unwrap()
+    };
+    let dir = std::env::temp_dir().join(format!("dgnss-rinex-{}", std::process::id()));
+    write_run(make(), &dir).unwrap();
+    let base = ObsFile::read(&dir.join("base.obs"), ReceiverRole::Base).unwrap();
+    let rover = ObsFile::read(&dir.join("rover.obs"), ReceiverRole::Rover).unwrap();
+    assert_eq!(base.marker_name.as_deref(), Some("BASE"));
+    assert_eq!(base.obs_types, ["C1", "L1", "D1", "S1"]);
+    let (mut n, mut worst) = (0usize, [0.0f64; 4]);
+    let mut nav_sets = Vec::new();
+    for (k, e) in make().enumerate() {
+        nav_sets.extend(e.nav.iter().cloned());
+        for (sim_ep, file) in [(&e.base, &base), (&e.rover, &rover)] {
+            let got = &file.epochs[k];
+            assert_eq!(got.t, sim_ep.t);
+            assert_eq!(got.obs.len(), sim_ep.obs.len(), "satellites at epoch {k}");
+            for (a, b) in sim_ep.obs.iter().zip(&got.obs) {
+                assert_eq!(a.sat, b.sat);
+                let d = |x: Option<f64>, y: Option<f64>| (x.unwrap() - y.unwrap()).abs();
+                let diffs = [
+                    (a.pseudorange_m - b.pseudorange_m).abs(),
+                    d(a.carrier_cycles, b.carrier_cycles),
+                    d(a.doppler_hz, b.doppler_hz),
+                    d(a.cn0_dbhz, b.cn0_dbhz),
+                ];
+                for (w, x) in worst.iter_mut().zip(diffs) {
+                    *w = w.max(x);
+                }
+                n += 1;
+            }
+        }
+    }
+    println!(
+        "{n} observations; worst |Δ| C1 {:.1e} m, L1 {:.1e} cyc, D1 {:.1e} Hz, S1 {:.1e}",
+        worst[0], worst[1], worst[2], worst[3]
+    );
+    assert!(n > 500);
+    assert!(worst.iter().all(|w| *w <= 5.0e-4 + 1e-9), "round-trip differences {worst:?}");
+
+    let nav = NavFile::read(&dir.join("brdc.nav")).unwrap();
+    assert!(
+        nav.rejected.is_empty(),
+        "screening rejected {:?}",
+        nav.rejected.iter().map(|r| &r.reason).collect::<Vec<_>>()
+    );
+    assert_eq!(nav.ephemerides.len(), nav_sets.len());
+    let k = nav.iono.expect("ION ALPHA/BETA");
+    let k0 = World::new(
+        WorldConfig::with_defaults(5, start, 30.0),
+        nominal_ephemerides(start, 30.0).unwrap(),
+        Box::new(Static::new(start, 30.0, default_rover_site(), 1.0)),
+    )
+    .unwrap()
+    .klobuchar();
+    for i in 0..4 {
+        assert!((k.alpha[i] - k0.alpha[i]).abs() <= 5e-5 * k0.alpha[i].abs() + 1e-30, "alpha{i}");
+        assert!((k.beta[i] - k0.beta[i]).abs() <= 5e-5 * k0.beta[i].abs() + 1e-30, "beta{i}");
+    }
+    let mut worst_m = 0.0f64;
+    for (a, b) in nav_sets.iter().zip(&nav.ephemerides) {
+        assert_eq!(
+            (a.sat, a.iode, a.iodc, a.toe, a.toc, a.health),
+            (b.sat, b.iode, b.iodc, b.toe, b.toc, b.health)
+        );
+        for dt in [-3600.0, 0.0, 3600.0] {
+            let (sa, sb) = (a.state_at(a.toe.add_seconds(dt)), b.state_at(a.toe.add_seconds(dt)));
+            worst_m = worst_m
+                .max((*sa.pos_m - *sb.pos_m).norm())
+                .max(299_792_458.0 * (sa.clock_s - sb.clock_s).abs());
+        }
+    }
+    println!("{} broadcast sets; worst position/clock difference {worst_m:.1e} m", nav_sets.len());
+    assert!(worst_m < 1e-3, "broadcast sets differ by {worst_m} m after the round trip");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,4 +1,5 @@
-//! RINEX readers: GPS navigation messages ([`nav`]), RINEX 2 observations ([`obs`]) and, shared with the SP3 reader, the
+//! RINEX readers: GPS navigation messages ([`nav`]), RINEX 2 observations ([`obs`]); RINEX 2.11
+//! writers of both ([`write`]); and, shared with the SP3 reader, the
 //! low-level pieces every fixed-column GNSS text format needs (gzip detection, Fortran
 //! `D` exponents, byte-safe column slicing).
 //!
@@ -12,6 +13,7 @@
 
 pub mod nav;
 pub mod obs;
+pub mod write;
 
 use std::io::Read;
 use std::path::Path;

@@ -1,0 +1,366 @@
+//! RINEX 2.11 writers: GPS observation files (C1 L1 D1 S1) and GPS navigation files, so a
+//! simulated run can be processed by any other GNSS software (RTKLIB, gLAB, teqc) beside
+//! this testbed's estimator, and the readers of this module can be checked on a round trip.
+//!
+//! Formats follow RINEX 2.11 (Gurtner & Estey, IGS/RTCM 2012): observation records
+//! `F14.3, I1 (LLI), I1 (signal strength)`, five per line (Table A1, A2); the epoch line
+//! `1X,I2.2,4(1X,I2),F11.7,2X,I1,I3,12(A1,I2)` with continuation lines for more than 12
+//! satellites; navigation records `I2,1X,I2.2,4(1X,I2),F5.1,3D19.12` and `3X,4D19.12`
+//! (Table A4). Every value is checked against its field width: a value that does not fit is an
+//! error naming the field, never a silently shifted column.
+
+use crate::atmosphere::KlobucharParams;
+use crate::ephemeris::BroadcastEphemeris;
+use crate::frames::Ecef;
+use crate::observation::ObservationEpoch;
+use crate::time::GpsTime;
+use std::fmt::Write as _;
+
+/// Why a RINEX file could not be written.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WriteError {
+    /// A value is not finite or does not fit its fixed-width field.
+    #[error("{what}: value {value} does not fit RINEX field {format}")]
+    DoesNotFit {
+        /// Which value (e.g. "G07 pseudorange at 2019-06-13T18:00:00").
+        what: String,
+        /// The value.
+        value: f64,
+        /// The Fortran format of the field.
+        format: &'static str,
+    },
+    /// A header text field is longer than its columns or not ASCII.
+    #[error("header field {field}: {text:?} is not ASCII of at most {max} characters")]
+    HeaderText {
+        /// Header label.
+        field: &'static str,
+        /// The text.
+        text: String,
+        /// Columns available.
+        max: usize,
+    },
+    /// No epochs to write.
+    #[error("no observation epochs to write")]
+    Empty,
+}
+
+/// Header facts of an observation file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObsHeader {
+    /// `MARKER NAME` (≤ 60 characters).
+    pub marker_name: String,
+    /// `APPROX POSITION XYZ`, ECEF, m.
+    pub approx_position_m: Ecef,
+    /// `INTERVAL`, s.
+    pub interval_s: f64,
+    /// `PGM / RUN BY / DATE` program name (≤ 20 characters).
+    pub program: String,
+    /// `COMMENT` lines (each ≤ 60 characters).
+    pub comments: Vec<String>,
+}
+
+/// One header line: text padded to 60 columns, label in 61–80.
+fn header_line(out: &mut String, text: &str, label: &str) {
+    let _ = writeln!(out, "{text:<60}{label:<20}");
+}
+
+fn checked_text(field: &'static str, text: &str, max: usize) -> Result<String, WriteError> {
+    if text.is_ascii() && text.len() <= max && !text.contains('\n') {
+        Ok(text.to_string())
+    } else {
+        Err(WriteError::HeaderText { field, text: text.to_string(), max })
+    }
+}
+
+/// `F14.3`: |value| < 10¹⁰ (one column for the sign).
+fn f14_3(what: impl FnOnce() -> String, v: f64) -> Result<String, WriteError> {
+    let s = format!("{v:14.3}");
+    if v.is_finite() && s.len() == 14 {
+        Ok(s)
+    } else {
+        Err(WriteError::DoesNotFit { what: what(), value: v, format: "F14.3" })
+    }
+}
+
+/// RINEX 2.11 signal strength indicator from C/N0 (RINEX 3.05 Table 7 mapping, the one RINEX
+/// 2 receivers use in practice): 1 for < 12 dB-Hz, then one step per 6 dB, 9 for ≥ 54 dB-Hz.
+pub fn signal_strength_indicator(cn0_dbhz: f64) -> u8 {
+    if !cn0_dbhz.is_finite() {
+        return 0;
+    }
+    (((cn0_dbhz - 12.0) / 6.0).floor() + 2.0).clamp(1.0, 9.0) as u8
+}
+
+/// The epoch's calendar fields (year, month, day, hour, minute, second).
+fn calendar(t: GpsTime) -> (i32, u32, u32, u32, u32, f64) {
+    t.to_calendar()
+}
+
+/// Write a RINEX 2.11 GPS observation file of `epochs` (observation types C1, L1, D1, S1;
+/// epoch flag 0; LLI blank: the simulator has no cycle slips; SSI from C/N0).
+pub fn write_obs(header: &ObsHeader, epochs: &[ObservationEpoch]) -> Result<String, WriteError> {
+    let first = epochs.first().ok_or(WriteError::Empty)?;
+    let mut out = String::with_capacity(epochs.len() * 64 * 12);
+    header_line(
+        &mut out,
+        &format!("{:>9.2}{:11}{:<20}{:<20}", 2.11, "", "OBSERVATION DATA", "G (GPS)"),
+        "RINEX VERSION / TYPE",
+    );
+    let program = checked_text("PGM / RUN BY / DATE", &header.program, 20)?;
+    header_line(&mut out, &format!("{program:<20}{:<20}{:<20}", "", ""), "PGM / RUN BY / DATE");
+    for c in &header.comments {
+        header_line(&mut out, &checked_text("COMMENT", c, 60)?, "COMMENT");
+    }
+    header_line(&mut out, &checked_text("MARKER NAME", &header.marker_name, 60)?, "MARKER NAME");
+    header_line(&mut out, "", "OBSERVER / AGENCY");
+    header_line(&mut out, &format!("{:<20}{:<20}{:<20}", "SIMULATED", "DGNSS", ""), "REC # / TYPE / VERS");
+    header_line(&mut out, &format!("{:<20}{:<20}", "SIMULATED", ""), "ANT # / TYPE");
+    let p = header.approx_position_m;
+    let mut pos = String::new();
+    for (k, v) in [p.x, p.y, p.z].into_iter().enumerate() {
+        let s = format!("{v:14.4}");
+        if !v.is_finite() || s.len() != 14 {
+            return Err(WriteError::DoesNotFit {
+                what: format!("APPROX POSITION XYZ component {k}"),
+                value: v,
+                format: "F14.4",
+            });
+        }
+        pos += &s;
+    }
+    header_line(&mut out, &pos, "APPROX POSITION XYZ");
+    header_line(&mut out, &format!("{:14.4}{:14.4}{:14.4}", 0.0, 0.0, 0.0), "ANTENNA: DELTA H/E/N");
+    header_line(&mut out, &format!("{:6}{:6}", 1, 0), "WAVELENGTH FACT L1/2");
+    header_line(
+        &mut out,
+        &format!("{:6}{:>6}{:>6}{:>6}{:>6}", 4, "C1", "L1", "D1", "S1"),
+        "# / TYPES OF OBSERV",
+    );
+    if header.interval_s.is_finite() && header.interval_s > 0.0 {
+        header_line(&mut out, &format!("{:10.3}", header.interval_s), "INTERVAL");
+    }
+    let (y, mo, d, h, mi, s) = calendar(first.t);
+    header_line(
+        &mut out,
+        &format!("{y:6}{mo:6}{d:6}{h:6}{mi:6}{s:13.7}{:5}{:<3}", "", "GPS"),
+        "TIME OF FIRST OBS",
+    );
+    header_line(&mut out, "", "END OF HEADER");
+
+    for ep in epochs {
+        let (y, mo, d, h, mi, s) = calendar(ep.t);
+        let _ = write!(out, " {:02}{mo:3}{d:3}{h:3}{mi:3}{s:11.7}  0{:3}", y.rem_euclid(100), ep.obs.len());
+        for (k, o) in ep.obs.iter().enumerate() {
+            if k > 0 && k % 12 == 0 {
+                let _ = write!(out, "\n{:32}", "");
+            }
+            let _ = write!(out, "{}", o.sat);
+        }
+        out.push('\n');
+        for o in &ep.obs {
+            let what = |name: &str| format!("{} {name} at {}", o.sat, ep.t);
+            let ssi = o.cn0_dbhz.map_or(0, signal_strength_indicator);
+            let field = |v: Option<f64>, name: &str| -> Result<String, WriteError> {
+                match v {
+                    Some(x) => Ok(format!(
+                        "{} {}",
+                        f14_3(|| what(name), x)?,
+                        if ssi > 0 { ssi.to_string() } else { " ".into() }
+                    )),
+                    None => Ok(format!("{:16}", "")),
+                }
+            };
+            let line = [
+                field(Some(o.pseudorange_m), "C1")?,
+                field(o.carrier_cycles, "L1")?,
+                field(o.doppler_hz, "D1")?,
+                match o.cn0_dbhz {
+                    Some(c) => format!("{}  ", f14_3(|| what("S1"), c)?),
+                    None => format!("{:16}", ""),
+                },
+            ]
+            .concat();
+            let _ = writeln!(out, "{}", line.trim_end());
+        }
+    }
+    Ok(out)
+}
+
+/// Fortran `Dw.d`: a mantissa of `digits` digits in [0.1, 1) and a two-digit exponent,
+/// right-aligned in `width` columns, e.g. `D19.12` → ` 0.123456789012D-04`.
+fn fortran_d(
+    what: impl FnOnce() -> String,
+    v: f64,
+    width: usize,
+    digits: usize,
+) -> Result<String, WriteError> {
+    let format = if digits == 12 { "D19.12" } else { "D12.4" };
+    let misfit = |what: String| WriteError::DoesNotFit { what, value: v, format };
+    if !v.is_finite() {
+        return Err(misfit(what()));
+    }
+    let body = if v == 0.0 {
+        format!("0.{}D+00", "0".repeat(digits))
+    } else {
+        // `{:.(d−1)e}` rounds to d significant digits: m.mmme±x = 0.mmmm × 10^(x+1).
+        let s = format!("{:.*e}", digits - 1, v.abs());
+        let (mant, exp) = s.split_once('e').unwrap_or((&s, "0"));
+        let exp: i32 = exp.parse().unwrap_or(0) + 1;
+        if exp.abs() > 99 {
+            return Err(misfit(what()));
+        }
+        let m: String = mant.chars().filter(char::is_ascii_digit).collect();
+        format!("{}0.{m}D{}{:02}", if v < 0.0 { "-" } else { "" }, if exp < 0 { '-' } else { '+' }, exp.abs())
+    };
+    Ok(format!("{body:>width$}"))
+}
+
+fn d19_12(what: impl FnOnce() -> String, v: f64) -> Result<String, WriteError> {
+    fortran_d(what, v, 19, 12)
+}
+
+/// Write a RINEX 2.11 GPS navigation file: `ION ALPHA`/`ION BETA` from `klobuchar` and one
+/// record per set. The GPS week written is t_oe's continuous week; the transmission time is
+/// seconds of that week (0.9 × 10⁹ = unknown, Table A4 note); the fit interval in hours.
+pub fn write_nav(
+    klobuchar: Option<&KlobucharParams>,
+    ephemerides: &[BroadcastEphemeris],
+    program: &str,
+    comments: &[String],
+) -> Result<String, WriteError> {
+    let mut out = String::with_capacity(ephemerides.len() * 8 * 80 + 1000);
+    header_line(
+        &mut out,
+        &format!("{:>9.2}{:11}{:<20}{:<20}", 2.11, "", "N: GPS NAV DATA", ""),
+        "RINEX VERSION / TYPE",
+    );
+    let program = checked_text("PGM / RUN BY / DATE", program, 20)?;
+    header_line(&mut out, &format!("{program:<20}{:<20}{:<20}", "", ""), "PGM / RUN BY / DATE");
+    for c in comments {
+        header_line(&mut out, &checked_text("COMMENT", c, 60)?, "COMMENT");
+    }
+    if let Some(k) = klobuchar {
+        // Header ION lines: 2X,4D12.4.
+        let d12 = |v: f64| fortran_d(|| "ION ALPHA/BETA".to_string(), v, 12, 4);
+        let mut a = "  ".to_string();
+        let mut b = "  ".to_string();
+        for i in 0..4 {
+            a += &d12(k.alpha[i])?;
+            b += &d12(k.beta[i])?;
+        }
+        header_line(&mut out, &a, "ION ALPHA");
+        header_line(&mut out, &b, "ION BETA");
+    }
+    header_line(&mut out, "", "END OF HEADER");
+    for e in ephemerides {
+        let what = |f: &'static str| move || format!("{} IODE {} {f}", e.sat, e.iode);
+        let (y, mo, d, h, mi, s) = calendar(e.toc);
+        let week = e.toe.week();
+        let ttr = e.transmit_time.map_or(0.9e9, |t| t.seconds_since(GpsTime::from_week_tow(week, 0.0)));
+        let rows: [[f64; 4]; 7] = [
+            [e.iode as f64, e.crs_m, e.delta_n_rad_s, e.m0_rad],
+            [e.cuc_rad, e.e, e.cus_rad, e.sqrt_a_sqrt_m],
+            [e.toe.tow_s(), e.cic_rad, e.omega0_rad, e.cis_rad],
+            [e.i0_rad, e.crc_m, e.omega_rad, e.omega_dot_rad_s],
+            [e.idot_rad_s, 1.0, week as f64, 0.0],
+            [e.ura_m, e.health as f64, e.tgd_s, e.iodc as f64],
+            [ttr, e.fit_interval_s / 3600.0, 0.0, 0.0],
+        ];
+        let _ = write!(out, "{:2} {:02}{mo:3}{d:3}{h:3}{mi:3}{s:5.1}", e.sat.prn, y.rem_euclid(100));
+        for (v, f) in [(e.af0_s, "af0"), (e.af1_s_s, "af1"), (e.af2_s_s2, "af2")] {
+            out += &d19_12(what(f), v)?;
+        }
+        out.push('\n');
+        for row in rows {
+            out += "   ";
+            for v in row {
+                out += &d19_12(what("orbit field"), v)?;
+            }
+            out.push('\n');
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn d19_12_formats_like_fortran() {
+        let f = |v| d19_12(|| "x".into(), v).unwrap();
+        assert_eq!(f(0.0), " 0.000000000000D+00");
+        assert_eq!(f(1.0), " 0.100000000000D+01");
+        assert_eq!(f(-1.2345678901234e-5), "-0.123456789012D-04");
+        assert_eq!(f(5153.65531921), " 0.515365531921D+04");
+        // Rounding that carries into a new decade.
+        assert_eq!(f(9.9999999999999), " 0.100000000000D+02");
+        for v in [1.0, -3.7e-9, 2.6e7, 0.123456789012345] {
+            assert_eq!(f(v).len(), 19);
+            let back: f64 = f(v).replace('D', "E").trim().parse().unwrap();
+            // 12 significant digits: half a unit in the 12th digit of a mantissa ≥ 0.1.
+            assert!((back - v).abs() <= 5e-12 * v.abs(), "{v} -> {back}");
+        }
+        assert!(d19_12(|| "x".into(), f64::NAN).is_err());
+        assert!(d19_12(|| "x".into(), 1e120).is_err());
+        assert_eq!(fortran_d(|| "x".into(), 0.1118e-7, 12, 4).unwrap(), "  0.1118D-07");
+        assert_eq!(fortran_d(|| "x".into(), -0.5961e-7, 12, 4).unwrap(), " -0.5961D-07");
+    }
+
+    #[test]
+    fn f14_3_rejects_what_does_not_fit() {
+        assert_eq!(f14_3(|| "x".into(), 20_123_456.789).unwrap(), "  20123456.789");
+        assert!(f14_3(|| "x".into(), 1e10).is_err());
+        assert!(f14_3(|| "x".into(), f64::INFINITY).is_err());
+        assert_eq!(f14_3(|| "x".into(), -999_999_999.999).unwrap(), "-999999999.999");
+    }
+
+    #[test]
+    fn signal_strength_indicator_steps() {
+        assert_eq!(signal_strength_indicator(5.0), 1);
+        assert_eq!(signal_strength_indicator(12.0), 2);
+        assert_eq!(signal_strength_indicator(45.0), 7);
+        assert_eq!(signal_strength_indicator(48.0), 8);
+        assert_eq!(signal_strength_indicator(60.0), 9);
+    }
+
+    #[test]
+    fn epoch_with_more_than_12_satellites_and_missing_observables_reads_back() {
+        use crate::observation::{Observation, ObservationEpoch, ReceiverRole};
+        use crate::rinex::obs::ObsFile;
+        use crate::sat::SatId;
+        let t = GpsTime::from_calendar(2019, 6, 13, 18, 0, 1.0);
+        let obs: Vec<Observation> = (1..=14u8)
+            .map(|prn| Observation {
+                sat: SatId::gps(prn).unwrap(),
+                pseudorange_m: 2.0e7 + prn as f64 * 1234.5678,
+                doppler_hz: (prn % 3 != 0).then_some(-1000.0 + prn as f64),
+                carrier_cycles: (prn % 4 != 0).then_some(1.1e8 + prn as f64 * 0.125),
+                cn0_dbhz: (prn % 5 != 0).then_some(30.0 + prn as f64),
+            })
+            .collect();
+        let ep = ObservationEpoch { receiver: ReceiverRole::Rover, t, obs: obs.clone() };
+        let header = ObsHeader {
+            marker_name: "TEST".into(),
+            approx_position_m: Ecef::new(-2.43e6, -4.70e6, 3.54e6),
+            interval_s: 1.0,
+            program: "dgnss".into(),
+            comments: vec![],
+        };
+        let text =
+            write_obs(&header, &[ep.clone(), ObservationEpoch { t: t.add_seconds(1.0), ..ep }]).unwrap();
+        let f = ObsFile::parse(text.as_bytes(), ReceiverRole::Rover).unwrap();
+        assert_eq!(f.epochs.len(), 2);
+        assert_eq!(f.epochs[1].t, t.add_seconds(1.0));
+        for (a, b) in obs.iter().zip(&f.epochs[0].obs) {
+            assert_eq!(a.sat, b.sat);
+            assert!((a.pseudorange_m - b.pseudorange_m).abs() < 5e-4);
+            assert_eq!(a.doppler_hz.is_some(), b.doppler_hz.is_some());
+            assert_eq!(a.carrier_cycles.is_some(), b.carrier_cycles.is_some());
+            assert_eq!(a.cn0_dbhz.is_some(), b.cn0_dbhz.is_some());
+        }
+        let bad = ObsHeader { marker_name: "X".repeat(61), ..header };
+        assert!(matches!(write_obs(&bad, &f.epochs), Err(WriteError::HeaderText { .. })));
+        assert_eq!(write_obs(&bad, &[]), Err(WriteError::Empty));
+    }
+}
