@@ -11,26 +11,37 @@
 //! GNSS/INS (the IMU record fed through `ImuReplay`). Seeds run in parallel (rayon) and all
 //! tests share the results.
 //!
-//! Runs per seed (CI budget, measured in the test's doc below): line-fit corrections at
-//! ℓ ∈ [`LINE_FIT_LATENCIES_S`] for both filters; the RTCM-style baseline at
-//! ℓ ∈ [`RTCM_LATENCIES_S`] for the PVA filter only (the comparison of correction kinds needs
-//! one filter; PVA has no inertial smoothing that could hide a correction error).
+//! Runs per seed: line-fit corrections at ℓ ∈ [`LINE_FIT_LATENCIES_S`] for both filters; the
+//! RTCM-style baseline at ℓ ∈ [`RTCM_LATENCIES_S`] for the PVA filter only (the comparison of
+//! correction kinds needs one filter; PVA has no inertial smoothing that could hide a
+//! correction error). CI cost, measured (`time cargo test --release --test claims --
+//! --include-ignored`): 142 s CPU for the 16 seeds (≈ 9 s per seed: one simulation, four
+//! runs of both filters, three PVA runs); 5 min 23 s wall on this 2-core machine while other builds kept
+//! the load at 7–8.
 //!
 //! Analysis span: the epochs after 500 s + ℓ (`dgnss::experiment::warmup_s`: the base's
 //! line-fit window L = 500 s fills first, seed §VI-A, and a message issued at t₀ reaches the
 //! rover at t₀ + ℓ), as `dgnss run` at ℓ = 0 (1300 epochs). The full 1800 s are needed: the
 //! car drives until ≈ 1540–1650 s (seed-dependent traffic), so even the shortest span
-//! (1000–1800 s at ℓ = 500 s) holds 3–4 U-turns and several stops, and the last 150–260 s
+//! (1000–1800 s at ℓ = 500 s) holds 3 U-turns and several stops, and the last 150–260 s
 //! parked. An epoch without a solution counts as outside every error bound in the percentage
 //! claims.
 //!
+//! Claims that fail on honest data are `#[ignore]`d with the measured min/mean/max over the
+//! seeds and the reason. The source attributions in those reasons come from re-running the
+//! failing seeds with one error source switched off (`[errors.enabled]`, or the code
+//! multipath σ of `[multipath.base]`/`[multipath.rover]` set to 0) — a diagnosis, not part of
+//! the tests; the breakdown of the epochs above 1 m by the car's manoeuvres (truth yaw rate,
+//! acceleration), the correction error e_c (eq. 40) and the epochs without a GNSS update are
+//! printed by the tests themselves.
+//!
 //! Run: `cargo test --release --test claims -- --include-ignored --nocapture` (prints every
-//! measured value, also for the ignored claims; the diagnosis of the errors above 1 m by the
-//! car's manoeuvres is printed by the PVA percentage claim).
+//! measured value, also for the ignored claims).
 
 mod support;
 
 use dgnss::experiment::{warmup_s, Prepared};
+use dgnss::experiments::ec_per_satellite;
 use dgnss::metrics::ErrorStats;
 use dgnss::pipeline::{run_rover, EpochRecord};
 use dgnss::report::summarize;
@@ -72,6 +83,12 @@ struct RunStats {
     over_1m: (usize, usize, usize),
     /// Epochs of the span (after a turn, after braking/starting only, otherwise).
     span: (usize, usize, usize),
+    /// Solved epochs of the span without a GNSS update (no measurement rows: the GNSS/INS
+    /// filter still aligning, its output the least-squares fix).
+    no_update: usize,
+    /// Mean correction error e_c (seed eq. 40) of this run's kind and ℓ over satellites and
+    /// epochs after the warm-up, from the base's messages alone, m.
+    ec_mean_m: f64,
 }
 
 impl RunStats {
@@ -146,6 +163,7 @@ fn stats_of(
     kind: CorrectionKind,
     latency_s: f64,
     recs: &[EpochRecord],
+    ec_mean_m: f64,
 ) -> RunStats {
     let (p, classes) = (&d.p, &d.classes);
     let from_s = warmup_s(p) + latency_s;
@@ -156,7 +174,10 @@ fn stats_of(
         count3(p.dataset.epochs.iter().map(|e| p.dataset.elapsed_s(e.t)).filter(|t| *t > from_s).map(class));
     let over_1m =
         count3(recs.iter().filter(|r| r.t_s > from_s && r.horizontal_m() > 1.0).map(|r| class(r.t_s)));
+    let no_update = recs.iter().filter(|r| r.t_s > from_s && r.available == 0).count();
     RunStats {
+        no_update,
+        ec_mean_m,
         seed: d.seed,
         filter: filter.to_string(),
         kind,
@@ -188,8 +209,11 @@ fn results() -> &'static [RunStats] {
                     let mut filters = support::filters_for(&d.p);
                     filters.truncate(n_filters);
                     let run = run_rover(&d.p.dataset, &spec, &mut filters).expect("run");
+                    let ec = ec_per_satellite(&d.p.dataset, kind, latency_s);
+                    let n: usize = ec.iter().map(|e| e.n).sum();
+                    let ec_mean_m = ec.iter().map(|e| e.mean_m * e.n as f64).sum::<f64>() / n.max(1) as f64;
                     for (name, recs) in run.filters.iter().zip(&run.records) {
-                        out.push(stats_of(&d, name, kind, latency_s, recs));
+                        out.push(stats_of(&d, name, kind, latency_s, recs, ec_mean_m));
                     }
                 }
                 out
@@ -236,14 +260,21 @@ fn manoeuvre_breakdown(rs: &[&RunStats]) -> String {
     )
 }
 
+/// Seeds with epochs without a GNSS update, and how many.
+fn no_update(rs: &[&RunStats]) -> String {
+    let v: Vec<(u64, usize)> = rs.iter().filter(|r| r.no_update > 0).map(|r| (r.seed, r.no_update)).collect();
+    format!("(seed, epochs) {v:?}")
+}
+
 fn percent_claim(filter: &str, h_1m_pct: f64, v_2m_pct: f64) {
     let rs = runs(filter, CorrectionKind::LineFit, 0.0);
     let h = spread(&rs, RunStats::h_1m_pct);
     let v = spread(&rs, RunStats::v_2m_pct);
     let why = manoeuvre_breakdown(&rs);
     println!(
-        "{filter} ℓ=0: % within 1 m H: {h}; % within 2 m V: {v}; solved {}; {why}",
-        spread(&rs, RunStats::solved_fraction)
+        "{filter} ℓ=0: % within 1 m H: {h}; % within 2 m V: {v}; solved {}; epochs without a GNSS update {}; {why}",
+        spread(&rs, RunStats::solved_fraction),
+        no_update(&rs)
     );
     let bad = failing(&rs, |r| r.h_1m_pct() >= h_1m_pct && r.v_2m_pct() >= v_2m_pct);
     assert!(
@@ -275,10 +306,12 @@ fn latency_claim(filter: &str) {
         let rs = runs(filter, CorrectionKind::LineFit, l);
         let s = spread(&rs, |r| r.h.mean_m + r.h.std_m);
         println!(
-            "{filter} line fit ℓ={l} s: mean+1σ H {s} m (mean {}, σ {}); solved {}; {}",
+            "{filter} line fit ℓ={l} s: mean+1σ H {s} m (mean {}, σ {}); solved {}; mean e_c {} m; epochs without a GNSS update {}; {}",
             spread(&rs, |r| r.h.mean_m),
             spread(&rs, |r| r.h.std_m),
             spread(&rs, RunStats::solved_fraction),
+            spread(&rs, |r| r.ec_mean_m),
+            no_update(&rs),
             manoeuvre_breakdown(&rs)
         );
         let f = failing(&rs, |r| r.h.mean_m + r.h.std_m < 1.0);
@@ -291,13 +324,13 @@ fn latency_claim(filter: &str) {
 }
 
 #[test]
-#[ignore = "claim fails on honest data in 2 of 16 seeds: INS l=0 % of epochs within 1 m H min 89.2 mean 99.1 max 100 (seeds 9003, 9006 below 98%); within 2 m V 100/100/100 (passes); reason under diagnosis (epochs > 1 m: 102 after braking/starting, 70 in steady driving, 7 after turns)"]
+#[ignore = "claim fails on honest data in 2 of 16 seeds: INS l=0 % of epochs within 1 m H min 89.2 / mean 99.1 / max 100 (seed 9003: 97.2, seed 9006: 89.2); within 2 m V 100/100/100 (passes). Reason: slowly varying horizontal errors of 0.8-1.2 m lasting 50-120 s (3x the filter's sigma_N of 0.32 m) from the consumer rover's code errors: with the rover code multipath (tau 30 s, 1.8 m at 10 deg elevation) or its tracking noise switched off (diagnosis only) both seeds reach 100 %, base multipath off gives 99.5/96.5 %, orbit/clock or atmosphere off change nothing; the DD rows are code and Doppler only (no carrier smoothing)"]
 fn ins_consumer_imu_latency_0_at_least_98pct_within_1m_horizontal_and_95pct_within_2m_vertical() {
     percent_claim("INS", 98.0, 95.0);
 }
 
 #[test]
-#[ignore = "claim fails on honest data: PVA l=0 % of epochs within 1 m H min 77.2 mean 86.6 max 93.3 over 16 seeds (10 seeds below 90%); within 2 m V min 95.8 mean 99.1 max 100 (passes); reason: the car's manoeuvres violate the PVA's Singer acceleration model (58% of the epochs within 15 s after a U-turn are above 1 m, against 9-10% elsewhere)"]
+#[ignore = "claim fails on honest data: PVA l=0 % of epochs within 1 m H min 77.2 / mean 86.6 / max 93.3 over 16 seeds (10 seeds below 90); within 2 m V min 95.8 / mean 99.1 / max 100 (passes). Reason: the Singer acceleration model is violated at the U-turns (lateral 4-7 m/s2, yaw rate 0.5-0.75 rad/s): the NP test (gamma 3) rejects most DD rows (4-9 of 16 used), the filter coasts on the violated model (seed 9006: 17, 20 and 45 m at three U-turns, each episode ~10 s, the length of the 10-epoch rejection guard); 57.6 % of the epochs within 15 s after a turn exceed 1 m, against 10.3 % after braking/starting and 9.2 % in steady driving (the latter rover code multipath: 91-96 % within 1 m with it switched off in seeds 9003/9006)"]
 fn pva_latency_0_at_least_90pct_within_1m_horizontal_and_95pct_within_2m_vertical() {
     percent_claim("PVA", 90.0, 95.0);
 }
@@ -313,13 +346,13 @@ fn ins_meets_sae_j2945_1_68pct_within_1_5m_horizontal_and_3m_vertical() {
 }
 
 #[test]
-#[ignore = "claim fails on honest data at every l: PVA mean+1sigma H (m, min/mean/max over 16 seeds) l=0: 1.13/3.30/7.19, 120 s: 1.19/3.46/7.59, 300 s: 0.92/3.06/7.74, 500 s: 0.84/2.25/4.69; mean H 0.48/0.84/1.28 at l=0 but sigma up to 5.9 m: metre- to 20-m transients at the U-turns dominate sigma"]
+#[ignore = "claim fails on honest data at every l: PVA mean+1sigma H min/mean/max over 16 seeds (m) l=0: 1.13/3.30/7.19, 120 s: 1.19/3.46/7.59, 300 s: 0.92/3.06/7.74, 500 s: 0.84/2.25/4.69. Reason: not latency but the U-turn transients of up to tens of metres (see the PVA percentage claim): mean H is 0.48/0.84/1.28 m at l=0 while sigma is 0.58/2.46/5.91 m; the line fit's correction error e_c (eq. 40) is only 0.19/0.51/0.85 m (mean over satellites) at 120/300/500 s"]
 fn pva_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
     latency_claim("PVA");
 }
 
 #[test]
-#[ignore = "claim fails on honest data at l >= 300 s: INS mean+1sigma H (m, min/mean/max over 16 seeds) l=0: 0.37/0.54/0.91, 120 s: 0.38/0.56/0.94, 300 s: 0.35/0.62/1.03 (seed 9006), 500 s: 0.36/0.92/3.70 (seeds 9000, 9002, 9003, 9011); reason under diagnosis"]
+#[ignore = "claim fails on honest data at l >= 300 s: INS mean+1sigma H min/mean/max over 16 seeds (m) l=0: 0.37/0.54/0.91, 120 s: 0.38/0.56/0.94, 300 s: 0.35/0.62/1.03 (seed 9006), 500 s: 0.36/0.92/3.70 (seeds 9000, 9002, 9003, 9011). Reasons: (a) correction ageing: the line fit's extrapolation error e_c (eq. 40) grows to a mean 0.85 m (0.72-1.05) per satellite at 500 s; switching sources off (diagnosis only) seed 9000 reaches 100 % within 1 m without the atmosphere (curvature of the residual ionosphere over 500 s), seed 9011 without base multipath (tau 120 s, not averaged by the 500 s fit; its slope error is multiplied by l); (b) seed 9002: no corrections reach the rover before 500 s, the car does not stop between 426 s and 1434 s and the INS levels only at standstill, so it outputs its least-squares fix for 445 epochs of the span (no GNSS update), then a start-up transient to 42 m at 1447-1463 s"]
 fn ins_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
     latency_claim("INS");
 }
@@ -327,7 +360,7 @@ fn ins_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
 /// INS better than PVA on identical data: lower mean and lower 95th-percentile horizontal
 /// error in every seed, at every line-fit latency.
 #[test]
-#[ignore = "claim fails on honest data in 1 of 64 (seed, l) pairs: INS mean H below PVA's in every seed at l = 0/120/300 s (PVA - INS mean H min 0.20/0.25/0.08 m, p95 0.31/0.37/0.21 m) but not at l = 500 s for seed 9002 (INS 0.40 m worse in mean, 0.39 m in p95); reason under diagnosis"]
+#[ignore = "claim fails on honest data in 1 of 64 (seed, l) pairs: INS has the lower mean and p95 H error in every seed at l = 0/120/300 s (PVA - INS mean H min 0.20/0.25/0.08 m, p95 0.31/0.37/0.21 m) and in 15 of 16 seeds at 500 s; seed 9002 at l = 500 s: INS 0.40 m worse in mean and 0.39 m in p95 because it only starts at 1447 s (no corrections before 500 s and no stop to level between 426 s and 1434 s, see the INS latency claim)"]
 fn ins_better_than_pva_on_identical_data() {
     let mut msgs = Vec::new();
     let mut bad = Vec::new();
