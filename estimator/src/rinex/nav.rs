@@ -83,6 +83,22 @@ pub struct NavFile {
     pub rejected: Vec<RejectedRecord>,
     /// Records of other constellations skipped (RINEX 3 mixed files).
     pub skipped_records: usize,
+    /// GPS records that could not be read at all (a garbled number, a missing continuation
+    /// line), skipped so that one damaged record does not cost the day's other sets — as
+    /// real-time and archive files do contain (IGS mail 5749 on corrupted brdc records).
+    /// A file none of whose records can be read is an error instead.
+    pub unreadable: Vec<UnreadableRecord>,
+}
+
+/// A GPS record of the file that could not be parsed, and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UnreadableRecord {
+    /// 1-based line of the record's first line.
+    pub line: usize,
+    /// The satellite field as written.
+    pub sat_text: String,
+    /// The parse error (with the offending line and field).
+    pub reason: String,
 }
 
 /// A GPS record kept out of [`NavFile::ephemerides`], and why.
@@ -393,6 +409,12 @@ impl NavFile {
         let layout = if v3 { LAYOUT_V3 } else { LAYOUT_V2 };
         let mut parsed: Vec<(usize, BroadcastEphemeris)> = Vec::new();
         let mut skipped_records = 0;
+        let mut unreadable = Vec::new();
+        let mut first_error: Option<NavError> = None;
+        let mut skip = |line: usize, sat_text: String, e: NavError, first: &mut Option<NavError>| {
+            unreadable.push(UnreadableRecord { line, sat_text, reason: e.to_string() });
+            first.get_or_insert(e);
+        };
         while let Some((ln, l)) = it.next() {
             if is_blank(l, l.len()) {
                 continue;
@@ -407,10 +429,25 @@ impl NavFile {
                         }
                         continue;
                     }
-                    _ => return Err(NavError::UnexpectedLine { line: ln, text: snippet(l) }),
+                    _ => {
+                        skip(
+                            ln,
+                            snippet(l),
+                            NavError::UnexpectedLine { line: ln, text: snippet(l) },
+                            &mut first_error,
+                        );
+                        continue;
+                    }
                 }
             } else if is_blank(l, 3) {
-                return Err(NavError::UnexpectedLine { line: ln, text: snippet(l) });
+                // A continuation line without its record start: skip it.
+                skip(
+                    ln,
+                    String::new(),
+                    NavError::UnexpectedLine { line: ln, text: snippet(l) },
+                    &mut first_error,
+                );
+                continue;
             }
             let sat_text = col(l, 0, if v3 { 3 } else { 2 }).unwrap_or("?").to_string();
             let mut rec: Vec<(usize, &[u8])> = vec![(ln, l)];
@@ -420,13 +457,26 @@ impl NavFile {
                         rec.push((cl, c));
                         it.next();
                     }
-                    other => {
-                        let line = other.map_or(rec[rec.len() - 1].0 + 1, |(cl, _)| *cl);
-                        return Err(NavError::Truncated { line, start: ln, sat: sat_text, have: rec.len() });
-                    }
+                    _ => break,
                 }
             }
-            parsed.push((ln, parse_record(&rec, v3, &layout)?));
+            if rec.len() < 8 {
+                // The next line starts another record (or the file ends): this one is cut short.
+                let line = it.peek().map_or(rec[rec.len() - 1].0 + 1, |(cl, _)| *cl);
+                let have = rec.len();
+                let e = NavError::Truncated { line, start: ln, sat: sat_text.clone(), have };
+                skip(ln, sat_text, e, &mut first_error);
+                continue;
+            }
+            match parse_record(&rec, v3, &layout) {
+                Ok(e) => parsed.push((ln, e)),
+                Err(e) => skip(ln, sat_text, e, &mut first_error),
+            }
+        }
+        if parsed.is_empty() {
+            if let Some(e) = first_error {
+                return Err(e);
+            }
         }
 
         // --- screening
@@ -455,7 +505,7 @@ impl NavFile {
             }
         }
         rejected.sort_by_key(|r| r.line);
-        Ok(NavFile { version, iono, ephemerides, rejected, skipped_records })
+        Ok(NavFile { version, iono, ephemerides, rejected, skipped_records, unreadable })
     }
 }
 
@@ -784,6 +834,40 @@ mod tests {
             ),
             Err(NavError::NotGpsNav { .. })
         ));
+    }
+
+    /// V2 plus a second record (PRN 2, same orbit values: only the reading matters here).
+    fn two_records() -> String {
+        let rec: Vec<&str> = V2.lines().skip(4).collect();
+        format!("{V2}{}\n{}\n", rec[0].replacen(" 1 10", " 2 10", 1), rec[1..].join("\n"))
+    }
+
+    #[test]
+    fn a_damaged_record_is_skipped_with_its_line_and_the_others_kept() {
+        let f = NavFile::parse(two_records().as_bytes()).unwrap();
+        assert_eq!(f.ephemerides.len(), 2);
+        assert!(f.unreadable.is_empty());
+        // A garbled number in the first record.
+        let bad = two_records().replacen("0.515480139732D+04", "0.51548xx39732D+04", 1);
+        let f = NavFile::parse(bad.as_bytes()).unwrap();
+        assert_eq!(f.ephemerides.len(), 1);
+        assert_eq!(f.ephemerides[0].sat, SatId::gps(2).unwrap());
+        assert_eq!(f.unreadable.len(), 1);
+        let u = &f.unreadable[0];
+        assert_eq!((u.line, u.sat_text.as_str()), (5, " 1"));
+        assert!(u.reason.contains("line 7") && u.reason.contains("sqrt(A)"), "{}", u.reason);
+        // A record missing its last two lines: the next record is still read.
+        let text = two_records();
+        let lines: Vec<&str> = text.lines().collect();
+        let cut = [&lines[..10], &lines[12..]].concat().join("\n");
+        let f = NavFile::parse(cut.as_bytes()).unwrap();
+        assert_eq!(f.ephemerides.len(), 1);
+        assert_eq!(f.ephemerides[0].sat, SatId::gps(2).unwrap());
+        assert!(
+            f.unreadable[0].reason.contains("have 6") || f.unreadable[0].reason.contains('6'),
+            "{}",
+            f.unreadable[0].reason
+        );
     }
 
     #[test]
