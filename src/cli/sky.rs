@@ -151,6 +151,7 @@ pub fn rows(
 pub fn run(args: Args) -> Result<(), CliError> {
     let site = parse_site(&args.site)?;
     let t = parse_gps_time(&args.at).map_err(|m| CliError(format!("--at: {m}")))?;
+    let mut warnings = Vec::new();
     let (store, iono, source) = match &args.nav {
         Some(path) => {
             let nav = NavFile::read(path).map_err(|e| {
@@ -188,6 +189,11 @@ pub fn run(args: Args) -> Result<(), CliError> {
             _ => " (it holds no GPS ephemeris)".to_string(),
         };
         return Err(CliError(format!("{source}: no satellite has a valid ephemeris at {t}{span}")));
+    }
+    // Skipped records go to stderr (after the checks: an error stays one line), so stdout
+    // stays a clean table or CSV.
+    for w in &warnings {
+        eprintln!("warning: {w}");
     }
     if args.csv {
         println!("{}", COLUMNS.join(","));
