@@ -151,7 +151,7 @@ pub fn rows(
 pub fn run(args: Args) -> Result<(), CliError> {
     let site = parse_site(&args.site)?;
     let t = parse_gps_time(&args.at).map_err(|m| CliError(format!("--at: {m}")))?;
-    let mut warnings = Vec::new();
+    let mut warnings: Vec<String> = Vec::new();
     let (store, iono, source) = match &args.nav {
         Some(path) => {
             let nav = NavFile::read(path).map_err(|e| {
