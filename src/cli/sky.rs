@@ -160,18 +160,12 @@ pub fn run(args: Args) -> Result<(), CliError> {
                 CliError::msg(if msg.starts_with(&p) { msg } else { format!("{p}: {msg}") })
             })?;
             let iono = nav.iono.unwrap_or(KlobucharParams::RTKLIB_DEFAULT);
-            // Skipped records go to stderr so stdout stays a clean table/CSV.
+            let p = path.display();
             for u in &nav.unreadable {
-                eprintln!("warning: {}: record at line {} skipped: {}", path.display(), u.line, u.reason);
+                warnings.push(format!("{p}: record at line {} skipped: {}", u.line, u.reason));
             }
             for r in &nav.rejected {
-                eprintln!(
-                    "warning: {}: {} record at line {} rejected: {}",
-                    path.display(),
-                    r.sat,
-                    r.line,
-                    r.reason
-                );
+                warnings.push(format!("{p}: {} record at line {} rejected: {}", r.sat, r.line, r.reason));
             }
             (nav.to_store(), iono, path.display().to_string())
         }
