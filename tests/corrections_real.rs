@@ -39,28 +39,27 @@ fn rms_about_epoch_mean(per_epoch: &[Vec<f64>]) -> (f64, usize) {
     ((ss / n.max(1) as f64).sqrt(), n)
 }
 
-#[test]
-fn real_base_corrections_make_rover_residuals_consistent() {
-    let test = "real_base_corrections_make_rover_residuals_consistent";
-    let files = ["rinex/30400920.05o", "rinex/30400920.05n", "rinex/07590920.05o", "rinex/07590920.05n"];
-    let paths: Vec<_> = files.iter().map(|f| common::data_file(test, f)).collect();
-    let [Some(bo), Some(bn), Some(ro), Some(rn)] = <[_; 4]>::try_from(paths).unwrap() else { return };
-    let base_obs = ObsFile::read(&bo, ReceiverRole::Base).unwrap();
-    let base_nav = NavFile::read(&bn).unwrap();
-    let rover_obs = ObsFile::read(&ro, ReceiverRole::Rover).unwrap();
-    let rover_nav = NavFile::read(&rn).unwrap();
-    let (bstore, rstore) = (base_nav.to_store(), rover_nav.to_store());
-    let iono = base_nav.iono.unwrap();
-    let base_pos = Ecef::new(BASE_ECEF_M[0], BASE_ECEF_M[1], BASE_ECEF_M[2]);
+/// One pass of the chain on the real data with `smoothing_tau_s` (0 = raw code): the mean fit
+/// residual RMS of the base's messages, and per latency (DGNSS, broadcast-only) between-
+/// satellite RMS of the rover residuals.
+#[allow(clippy::too_many_arguments)]
+fn run_chain(
+    base_obs: &ObsFile,
+    bstore: &estimator::ephemeris::EphemerisStore,
+    rover_obs: &ObsFile,
+    rstore: &estimator::ephemeris::EphemerisStore,
+    iono: &estimator::atmosphere::KlobucharParams,
+    base_pos: Ecef,
+    smoothing_tau_s: f64,
+) -> (f64, Vec<(f64, f64, f64)>) {
     let rover_pos = rover_obs.approx_position_m.unwrap();
     let rover_geo = rover_pos.to_geodetic();
-    println!("baseline {:.1} m", (rover_pos.0 - base_pos.0).norm());
-
     // 30 s data: publish every epoch, tolerate one missing epoch, fits of ≥ 5 samples.
     let cfg = RawCorrectionConfig {
         publish_interval_s: 30.0,
         max_gap_s: 65.0,
         min_samples: 5,
+        smoothing_tau_s,
         ..Default::default()
     };
     let cfg = estimator::dgnss::CorrectionConfig::try_from(cfg).unwrap();
@@ -68,20 +67,20 @@ fn real_base_corrections_make_rover_residuals_consistent() {
     let mut history = CorrectionHistory::new();
     let mut rms_fit = Vec::new();
     for ep in &base_obs.epochs {
-        let rep = base.process_epoch(ep, &bstore, &iono, &StandardTroposphere).unwrap();
+        let rep = base.process_epoch(ep, bstore, iono, &StandardTroposphere).unwrap();
         for m in rep.messages {
             rms_fit.push(m.residual_rms_m);
             history.push(m);
         }
     }
     let counters = base.counters();
-    println!("base: {counters:?}");
+    println!("smoothing τ = {smoothing_tau_s} s: base {counters:?}");
     assert!(counters.messages > 500, "{counters:?}");
+    if smoothing_tau_s > 0.0 {
+        assert!(counters.smoothing.starts > 0, "no carrier smoothing on real data: {counters:?}");
+    }
     let mean_rms = rms_fit.iter().sum::<f64>() / rms_fit.len() as f64;
-    println!("mean fit residual RMS {mean_rms:.3} m");
-    // Geodetic receiver code noise + multipath around the line: decimetres to a metre.
-    assert!(mean_rms < 1.5, "mean fit residual RMS {mean_rms:.3} m");
-
+    let mut out = Vec::new();
     for latency_s in [0.0, 300.0] {
         let mut rover = RoverCorrector::new(cfg.max_age_s);
         let (mut corrected, mut uncorrected) = (Vec::new(), Vec::new());
@@ -108,19 +107,13 @@ fn real_base_corrections_make_rover_residuals_consistent() {
                     continue;
                 }
                 let model = ts.range_m - SPEED_OF_LIGHT_M_S * ts.sat.clock_s
-                    + estimator::atmosphere::klobuchar_l1_delay_m(
-                        &iono,
-                        ts.transmit_time,
-                        &rover_geo,
-                        az,
-                        el,
-                    )
+                    + estimator::atmosphere::klobuchar_l1_delay_m(iono, ts.transmit_time, &rover_geo, az, el)
                     + tropo_slant_delay_m(&rover_geo, el);
                 unc.push((o.sat, o.pseudorange_m - model));
                 clk.push(o.pseudorange_m - model);
             }
             let clock_s = clk.iter().sum::<f64>() / clk.len().max(1) as f64 / SPEED_OF_LIGHT_M_S;
-            let comp = rover.compensate(ep, &rstore, &iono, &rover_pos, clock_s);
+            let comp = rover.compensate(ep, rstore, iono, &rover_pos, clock_s);
             let mut cor = Vec::new();
             let mut unc_same = Vec::new();
             for c in &comp.measurements {
@@ -137,18 +130,64 @@ fn real_base_corrections_make_rover_residuals_consistent() {
         let (rc, nc) = rms_about_epoch_mean(&corrected);
         let (ru, nu) = rms_about_epoch_mean(&uncorrected);
         println!(
-            "latency {latency_s} s: between-satellite RMS of rover residuals: DGNSS {rc:.3} m ({nc}), broadcast models only {ru:.3} m ({nu}); drops {:?}",
+            "smoothing τ = {smoothing_tau_s} s, latency {latency_s} s: between-satellite RMS of rover residuals: DGNSS {rc:.3} m ({nc}), broadcast models only {ru:.3} m ({nu}); drops {:?}",
             rover.counts()
         );
         assert_eq!(nc, nu);
         assert!(nc > 500, "{nc} compared residuals");
-        // What remains after DGNSS is the rover's own code noise and multipath (a few
-        // decimetres on this geodetic receiver) plus the line-fit error; the broadcast-only
-        // residuals also carry orbit/clock (~1 m SISRE) and the residual ionosphere. Targets:
-        // sub-metre (the seed's goal) and a clear reduction (RMS below 3/4, i.e. variance
-        // below ~0.56, of the broadcast-only value). Measured: 0.64 vs 1.31 m at ℓ = 0,
-        // 0.70 vs 1.37 m at ℓ = 300 s.
-        assert!(rc < MAX_DGNSS_RMS_M, "latency {latency_s} s: DGNSS residual RMS {rc:.3} m");
-        assert!(rc < 0.75 * ru, "latency {latency_s} s: DGNSS {rc:.3} m vs uncorrected {ru:.3} m");
+        out.push((latency_s, rc, ru));
     }
+    (mean_rms, out)
+}
+
+/// Raw-code and carrier-smoothed (Hatch, τ = 100 s, the default) corrections on the real
+/// data. What remains after DGNSS is the rover's own code noise and multipath (a few
+/// decimetres on this geodetic receiver) plus the line-fit error; the broadcast-only residuals
+/// also carry orbit/clock (~1 m SISRE) and the residual ionosphere. Targets for both: sub-metre
+/// (the seed's goal) and a clear reduction (RMS below 3/4, i.e. variance below ~0.56, of the
+/// broadcast-only value). Smoothing must make the base's fit residuals (its code noise and
+/// multipath about the line) smaller than raw code: the carrier carries the geometry, the
+/// code contributes only its 100 s average (30 s data: α = 0.3). Measured: mean fit residual
+/// RMS 0.232 m raw, 0.095 m smoothed; rover DGNSS vs broadcast-only 0.644 | 0.650 m (raw |
+/// smoothed) vs 1.310 m at ℓ = 0, 0.695 | 0.699 m vs 1.366 m at ℓ = 300 s: the rover residual
+/// is dominated by the rover's own code noise and multipath, so smoothing the base does not
+/// change it visibly.
+#[test]
+fn real_base_corrections_make_rover_residuals_consistent() {
+    let test = "real_base_corrections_make_rover_residuals_consistent";
+    let files = ["rinex/30400920.05o", "rinex/30400920.05n", "rinex/07590920.05o", "rinex/07590920.05n"];
+    let paths: Vec<_> = files.iter().map(|f| common::data_file(test, f)).collect();
+    let [Some(bo), Some(bn), Some(ro), Some(rn)] = <[_; 4]>::try_from(paths).unwrap() else { return };
+    let base_obs = ObsFile::read(&bo, ReceiverRole::Base).unwrap();
+    let base_nav = NavFile::read(&bn).unwrap();
+    let rover_obs = ObsFile::read(&ro, ReceiverRole::Rover).unwrap();
+    let rover_nav = NavFile::read(&rn).unwrap();
+    let (bstore, rstore) = (base_nav.to_store(), rover_nav.to_store());
+    let iono = base_nav.iono.unwrap();
+    let base_pos = Ecef::new(BASE_ECEF_M[0], BASE_ECEF_M[1], BASE_ECEF_M[2]);
+    let rover_pos = rover_obs.approx_position_m.unwrap();
+    println!("baseline {:.1} m", (rover_pos.0 - base_pos.0).norm());
+    let default_tau = estimator::dgnss::CorrectionConfig::default().smoothing_tau_s;
+    let mut fit_rms = Vec::new();
+    for tau in [0.0, default_tau] {
+        let (mean_rms, per_latency) =
+            run_chain(&base_obs, &bstore, &rover_obs, &rstore, &iono, base_pos, tau);
+        println!("smoothing τ = {tau} s: mean fit residual RMS {mean_rms:.3} m");
+        // Geodetic receiver code noise + multipath around the line: decimetres to a metre.
+        assert!(mean_rms < 1.5, "mean fit residual RMS {mean_rms:.3} m");
+        for (latency_s, rc, ru) in per_latency {
+            assert!(rc < MAX_DGNSS_RMS_M, "τ {tau} s, latency {latency_s} s: DGNSS residual RMS {rc:.3} m");
+            assert!(
+                rc < 0.75 * ru,
+                "τ {tau} s, latency {latency_s} s: DGNSS {rc:.3} m vs uncorrected {ru:.3} m"
+            );
+        }
+        fit_rms.push(mean_rms);
+    }
+    assert!(
+        fit_rms[1] < fit_rms[0],
+        "smoothed fit residual {:.3} m not below raw {:.3} m",
+        fit_rms[1],
+        fit_rms[0]
+    );
 }

@@ -7,8 +7,8 @@
 //! real time: each broadcast set enters its ephemeris store at the epoch it becomes available.
 
 use estimator::dgnss::{
-    correction_error, gm_line_variance_factors, summarize, BaseStation, CorrectionConfig, CorrectionHistory,
-    CorrectionKind, CorrectionMessage, RoverCorrector, StandardTroposphere,
+    correction_error, gm_smoothed_line_variance_factors, summarize, BaseStation, CorrectionConfig,
+    CorrectionHistory, CorrectionKind, CorrectionMessage, RoverCorrector, StandardTroposphere,
 };
 use estimator::ephemeris::EphemerisStore;
 use estimator::frames::SPEED_OF_LIGHT_M_S;
@@ -72,6 +72,11 @@ struct BaseTruth {
 
 struct Run {
     truth: BTreeMap<GpsTime, BaseTruth>,
+    /// Per (epoch, satellite) of the selected IODE: (ρ̄ − ρ applied by the base, true ionosphere
+    /// I, Klobuchar Î used by the base), m.
+    smoothing: BTreeMap<(GpsTime, SatId), (f64, f64, f64)>,
+    /// The base's event counters at the end.
+    counters: estimator::dgnss::BaseCounters,
     /// Lowest elevation of each satellite at the base over the run, rad.
     min_el: BTreeMap<SatId, f64>,
     line: CorrectionHistory,
@@ -84,44 +89,88 @@ fn feed(store: &mut EphemerisStore, ep: &WorldEpoch) {
     }
 }
 
-/// Run the base station over the world, keeping both kinds' messages at every epoch.
-fn run_base(w: World, cfg: CorrectionConfig) -> Run {
+/// Run one base station per configuration over the same world (one pass), keeping both kinds'
+/// messages at every epoch.
+fn run_bases(w: World, cfgs: &[CorrectionConfig]) -> Vec<Run> {
     let klobuchar = w.klobuchar();
     let base_pos = w.config().base_site.to_ecef();
-    let mut base = BaseStation::new(base_pos, cfg).expect("base");
+    let mut bases: Vec<BaseStation> =
+        cfgs.iter().map(|c| BaseStation::new(base_pos, c.clone()).expect("base")).collect();
+    let mut runs: Vec<Run> = cfgs
+        .iter()
+        .map(|_| Run {
+            truth: BTreeMap::new(),
+            smoothing: BTreeMap::new(),
+            counters: Default::default(),
+            min_el: BTreeMap::new(),
+            line: CorrectionHistory::new(),
+            rtcm: CorrectionHistory::new(),
+        })
+        .collect();
     let mut store = EphemerisStore::new();
-    let (mut line, mut rtcm) = (CorrectionHistory::new(), CorrectionHistory::new());
-    let mut truth = BTreeMap::new();
-    let mut min_el: BTreeMap<SatId, f64> = BTreeMap::new();
     for ep in w {
         feed(&mut store, &ep);
-        let rep = base.process_epoch(&ep.base, &store, &klobuchar, &StandardTroposphere).expect("base epoch");
-        base.build_messages(CorrectionKind::LineFit).into_iter().for_each(|m| line.push(m));
-        base.build_messages(CorrectionKind::Rtcm).into_iter().for_each(|m| rtcm.push(m));
-        let sats = ep
-            .ledger
-            .iter()
-            .filter(|l| l.receiver == ReceiverRole::Base)
-            .map(|l| (l.sat, (l.iode, l.orbit_m + l.sat_clock_m + l.iono_m + l.tropo_m, l.multipath_m)))
-            .collect();
-        let iono_model = rep.samples.iter().map(|s| ((s.sat, s.iode), s.iono_m)).collect();
-        for s in &rep.samples {
-            let e = min_el.entry(s.sat).or_insert(s.el_rad);
-            *e = e.min(s.el_rad);
-        }
-        if let Some(c) = rep.clock_m {
-            truth.insert(
-                ep.t,
-                BaseTruth {
-                    rx_clock_m: SPEED_OF_LIGHT_M_S * ep.base_clock.bias_s,
-                    clock_est_m: c,
-                    sats,
-                    iono_model,
-                },
-            );
+        for (base, run) in bases.iter_mut().zip(runs.iter_mut()) {
+            let rep =
+                base.process_epoch(&ep.base, &store, &klobuchar, &StandardTroposphere).expect("base epoch");
+            base.build_messages(CorrectionKind::LineFit).into_iter().for_each(|m| run.line.push(m));
+            base.build_messages(CorrectionKind::Rtcm).into_iter().for_each(|m| run.rtcm.push(m));
+            let base_ledger = || ep.ledger.iter().filter(|l| l.receiver == ReceiverRole::Base);
+            let sats = base_ledger()
+                .map(|l| (l.sat, (l.iode, l.orbit_m + l.sat_clock_m + l.iono_m + l.tropo_m, l.multipath_m)))
+                .collect();
+            let iono_model = rep.samples.iter().map(|s| ((s.sat, s.iode), s.iono_m)).collect();
+            for s in rep.samples.iter().filter(|s| s.selected) {
+                let e = run.min_el.entry(s.sat).or_insert(s.el_rad);
+                *e = e.min(s.el_rad);
+                if let Some(l) = base_ledger().find(|l| l.sat == s.sat) {
+                    run.smoothing.insert((ep.t, s.sat), (s.smoothing_m, l.iono_m, s.iono_m));
+                }
+            }
+            if let Some(c) = rep.clock_m {
+                run.truth.insert(
+                    ep.t,
+                    BaseTruth {
+                        rx_clock_m: SPEED_OF_LIGHT_M_S * ep.base_clock.bias_s,
+                        clock_est_m: c,
+                        sats,
+                        iono_model,
+                    },
+                );
+            }
         }
     }
-    Run { truth, min_el, line, rtcm }
+    for (base, run) in bases.iter().zip(runs.iter_mut()) {
+        run.counters = base.counters();
+    }
+    runs
+}
+
+/// The two configurations every comparison uses: raw code (the seed's) and the default
+/// carrier-smoothed code (Hatch, τ = 100 s, ionosphere-aided).
+fn raw_and_smoothed() -> [CorrectionConfig; 2] {
+    let d = CorrectionConfig::default();
+    assert!(d.smoothing_tau_s > 0.0, "the default is carrier-smoothed");
+    [d.raw_code(), d]
+}
+
+/// Runs shared by several tests (each 2400 s world is simulated once per test binary):
+/// [raw, smoothed] on the default world and on the smooth-ionosphere variant.
+fn shared_runs(smooth: bool) -> &'static [Run] {
+    use std::sync::OnceLock;
+    static DEFAULT: OnceLock<Vec<Run>> = OnceLock::new();
+    static SMOOTH: OnceLock<Vec<Run>> = OnceLock::new();
+    let cell = if smooth { &SMOOTH } else { &DEFAULT };
+    cell.get_or_init(|| {
+        let w = if smooth { world_with(0.0, 2400.0, smooth_iono) } else { world(0.0, 2400.0) };
+        let runs = run_bases(w, &raw_and_smoothed());
+        for r in &runs {
+            // No IODE change inside 18:00–18:40 (sets are cut every 2 h, switched at odd hours):
+            // no fit here is affected by the truth orbit's switchover jump.
+            assert_eq!(r.counters.iode_switches, 0, "{:?}", r.counters);
+        }
+        runs
+    })
 }
 
 /// Only messages fitted over a full window (the seed's L = 500 s), so early short fits do not
@@ -243,12 +292,14 @@ fn assert_fig2a(s: &Sweep) {
     }
 }
 
-fn assert_line_beats_rtcm(s: &Sweep) {
-    for l in [120u64, 300, 500, 800] {
+fn assert_line_beats_rtcm(s: &Sweep, truth_lats: &[u64], ec_lats: &[u64]) {
+    for &l in truth_lats {
         let (tl, nl) = s.truth_rms[&(l, true)];
         let (tr, nr) = s.truth_rms[&(l, false)];
         assert!(nl > 1000 && nr > 1000, "too few samples at ℓ = {l} s");
         assert!(tl < tr, "ℓ = {l} s: line-fit truth RMS {tl:.3} m not below RTCM {tr:.3} m");
+    }
+    for &l in ec_lats {
         let line: BTreeMap<SatId, f64> = s.ec[&(l, true)].iter().copied().collect();
         for (sat, r) in &s.ec[&(l, false)] {
             if let Some(x) = line.get(sat) {
@@ -261,53 +312,63 @@ fn assert_line_beats_rtcm(s: &Sweep) {
 /// The RTCM-style baseline (latest c̃ + 30 s rate) is worse than the line fit beyond ~60 s
 /// latency, per satellite in e_c (eq. 40) and against the truth, on the default scenario
 /// (2400 s so every latency up to 800 s averages ≥ 1000 full-window epochs, the seed's
-/// N_d = 1000).
+/// N_d = 1000), both computed from raw base code as in the seed.
 #[test]
 fn line_fit_beats_rtcm_beyond_60_s() {
-    let cfg = CorrectionConfig::default();
-    let run = run_base(world(0.0, 2400.0), cfg.clone());
-    let s = sweep(&run, cfg.window_s, "default");
-    assert_line_beats_rtcm(&s);
+    let run = &shared_runs(false)[0];
+    let s = sweep(run, CorrectionConfig::default().window_s, "default/raw");
+    assert_line_beats_rtcm(&s, &[120, 300, 500, 800], &[120, 300, 500, 800]);
 }
 
-/// Seed Fig. 2a on the default scenario.
+/// With carrier-smoothed base code (the default) both kinds improve, the RTCM-style one most:
+/// smoothing removes the code noise that made its 30 s range-rate fit poor. Measured truth RMS
+/// of ĉ(k; k − ℓ), line | RTCM: 0.334 | 0.298 m at ℓ = 0, 0.420 | 0.397 at 120 s,
+/// 0.617 | 0.778 at 300 s, 0.853 | 1.341 at 500 s, 1.304 | 2.248 at 800 s. So with smoothing
+/// the line fit wins against the truth from ≈ 200 s (not from 60 s) and per satellite in e_c
+/// from 500 s (at 120 s G03 is 0.45 m line vs 0.44 m RTCM).
 #[test]
-#[ignore = "seed Fig. 2a claim not met on the default world: worst-satellite e_c mean+1σ 0.52/1.04/2.10/4.33/5.74 m at ℓ = 30/60/120/300/500 s (G03); cause: the default ionosphere residual (first-order Gauss–Markov v0 and gradients on a ~1000 km pierce-point lever arm) moves ~1 m per minute at low elevation, a random walk no line can extrapolate; with that residual off the claim holds (fig2a_holds_with_smooth_ionosphere)"]
+fn smoothed_line_fit_beats_smoothed_rtcm_beyond_300_s() {
+    let run = &shared_runs(false)[1];
+    let s = sweep(run, CorrectionConfig::default().window_s, "default/smoothed");
+    assert_line_beats_rtcm(&s, &[300, 500, 800], &[500, 800]);
+}
+
+/// Seed Fig. 2a on the default scenario (carrier-smoothed corrections, the default).
+#[test]
+#[ignore = "seed Fig. 2a claim not met on the default world: worst satellite G03 (el 24->16 deg) e_c mean+1σ 0.45/1.19/1.93 m at l = 120/300/500 s with smoothing (raw code 0.57/1.23/2.02), G13 1.18 m at 500 s (raw 1.14). Cause: the ionosphere residual's curvature, not multipath: with base multipath and noise off G03 still reaches 1.84 m (raw) / 1.79 m (smoothed) at 500 s, with the smooth-ionosphere variant 1.01 / 1.00 m (g03_error_budget); no IODE change in the window"]
 fn fig2a_correction_error_below_1_m_up_to_500_s() {
-    let cfg = CorrectionConfig::default();
-    let run = run_base(world(0.0, 2400.0), cfg.clone());
-    assert_fig2a(&sweep(&run, cfg.window_s, "default"));
-}
-
-/// Seed Fig. 2a with a smooth ionosphere (diagnostic variant, [`smooth_iono`]).
-///
-/// Model: for base multipath σ_M with τ = 120 s, e_c of a 500 s line has standard deviation
-/// 0.24/0.47/0.93/2.06/2.69 × σ_M at ℓ = 30/60/120/300/500 s (Σᵢⱼ wᵢwⱼ e^{−|i−j|/τ} with the
-/// weights of ĉ(k;k) − ĉ(k;k−ℓ)), so mean + 1σ = 3.76 σ_M at 500 s: the 1 m claim needs
-/// σ_M < 0.27 m, i.e. elevation above ≈ 25° with the default base multipath
-/// (0.8 e^{−el/15°} + 0.1 m). Low satellites exceed it by construction of the error model.
-#[test]
-#[ignore = "seed Fig. 2a claim not met for low satellites even with a smooth ionosphere: worst (G03, el 24->16 deg) e_c mean+1σ 0.16/0.31/0.59/1.08/1.28 m at l = 30/60/120/300/500 s; matches the GM line-fit model 3.76 sigma_M at 500 s with sigma_M(16 deg) = 0.37 m"]
-fn fig2a_holds_with_smooth_ionosphere() {
-    let cfg = CorrectionConfig::default();
-    let run = run_base(world_with(0.0, 2400.0, smooth_iono), cfg.clone());
-    let s = sweep(&run, cfg.window_s, "smooth-iono");
+    let s = sweep(&shared_runs(false)[1], CorrectionConfig::default().window_s, "default/smoothed");
     assert_fig2a(&s);
-    assert_line_beats_rtcm(&s);
 }
 
-/// Seed Fig. 2a where the base multipath model permits it (smooth ionosphere): by the exact
-/// Gauss–Markov factor of e_c at ℓ = 500 s ([`gm_line_variance_factors`]), mean + 1σ stays
-/// below 1 m only if σ_M < 1 m / (1.40 × √f₅₀₀) (≈ 0.27 m for τ = 120 s). Every satellite
-/// whose base multipath σ(el) stays below that over the run must meet the claim up to 500 s.
+/// Seed Fig. 2a with a smooth ionosphere (diagnostic variant, [`smooth_iono`]), smoothed code.
+///
+/// Model ([`gm_smoothed_line_variance_factors`]): for base multipath σ_M with τ = 120 s, e_c of
+/// a 500 s line has standard deviation 0.47/2.06/2.69 × σ_M at ℓ = 60/300/500 s on raw code and
+/// 0.31/1.58/2.19 × σ_M on code smoothed with τ_s = 100 s, so mean + 1σ at 500 s is 3.76 σ_M
+/// raw, 3.06 σ_M smoothed: the 1 m claim needs σ_M < 0.27 m (raw) or 0.33 m (smoothed).
 #[test]
-#[ignore = "not met even there: of the 5 satellites whose base multipath stays below the 0.266 m model limit (G01 G07 G12 G16 G29), G29 reaches e_c mean+1σ 1.04 m at l = 500 s (others 0.45-0.78 m): orbit/clock, troposphere residual and the clock estimate add to the multipath"]
+#[ignore = "met with smoothing but only by 1 mm: worst G03 e_c mean+1σ 0.999 m at l = 500 s (raw code 1.014 m), 0.74 m at 300 s; a margin below any change of the shared world, so not a CI gate"]
+fn fig2a_holds_with_smooth_ionosphere() {
+    let runs = shared_runs(true);
+    let s = sweep(&runs[1], CorrectionConfig::default().window_s, "smooth-iono/smoothed");
+    assert_fig2a(&s);
+    assert_line_beats_rtcm(&s, &[300, 500, 800], &[500, 800]);
+}
+
+/// Seed Fig. 2a where the base multipath model permits it (smooth ionosphere, smoothed code):
+/// by the exact Gauss–Markov factor of e_c at ℓ = 500 s of a line fitted to Hatch-smoothed code
+/// ([`gm_smoothed_line_variance_factors`]), mean + 1σ stays below 1 m only if
+/// σ_M < 1 m / (1.40 × √f₅₀₀). Every satellite whose base multipath σ(el) stays below that over
+/// the run must meet the claim up to 500 s.
+#[test]
 fn fig2a_holds_where_base_multipath_permits() {
     let cfg = CorrectionConfig::default();
     let mp = scenario().multipath.base;
-    let run = run_base(world_with(0.0, 2400.0, smooth_iono), cfg.clone());
-    let s = sweep(&run, cfg.window_s, "smooth-iono");
-    let (_, f500) = gm_line_variance_factors(cfg.window_s, 1.0, mp.tau_s, 500.0);
+    let run = &shared_runs(true)[1];
+    let s = sweep(run, cfg.window_s, "smooth-iono/smoothed");
+    let (_, f500) =
+        gm_smoothed_line_variance_factors(cfg.window_s, 1.0, mp.tau_s, cfg.smoothing_tau_s, 500.0);
     let half_normal = (2.0 / std::f64::consts::PI).sqrt() + (1.0 - 2.0 / std::f64::consts::PI).sqrt();
     let sigma_max_m = EC_BOUND_M / (half_normal * f500.sqrt());
     let eligible: Vec<SatId> =
@@ -325,15 +386,62 @@ fn fig2a_holds_where_base_multipath_permits() {
     assert!(checked >= 3 * 6, "only {checked} (satellite, latency) pairs eligible");
 }
 
-fn multipath_ratio(smooth: bool) -> (f64, usize) {
-    let cfg = CorrectionConfig::default();
-    let w = if smooth { world_with(0.0, 2400.0, smooth_iono) } else { world(0.0, 2400.0) };
-    let run = run_base(w, cfg.clone());
-    let line = full_windows(&run.line, cfg.window_s);
+/// G03's e_c at ℓ = 500 s under error variants (one world each, raw and smoothed code): what
+/// dominates the residual. Diagnostic; prints the table.
+#[test]
+#[ignore = "diagnostic (6 extra 2400 s worlds, ~40 s): measured G03 e_c mean+1σ at 300/500 s raw | smoothed: default 1.23/2.02 | 1.19/1.93; no multipath+noise 0.91/1.84 | 0.95/1.79; smooth iono 0.87/1.01 | 0.74/1.00; no orbit/clock error 1.23/2.06 | 1.22/2.00; smooth iono and no multipath+noise 0.47/0.88 | 0.47/0.88; the same and no troposphere 0.17/0.25 | 0.17/0.25 m"]
+fn g03_error_budget() {
+    let g03 = SatId::gps(3).unwrap();
+    type Variant = (&'static str, fn(&mut WorldConfig));
+    let variants: Vec<Variant> = vec![
+        ("default", |_| {}),
+        ("no-mp-noise", |c| {
+            c.switches.multipath = false;
+            c.switches.noise = false
+        }),
+        ("smooth-iono", smooth_iono),
+        ("no-orbit-clock", |c| {
+            c.switches.orbit = false;
+            c.switches.sat_clock = false
+        }),
+        ("no-iono-residual-no-mp", |c| {
+            smooth_iono(c);
+            c.switches.multipath = false;
+            c.switches.noise = false
+        }),
+        ("no-iono-residual-no-mp-no-tropo", |c| {
+            smooth_iono(c);
+            c.switches.multipath = false;
+            c.switches.noise = false;
+            c.switches.tropo = false
+        }),
+    ];
+    for (name, f) in variants {
+        let runs = run_bases(world_with(0.0, 2400.0, f), &raw_and_smoothed());
+        let row: Vec<String> = runs
+            .iter()
+            .map(|r| {
+                let line = full_windows(&r.line, CorrectionConfig::default().window_s);
+                correction_error(&line, &[300.0, 500.0])
+                    .iter()
+                    .filter(|x| x.sat == g03)
+                    .map(|x| format!("{:.2}", x.mean_plus_sigma_m()))
+                    .collect::<Vec<_>>()
+                    .join("/")
+            })
+            .collect();
+        println!("G03 e_c mean+1σ at 300/500 s [{name}]: raw {} | smoothed {}", row[0], row[1]);
+    }
+}
+
+/// var(ĉ(t; t) − (true common mode + c·δt_b)) / var(M_b), pooled over satellites and
+/// full-window epochs.
+fn multipath_ratio(run: &Run) -> (f64, usize) {
+    let line = full_windows(&run.line, CorrectionConfig::default().window_s);
     let (mut errs, mut mps) = (Vec::new(), Vec::new());
     for sat in line.satellites().collect::<Vec<_>>() {
         for m in line.of(sat) {
-            if let Some(e) = truth_error_m(&run, m, m.t0) {
+            if let Some(e) = truth_error_m(run, m, m.t0) {
                 errs.push(e);
                 mps.push(run.truth[&m.t0].sats[&sat].2);
             }
@@ -344,40 +452,95 @@ fn multipath_ratio(smooth: bool) -> (f64, usize) {
     ((se / sm).powi(2), n)
 }
 
-/// Base multipath attenuation: var(ĉ(t; t) − (true common mode + c·δt_b)) / var(M_b),
-/// pooled over satellites and full-window epochs.
+/// Base multipath attenuation (default, carrier-smoothed corrections):
+/// var(ĉ(t; t) − (true common mode + c·δt_b)) / var(M_b).
 ///
 /// What the model predicts: for a Gauss–Markov input of correlation time τ, the end point of a
 /// least-squares line over L has variance factor Σᵢⱼ wᵢwⱼ e^{−|i−j|/τ} (w the end-point
-/// weights 1/n + (xᵢ − x̄)(0 − x̄)/S_xx) = 0.97 for τ = 120 s, L = 500 s at 1 Hz (0.68 for
-/// τ = 60 s): the end point of a line averages ≈ L/(2τ) ≈ 2 independent multipath values but
-/// weighs them by up to 4/n, so it does not attenuate multipath correlated over a quarter of
-/// the window. The claim would need τ ≪ L/4 or carrier smoothing.
+/// weights 1/n + (xᵢ − x̄)(0 − x̄)/S_xx) = 0.97 for τ = 120 s, L = 500 s at 1 Hz: a line fit
+/// to raw code does not attenuate multipath correlated over a quarter of the window. Hatch
+/// smoothing with τ_s = 100 s first brings it to 0.71 (0.36 with τ_s = 300 s), but adds the
+/// single-frequency code–carrier divergence −2τ_s·d(I − Î)/dt (see
+/// `estimator::dgnss::smoothing` and [`smoothing_divergence_matches_the_ionosphere_truth`]).
 #[test]
-#[ignore = "seed claim not met: ratio measured 7.50 on the default world (dominated by the rough ionosphere residual) and 1.15 with a smooth ionosphere; the line end point's GM variance factor is 0.97 for tau = 120 s, L = 500 s"]
+#[ignore = "claim not met on the default world: ratio 1.51 smoothed (0.77 raw code): the Hatch filter's residual code-carrier divergence (0.29 m RMS between satellites with multipath off, vs 0.05 m raw) exceeds the multipath it removes; with the smooth-ionosphere variant 0.51 smoothed (0.77 raw), and 0.31 with tau_s = 300 s"]
 fn base_multipath_is_attenuated() {
     for smooth in [false, true] {
-        let (ratio, n) = multipath_ratio(smooth);
+        let (ratio, n) = multipath_ratio(&shared_runs(smooth)[1]);
         println!("smooth iono {smooth}: var(ĉ(t;t) − truth) / var(M_b) = {ratio:.3} over {n} samples");
         assert!(ratio < 0.5, "ratio {ratio:.3}");
     }
 }
 
 /// The smooth-ionosphere attenuation ratio agrees with the line end point's Gauss–Markov
-/// variance factor (0.97, see above) within the sampling uncertainty: ≈ 11 satellites ×
-/// 1900 epochs / (2τ = 240 s) ≈ 90 independent values, so the relative standard error of the
-/// variance is √(2/90) ≈ 0.15; the clock estimate, thermal noise and common-mode curvature add
-/// a little. Accept 0.97 ± 4 × 0.15.
+/// variance factor within the sampling uncertainty: ≈ 11 satellites × 1900 epochs /
+/// (2τ = 240 s) ≈ 90 independent values, so the relative standard error of the variance is
+/// √(2/90) ≈ 0.15; the clock estimate, thermal noise and common-mode curvature add a little.
+/// Accept model ± 4 × 0.15. Raw code: model 0.97, measured 0.765. Smoothed (τ_s = 100 s):
+/// model 0.714, measured 0.512 (the divergence of the Klobuchar scale error is small here).
 #[test]
 fn base_multipath_ratio_matches_the_line_fit_model() {
-    let (ratio, n) = multipath_ratio(true);
     let tau_s = scenario().multipath.base.tau_s;
-    let (model, _) = gm_line_variance_factors(CorrectionConfig::default().window_s, 1.0, tau_s, 0.0);
-    println!(
-        "smooth iono: var(ĉ(t;t) − truth) / var(M_b) = {ratio:.3} over {n} samples; GM model {model:.3}"
-    );
-    assert!(n > 5000);
-    assert!((ratio - model).abs() < 4.0 * 0.15, "ratio {ratio:.3} vs model {model:.3}");
+    let runs = shared_runs(true);
+    for (run, cfg) in runs.iter().zip(raw_and_smoothed()) {
+        let (ratio, n) = multipath_ratio(run);
+        let (model, _) =
+            gm_smoothed_line_variance_factors(cfg.window_s, 1.0, tau_s, cfg.smoothing_tau_s, 0.0);
+        println!(
+            "smooth iono, τ_s = {} s: var(ĉ(t;t) − truth) / var(M_b) = {ratio:.3} over {n} samples; GM model {model:.3}",
+            cfg.smoothing_tau_s
+        );
+        assert!(n > 5000);
+        assert!((ratio - model).abs() < 4.0 * 0.15, "ratio {ratio:.3} vs model {model:.3}");
+    }
+}
+
+/// The code–carrier divergence of the base's Hatch filter, measured in the world with
+/// multipath and thermal noise off, where ρ̄ − ρ is exactly the divergence: −2(ε − ε̄), ε the
+/// ionospheric error the filter does not model (I for the plain filter, I − Î for the aided
+/// one) and ε̄ its exponential average with the filter's gain schedule. The test recomputes
+/// ε̄ from the world's ionosphere truth and requires agreement to 1 cm at every epoch (the
+/// world's carrier has the −I phase advance and a constant integer ambiguity), then prints
+/// the RMS divergence of both filters; the aided one must be smaller.
+#[test]
+fn smoothing_divergence_matches_the_ionosphere_truth() {
+    let d = CorrectionConfig::default();
+    let plain = CorrectionConfig { smoothing_iono_aided: false, ..d.clone() };
+    let w = world_with(0.0, 1200.0, |c| {
+        c.switches.multipath = false;
+        c.switches.noise = false;
+    });
+    let runs = run_bases(w, &[plain, d.clone()]);
+    let mut rms = Vec::new();
+    for (run, aided) in runs.iter().zip([false, true]) {
+        assert_eq!(run.counters.smoothing.slips + run.counters.smoothing.gaps, 0, "{:?}", run.counters);
+        let mut state: BTreeMap<SatId, (GpsTime, f64, u64)> = BTreeMap::new();
+        let (mut ss, mut n, mut worst) = (0.0, 0usize, 0.0f64);
+        for (&(t, sat), &(applied, iono_true, iono_model)) in &run.smoothing {
+            let eps = iono_true - if aided { iono_model } else { 0.0 };
+            let st = match state.get(&sat) {
+                Some(&(tp, e, k)) if t.seconds_since(tp) <= d.max_gap_s + 1e-6 => {
+                    let a = (t.seconds_since(tp) / d.smoothing_tau_s).max(1.0 / (k + 1) as f64).min(1.0);
+                    (t, e + a * (eps - e), k + 1)
+                }
+                _ => (t, eps, 1),
+            };
+            state.insert(sat, st);
+            let expect = -2.0 * (eps - st.1);
+            worst = worst.max((applied - expect).abs());
+            if st.2 as f64 > 3.0 * d.smoothing_tau_s {
+                ss += applied * applied;
+                n += 1;
+            }
+        }
+        let r = (ss / n as f64).sqrt();
+        println!(
+            "aided {aided}: divergence ρ̄ − ρ RMS {r:.3} m over {n} steady-state samples; worst |measured − predicted| {worst:.2e} m"
+        );
+        assert!(worst < 0.01, "divergence differs from −2(ε − ε̄) by {worst:.3} m");
+        rms.push(r);
+    }
+    assert!(rms[1] < rms[0], "aided divergence {:.3} m not below plain {:.3} m", rms[1], rms[0]);
 }
 
 /// Rover side of a run: pass the base's messages through `channel`, compensate every rover

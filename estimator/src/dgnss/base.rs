@@ -2,6 +2,10 @@
 //!
 //! Per epoch and satellite:
 //!
+//! 0. With `smoothing_tau_s` > 0 (default 100 s), the pseudorange ρ_bˢ is first replaced by
+//!    its carrier-smoothed value ρ̄_bˢ (Hatch filter, [`super::smoothing`]; ionosphere-aided
+//!    with Î if `smoothing_iono_aided`): one filter per satellite, independent of the IODE
+//!    (smoothing uses no ephemeris), so every window and both message kinds see ρ̄.
 //! 1. Geometry with the broadcast ephemeris selected at t ([`EphemerisStore::select`]):
 //!    [`transmit_state`] iterates the light time and applies the Sagnac rotation; the satellite
 //!    clock c·t̂ˢ includes the relativistic term and T_GD (IS-GPS-200 §20.3.3.3.3).
@@ -37,7 +41,9 @@
 //!
 //! # RTCM-style baseline
 //!
-//! PRC = c̃ at t0 (the latest value, not smoothed: RTCM type 1 sends the latest correction),
+//! PRC = c̃ at t0 (the latest value: RTCM type 1 sends the latest correction; computed from the
+//! carrier-smoothed code when smoothing is on, as RTCM SC-104 recommends for the reference
+//! station),
 //! RRC = slope of a line fitted to c̃ over the last `rtcm_rate_window_s` (a short fit; a
 //! one-step difference of code residuals would be dominated by noise). Same windows, same
 //! IODE policy as the line fit.
@@ -45,9 +51,10 @@
 use super::config::CorrectionConfig;
 use super::fit::fit_line;
 use super::message::{CorrectionKind, CorrectionMessage};
+use super::smoothing::{HatchBank, HatchConfig, SmoothingCounters};
 use super::{DgnssError, IonoModel, TropoModel};
 use crate::ephemeris::{transmit_state, BroadcastEphemeris, EphemerisStore};
-use crate::frames::{azimuth_elevation, Ecef, Geodetic, SPEED_OF_LIGHT_M_S};
+use crate::frames::{azimuth_elevation, Ecef, Geodetic, GPS_L1_WAVELENGTH_M, SPEED_OF_LIGHT_M_S};
 use crate::observation::ObservationEpoch;
 use crate::sat::SatId;
 use crate::time::GpsTime;
@@ -82,6 +89,8 @@ pub struct BaseSample {
     /// Whether this IODE is the one the base's receiver selects at this epoch (the other is a
     /// window continued through an IODE change).
     pub selected: bool,
+    /// Carrier smoothing applied to the pseudorange, ρ̄ − ρ, m (0 with raw code).
+    pub smoothing_m: f64,
 }
 
 /// What the base did at one epoch.
@@ -118,6 +127,8 @@ pub struct BaseCounters {
     pub clock_rejections: u64,
     /// Messages published.
     pub messages: u64,
+    /// Carrier-smoothing filter starts and restarts (all zero with raw code).
+    pub smoothing: SmoothingCounters,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -166,6 +177,8 @@ pub struct BaseStation {
     tracks: BTreeMap<SatId, SatTrack>,
     last_epoch: Option<GpsTime>,
     last_publish: Option<GpsTime>,
+    /// Carrier smoothing of the pseudoranges (`None` with raw code).
+    hatch: Option<HatchBank>,
     /// (epoch, clock m, drift m/s) of the last estimate.
     clock_state: Option<(GpsTime, f64, f64)>,
     counters: BaseCounters,
@@ -174,6 +187,7 @@ pub struct BaseStation {
 struct Candidate<'a> {
     sat: SatId,
     pseudorange_m: f64,
+    carrier_m: Option<f64>,
     eph: &'a BroadcastEphemeris,
     selected: bool,
 }
@@ -185,6 +199,14 @@ impl BaseStation {
         if !(r.is_finite() && (6.2e6..6.5e6).contains(&r)) {
             return Err(DgnssError::ImplausibleBasePosition([pos_m.x, pos_m.y, pos_m.z]));
         }
+        let hatch = (config.smoothing_tau_s > 0.0).then(|| {
+            HatchBank::new(HatchConfig {
+                tau_s: config.smoothing_tau_s,
+                max_gap_s: config.max_gap_s,
+                slip_threshold_m: config.smoothing_slip_threshold_m,
+                iono_aided: config.smoothing_iono_aided,
+            })
+        });
         Ok(Self {
             config,
             pos_m,
@@ -192,6 +214,7 @@ impl BaseStation {
             tracks: BTreeMap::new(),
             last_epoch: None,
             last_publish: None,
+            hatch,
             clock_state: None,
             counters: BaseCounters::default(),
         })
@@ -209,7 +232,24 @@ impl BaseStation {
 
     /// Event counters so far.
     pub fn counters(&self) -> BaseCounters {
-        self.counters
+        BaseCounters {
+            smoothing: self.hatch.as_ref().map(|h| h.counters()).unwrap_or_default(),
+            ..self.counters
+        }
+    }
+
+    /// Carrier-smooth this epoch's pseudoranges (once per satellite and epoch): returns
+    /// ρ̄ − ρ per candidate (0 with raw code). Î for the ionosphere-aided filter is the
+    /// selected ephemeris' Klobuchar value from the first geometry pass.
+    fn smoothing_deltas(&mut self, t: GpsTime, cands: &[Candidate<'_>], raw: &[RawResidual]) -> Vec<f64> {
+        let Some(bank) = self.hatch.as_mut() else { return vec![0.0; cands.len()] };
+        let mut per_sat: BTreeMap<SatId, f64> = BTreeMap::new();
+        for (c, r) in cands.iter().zip(raw).filter(|(c, _)| c.selected) {
+            let out = bank.update(c.sat, t, c.pseudorange_m, c.carrier_m, r.iono_m);
+            per_sat.insert(c.sat, out.pseudorange_m - c.pseudorange_m);
+        }
+        bank.forget_stale(t);
+        cands.iter().map(|c| per_sat.get(&c.sat).copied().unwrap_or(0.0)).collect()
     }
 
     fn predicted_clock_m(&self, t: GpsTime) -> f64 {
@@ -246,7 +286,14 @@ impl BaseStation {
                 no_ephemeris.push(o.sat);
                 continue;
             };
-            cands.push(Candidate { sat: o.sat, pseudorange_m: o.pseudorange_m, eph: sel, selected: true });
+            let carrier_m = o.carrier_cycles.map(|c| c * GPS_L1_WAVELENGTH_M);
+            cands.push(Candidate {
+                sat: o.sat,
+                pseudorange_m: o.pseudorange_m,
+                carrier_m,
+                eph: sel,
+                selected: true,
+            });
             if let Some(track) = self.tracks.get(&o.sat) {
                 for &iode in track.windows.keys() {
                     if iode == sel.iode {
@@ -257,6 +304,7 @@ impl BaseStation {
                             cands.push(Candidate {
                                 sat: o.sat,
                                 pseudorange_m: o.pseudorange_m,
+                                carrier_m,
                                 eph: old,
                                 selected: false,
                             });
@@ -268,12 +316,16 @@ impl BaseStation {
         self.counters.no_ephemeris += no_ephemeris.len() as u64;
 
         // Geometry with the predicted clock; recompute once if the estimate moved.
+        // The carrier-smoothing correction ρ̄ − ρ is computed once, on the first pass.
         let clock_pred = self.predicted_clock_m(t);
         let mut raw = self.raw_residuals(t, &cands, clock_pred, iono, tropo);
+        let smoothing = self.smoothing_deltas(t, &cands, &raw);
+        apply_smoothing(&mut raw, &smoothing);
         let mut est = robust_clock_m(&raw, &cands);
         if let Some((c, _)) = est {
             if (c - clock_pred).abs() > CLOCK_REITERATE_M {
                 raw = self.raw_residuals(t, &cands, c, iono, tropo);
+                apply_smoothing(&mut raw, &smoothing);
                 est = robust_clock_m(&raw, &cands);
             }
         }
@@ -293,7 +345,7 @@ impl BaseStation {
         // Samples into the windows.
         let mut samples = Vec::with_capacity(cands.len());
         if let Some(clk) = clock_m {
-            for (cand, r) in cands.iter().zip(&raw) {
+            for ((cand, r), sm) in cands.iter().zip(&raw).zip(&smoothing) {
                 let c_m = r.c_before_clock_m - clk;
                 let s = BaseSample {
                     sat: cand.sat,
@@ -304,6 +356,7 @@ impl BaseStation {
                     az_rad: r.az_rad,
                     el_rad: r.el_rad,
                     selected: cand.selected,
+                    smoothing_m: *sm,
                 };
                 self.push_sample(t, &s);
                 samples.push(s);
@@ -466,6 +519,13 @@ struct RawResidual {
     tropo_m: f64,
     az_rad: f64,
     el_rad: f64,
+}
+
+/// Replace ρ by ρ̄ in the residuals (c̃ is linear in ρ).
+fn apply_smoothing(raw: &mut [RawResidual], deltas: &[f64]) {
+    for (r, d) in raw.iter_mut().zip(deltas) {
+        r.c_before_clock_m += d;
+    }
 }
 
 /// Weighted robust mean of the selected-IODE residuals (see the module docs). Returns the

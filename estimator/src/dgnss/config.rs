@@ -40,6 +40,15 @@ pub struct RawCorrectionConfig {
     pub iode_switch_span_s: Option<f64>,
     /// RTCM-style baseline: window of the short line fit giving the range-rate correction, s.
     pub rtcm_rate_window_s: f64,
+    /// Time constant of the Hatch filter smoothing the base pseudoranges with the carrier
+    /// phase before the fit ([`super::smoothing`]), s; 0 = raw code (no smoothing).
+    pub smoothing_tau_s: f64,
+    /// Remove the Klobuchar Î from the code–carrier difference while smoothing (the
+    /// single-frequency divergence-reduced filter, [`super::smoothing`]).
+    pub smoothing_iono_aided: bool,
+    /// Code–carrier innovation that restarts a satellite's smoothing filter (cycle slip or
+    /// clock jump), m.
+    pub smoothing_slip_threshold_m: f64,
 }
 
 impl Default for RawCorrectionConfig {
@@ -53,6 +62,9 @@ impl Default for RawCorrectionConfig {
             min_samples: 10,
             iode_switch_span_s: None,
             rtcm_rate_window_s: 30.0,
+            smoothing_tau_s: 100.0,
+            smoothing_iono_aided: true,
+            smoothing_slip_threshold_m: 10.0,
         }
     }
 }
@@ -76,6 +88,19 @@ pub struct CorrectionConfig {
     pub iode_switch_span_s: f64,
     /// RTCM-style rate window, s (> 0).
     pub rtcm_rate_window_s: f64,
+    /// Hatch filter time constant, s (≥ 0; 0 = raw code).
+    pub smoothing_tau_s: f64,
+    /// Ionosphere-aided smoothing.
+    pub smoothing_iono_aided: bool,
+    /// Slip threshold of the smoothing filter, m (> 0).
+    pub smoothing_slip_threshold_m: f64,
+}
+
+impl CorrectionConfig {
+    /// The same configuration with raw-code corrections (no carrier smoothing).
+    pub fn raw_code(&self) -> Self {
+        Self { smoothing_tau_s: 0.0, ..self.clone() }
+    }
 }
 
 impl Default for CorrectionConfig {
@@ -119,6 +144,13 @@ impl TryFrom<RawCorrectionConfig> for CorrectionConfig {
                 reason: "a line needs at least 2 samples",
             });
         }
+        if !(r.smoothing_tau_s.is_finite() && r.smoothing_tau_s >= 0.0) {
+            return Err(CorrectionConfigError {
+                field: "smoothing_tau_s",
+                value: r.smoothing_tau_s,
+                reason: "must be a finite number >= 0 (0 = no smoothing)",
+            });
+        }
         Ok(Self {
             window_s,
             publish_interval_s: positive("publish_interval_s", r.publish_interval_s)?,
@@ -128,6 +160,9 @@ impl TryFrom<RawCorrectionConfig> for CorrectionConfig {
             min_samples: r.min_samples,
             iode_switch_span_s: switch,
             rtcm_rate_window_s: positive("rtcm_rate_window_s", r.rtcm_rate_window_s)?,
+            smoothing_tau_s: r.smoothing_tau_s,
+            smoothing_iono_aided: r.smoothing_iono_aided,
+            smoothing_slip_threshold_m: positive("smoothing_slip_threshold_m", r.smoothing_slip_threshold_m)?,
         })
     }
 }
@@ -142,6 +177,8 @@ mod tests {
         assert_eq!(c.window_s, 500.0);
         assert_eq!(c.iode_switch_span_s, 500.0);
         assert_eq!(c.kind, CorrectionKind::LineFit);
+        assert_eq!(c.smoothing_tau_s, 100.0);
+        assert_eq!(c.raw_code().smoothing_tau_s, 0.0);
     }
 
     #[test]
@@ -159,5 +196,24 @@ mod tests {
         .unwrap_err();
         assert_eq!(e.field, "iode_switch_span_s");
         assert!(e.to_string().starts_with("corrections.iode_switch_span_s"));
+        for tau in [-1.0, f64::NAN] {
+            let e = CorrectionConfig::try_from(RawCorrectionConfig {
+                smoothing_tau_s: tau,
+                ..Default::default()
+            })
+            .unwrap_err();
+            assert_eq!(e.field, "smoothing_tau_s");
+        }
+        let e = CorrectionConfig::try_from(RawCorrectionConfig {
+            smoothing_slip_threshold_m: 0.0,
+            ..Default::default()
+        })
+        .unwrap_err();
+        assert_eq!(e.field, "smoothing_slip_threshold_m");
+        assert!(CorrectionConfig::try_from(RawCorrectionConfig {
+            smoothing_tau_s: 0.0,
+            ..Default::default()
+        })
+        .is_ok());
     }
 }

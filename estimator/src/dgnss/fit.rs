@@ -121,11 +121,28 @@ fn gm_quadratic_form(u: &[f64], phi: f64) -> f64 {
 /// ℓ = 60/120/300/500 s, so a multipath σ_M of 0.27 m already makes mean + 1σ of e_c (for a
 /// zero-mean normal e, (√(2/π) + √(1 − 2/π))·σ ≈ 1.40σ) reach 1 m at 500 s.
 pub fn gm_line_variance_factors(window_s: f64, dt_s: f64, tau_s: f64, latency_s: f64) -> (f64, f64) {
+    gm_smoothed_line_variance_factors(window_s, dt_s, tau_s, 0.0, latency_s)
+}
+
+/// As [`gm_line_variance_factors`], for a line fitted to the input after a steady-state
+/// Hatch filter of time constant `smoothing_tau_s` ([`super::smoothing`]: the exponential
+/// filter χ̄_k = χ̄_{k−1} + α(χ_k − χ̄_{k−1}), α = dt/τ_s, applied to the code error; 0 = no
+/// smoothing). The smoothed value at a window sample is Σ_m α(1 − α)^m x_{k−m}, so the line's
+/// weights become weights on the raw process, reaching back 20 τ_s before the window (the
+/// truncated tail weighs < e^{−20}). Exact for the discrete process in steady state.
+/// Example (L = 500 s, 1 Hz, τ = 120 s): endpoint 0.97 raw, 0.714 with τ_s = 100 s, 0.36 with
+/// τ_s = 300 s; for white noise (τ → 0) 0.0080 raw, 0.0045 with τ_s = 100 s.
+pub fn gm_smoothed_line_variance_factors(
+    window_s: f64,
+    dt_s: f64,
+    tau_s: f64,
+    smoothing_tau_s: f64,
+    latency_s: f64,
+) -> (f64, f64) {
     let n = (window_s / dt_s).round() as usize + 1;
     let lag = (latency_s / dt_s).round() as usize;
     let phi = (-dt_s / tau_s).exp();
     let end = line_value_weights(n, dt_s, 0.0);
-    let endpoint = gm_quadratic_form(&end, phi);
     // e_c weights over the samples k−ℓ−L … k: + endpoint of the window ending at k, − the
     // older window's line evaluated ℓ after its end.
     let old = line_value_weights(n, dt_s, lag as f64 * dt_s);
@@ -134,7 +151,23 @@ pub fn gm_line_variance_factors(window_s: f64, dt_s: f64, tau_s: f64, latency_s:
         u[lag + i] += end[i];
         u[i] -= old[i];
     }
-    (endpoint, gm_quadratic_form(&u, phi))
+    if smoothing_tau_s > 0.0 {
+        let alpha = (dt_s / smoothing_tau_s).min(1.0);
+        let taps = ((20.0 * smoothing_tau_s / dt_s).ceil() as usize).max(1);
+        let h: Vec<f64> = (0..taps).map(|m| alpha * (1.0 - alpha).powi(m as i32)).collect();
+        let smooth = |w: &[f64]| {
+            let mut out = vec![0.0; w.len() + taps - 1];
+            for (i, wi) in w.iter().enumerate() {
+                for (m, hm) in h.iter().enumerate() {
+                    out[i + taps - 1 - m] += wi * hm;
+                }
+            }
+            out
+        };
+        (gm_quadratic_form(&smooth(&end), phi), gm_quadratic_form(&smooth(&u), phi))
+    } else {
+        (gm_quadratic_form(&end, phi), gm_quadratic_form(&u, phi))
+    }
 }
 
 #[cfg(test)]
@@ -233,6 +266,51 @@ mod tests {
         assert!((white - 2.0 * (2.0 * nf - 1.0) / (nf * (nf + 1.0))).abs() < 1e-12);
         let (e120, _) = gm_line_variance_factors(500.0, 1.0, 120.0, 0.0);
         assert!((e120 - 0.97).abs() < 0.01, "{e120}");
+    }
+
+    /// The smoothed factors against a Monte Carlo of a GM process passed through the
+    /// steady-state exponential (Hatch) filter, then fitted (M = 4000, L = 100 s, τ = 30 s,
+    /// τ_s = 20 s, ℓ = 50 s; 400 s burn-in ≫ τ_s; bound 5 × √(2/M)). Plus the documented
+    /// values: 0.714 for L = 500 s, τ = 120 s, τ_s = 100 s.
+    #[test]
+    fn smoothed_gm_factors_match_monte_carlo() {
+        let (l, tau, ts, lag) = (100.0, 30.0, 20.0, 50usize);
+        let (fe, fc) = gm_smoothed_line_variance_factors(l, 1.0, tau, ts, lag as f64);
+        let phi = (-1.0f64 / tau).exp();
+        let alpha = 1.0 / ts;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(13);
+        let w = Normal::new(0.0, 1.0).unwrap();
+        let (m, n, burn) = (4000, 101, 400);
+        let (mut se, mut sc) = (0.0, 0.0);
+        for _ in 0..m {
+            let mut x: f64 = w.sample(&mut rng);
+            let mut y = x;
+            let series: Vec<f64> = (0..burn + n + lag)
+                .map(|_| {
+                    x = phi * x + (1.0 - phi * phi).sqrt() * w.sample(&mut rng);
+                    y += alpha * (x - y);
+                    y
+                })
+                .skip(burn)
+                .collect();
+            let fit = |s: &[f64], at: f64| {
+                let f = fit_line(s.iter().enumerate().map(|(i, y)| (i as f64 - (n - 1) as f64, *y))).unwrap();
+                f.a + f.b * at
+            };
+            let now = fit(&series[lag..], 0.0);
+            let old = fit(&series[..n], lag as f64);
+            se += now * now;
+            sc += (now - old).powi(2);
+        }
+        let tol = 5.0 * (2.0 / m as f64).sqrt();
+        assert!(((se / m as f64) / fe - 1.0).abs() < tol, "endpoint {} vs {fe}", se / m as f64);
+        assert!(((sc / m as f64) / fc - 1.0).abs() < tol, "e_c {} vs {fc}", sc / m as f64);
+        assert_eq!(
+            gm_smoothed_line_variance_factors(500.0, 1.0, 120.0, 0.0, 300.0),
+            gm_line_variance_factors(500.0, 1.0, 120.0, 300.0)
+        );
+        let (e100, _) = gm_smoothed_line_variance_factors(500.0, 1.0, 120.0, 100.0, 0.0);
+        assert!((e100 - 0.714).abs() < 0.001, "{e100}");
     }
 
     /// The centred form is exact even with offsets as large as a GPS week in seconds.

@@ -5,6 +5,7 @@
 //!
 //! ```text
 //! base ObservationEpoch + EphemerisStore ──► BaseStation::process_epoch
+//!     ρ̄_bˢ = Hatch(ρ_bˢ, Φ_bˢ, Îˢ)   (carrier smoothing, τ = 100 s; off: ρ̄ = ρ)
 //!     c̃ˢ(t) = ρ_bˢ − R(p_b, p̂ˢ) − c·t̂_b + c·t̂ˢ            (eq. 5)
 //!     d̃ˢ(t) = c̃ˢ(t) − Îˢ(t)                                 (eq. 7)
 //!     least-squares line a + b(t − t0) over [t0 − L, t0]      (§IV-C)
@@ -20,6 +21,7 @@
 //! * [`message`]: the correction message and its two kinds (line fit, RTCM-style PRC/RRC).
 //! * [`rover`]: the rover's correction store, reconstruction and age/IODE checks.
 //! * [`latency`]: the correction error e_c(k, ℓ) of eq. 40 and its statistics.
+//! * [`smoothing`]: the Hatch filter (carrier-smoothed base code) and its divergence.
 //! * [`config`]: the configuration (serde, validated).
 //!
 //! # Conventions
@@ -30,7 +32,11 @@
 //!
 //! # Limitations
 //!
-//! * Single base station, single frequency, code only (no carrier smoothing).
+//! * Single base station, single frequency. The base code is carrier-smoothed by default
+//!   ([`smoothing`], Hatch filter, τ = 100 s, ionosphere-aided with Klobuchar); the rover
+//!   uses raw code, so the residual code–carrier divergence of the base filter
+//!   (≈ −2τ·d(I − Î)/dt) is a correction error (see [`smoothing`]).
+//!   `smoothing_tau_s = 0` gives the raw-code corrections of the seed.
 //! * The troposphere is kept inside the correction, as in the seed's eq. 6: the fitted line
 //!   carries T (a slowly varying, highly predictable term), and no tropospheric model has to
 //!   agree between base and rover. A tropospheric model is used only to reduce the spread of
@@ -45,18 +51,20 @@ pub mod fit;
 pub mod latency;
 pub mod message;
 pub mod rover;
+pub mod smoothing;
 #[cfg(test)]
 mod tests;
 
 pub use base::{BaseCounters, BaseEpochReport, BaseSample, BaseStation};
 pub use config::{CorrectionConfig, CorrectionConfigError, RawCorrectionConfig};
-pub use fit::{fit_line, gm_line_variance_factors, LineFit};
+pub use fit::{fit_line, gm_line_variance_factors, gm_smoothed_line_variance_factors, LineFit};
 pub use latency::{correction_error, summarize, CorrectionErrorStats, CorrectionHistory};
 pub use message::{CorrectionKind, CorrectionMessage};
 pub use rover::{
     reconstruct_m, CompensatedEpoch, CompensatedPseudorange, CorrectionStore, DropCounts, DropReason,
     RoverCorrector,
 };
+pub use smoothing::{HatchBank, HatchConfig, RestartReason, Smoothed, SmoothingCounters};
 
 use crate::frames::Geodetic;
 use crate::sat::SatId;

@@ -84,6 +84,8 @@ struct Synth {
     noise: Normal<f64>,
     rng: ChaCha8Rng,
     t_ref: GpsTime,
+    /// Emit carrier phase (range + clocks − I + signal, an integer ambiguity, no noise).
+    carrier: bool,
 }
 
 fn iono_model(_t: GpsTime, _rx: &Geodetic, _az: f64, el: f64) -> f64 {
@@ -111,6 +113,7 @@ impl Synth {
             noise: Normal::new(0.0, sigma_m).unwrap(),
             rng: ChaCha8Rng::seed_from_u64(seed),
             t_ref,
+            carrier: false,
         }
     }
 
@@ -133,15 +136,17 @@ impl Synth {
             }
             let ts = transmit_state(&self.truth[i], t_true, &self.base);
             let (az, el) = azimuth_elevation(&geo, &self.base, &ts.sat.pos_m);
-            let pr = ts.range_m + C * rx_clock_s(t) - C * ts.sat.clock_s
-                + iono_model(t_true, &geo, az, el)
-                + self.signal_m(i, t)
-                + self.noise.sample(&mut self.rng);
+            let common_m = ts.range_m + C * rx_clock_s(t) - C * ts.sat.clock_s + self.signal_m(i, t);
+            let iono_m = iono_model(t_true, &geo, az, el);
+            let pr = common_m + iono_m + self.noise.sample(&mut self.rng);
+            let amb_cycles = 1_000_003.0 * (i as f64 + 1.0);
+            let carrier_cycles =
+                self.carrier.then(|| (common_m - iono_m) / crate::frames::GPS_L1_WAVELENGTH_M + amb_cycles);
             obs.push(Observation {
                 sat: self.truth[i].sat,
                 pseudorange_m: pr,
                 doppler_hz: None,
-                carrier_cycles: None,
+                carrier_cycles,
                 cn0_dbhz: None,
             });
         }
@@ -230,6 +235,58 @@ fn known_line_plus_noise_is_recovered_within_standard_errors() {
         let db = (m.b_m_s - m0.b_m_s) - (sy.line[i].1 - sy.line[0].1);
         assert!(da.abs() < K_SIGMA * sa, "sat {i}: a error {da} vs σ {sa}");
         assert!(db.abs() < K_SIGMA * sb, "sat {i}: b error {db} vs σ {sb}");
+    }
+}
+
+/// Carrier smoothing in the base station: with carrier phase (integer ambiguity, −I) and white
+/// code noise σ, the smoothed corrections follow the known line (ρ̄ carries every geometric
+/// term through the carrier without lag; the ionosphere-aided filter with the exact Î has no
+/// divergence) and the fit residual drops from σ (raw code) to about σ/√(2τ − 1) — a bound
+/// of σ/5 for τ = 100 s (√199 ≈ 14, and the fit residual of a correlated series is below its
+/// σ). Without carrier the filter has nothing to smooth with and the result equals raw code.
+#[test]
+fn carrier_smoothing_reduces_code_noise_and_follows_the_line() {
+    let sigma = 0.6;
+    let run = |smooth_tau_s: f64, carrier: bool| {
+        let mut sy = Synth::new(5, sigma, 9);
+        sy.carrier = carrier;
+        let ephs = sy.store();
+        let mut base = BaseStation::new(sy.base, cfg(|c| c.smoothing_tau_s = smooth_tau_s)).unwrap();
+        let mut last = Vec::new();
+        let t_end = sy.t_ref.add_seconds(700.0);
+        let mut t = sy.t_ref.add_seconds(-300.0);
+        while t <= t_end {
+            let rep = base.process_epoch(&sy.epoch(t, &[]), &ephs, &iono_model, &NoTroposphere).unwrap();
+            if !rep.messages.is_empty() {
+                last = rep.messages;
+            }
+            t = t.add_seconds(1.0);
+        }
+        let err: Vec<f64> = last
+            .iter()
+            .enumerate()
+            .skip(1)
+            .map(|(i, m)| (m.a_m - last[0].a_m) - (sy.signal_m(i, t_end) - sy.signal_m(0, t_end)))
+            .collect();
+        (last, err, base.counters())
+    };
+    let (raw, _, c_raw) = run(0.0, true);
+    let (smooth, err, c) = run(100.0, true);
+    let (no_carrier, _, _) = run(100.0, false);
+    assert_eq!(c_raw.smoothing, Default::default());
+    assert_eq!(c.smoothing.starts, 5);
+    assert_eq!((c.smoothing.gaps, c.smoothing.slips, c.smoothing.no_carrier), (0, 0, 0));
+    for ((r, s), n) in raw.iter().zip(&smooth).zip(&no_carrier) {
+        assert!((r.residual_rms_m - sigma).abs() < 0.15 * sigma, "raw {}", r.residual_rms_m);
+        assert!(s.residual_rms_m < sigma / 5.0, "smoothed {}", s.residual_rms_m);
+        assert_eq!(n.a_m, r.a_m, "no carrier must give raw code");
+    }
+    // a of a difference of two smoothed satellites: σ √(2 f) with f the white-noise end-point
+    // factor of a line fitted to Hatch-smoothed code (fit.rs; 0.0045 vs 0.0080 raw). The four
+    // differences share satellite 0's error (here −0.09 m, ≈ 2σ of one satellite), so 5σ.
+    let (f, _) = gm_smoothed_line_variance_factors(500.0, 1.0, 1e-9, 100.0, 0.0);
+    for e in err {
+        assert!(e.abs() < 5.0 * sigma * (2.0 * f).sqrt(), "smoothed a error {e}");
     }
 }
 
