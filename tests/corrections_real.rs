@@ -140,7 +140,7 @@ fn run_chain(
     (mean_rms, out)
 }
 
-/// Raw-code and carrier-smoothed (Hatch, τ = 100 s, the default) corrections on the real
+/// Raw-code and carrier-smoothed (Hatch, τ = 100 s, DO-229's value) corrections on the real
 /// data. What remains after DGNSS is the rover's own code noise and multipath (a few
 /// decimetres on this geodetic receiver) plus the line-fit error; the broadcast-only residuals
 /// also carry orbit/clock (~1 m SISRE) and the residual ionosphere. Targets for both: sub-metre
@@ -167,9 +167,9 @@ fn real_base_corrections_make_rover_residuals_consistent() {
     let base_pos = Ecef::new(BASE_ECEF_M[0], BASE_ECEF_M[1], BASE_ECEF_M[2]);
     let rover_pos = rover_obs.approx_position_m.unwrap();
     println!("baseline {:.1} m", (rover_pos.0 - base_pos.0).norm());
-    let default_tau = estimator::dgnss::CorrectionConfig::default().smoothing_tau_s;
+    let smoothed_tau = 100.0;
     let mut fit_rms = Vec::new();
-    for tau in [0.0, default_tau] {
+    for tau in [0.0, smoothed_tau] {
         let (mean_rms, per_latency) =
             run_chain(&base_obs, &bstore, &rover_obs, &rstore, &iono, base_pos, tau);
         println!("smoothing τ = {tau} s: mean fit residual RMS {mean_rms:.3} m");

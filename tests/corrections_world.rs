@@ -146,12 +146,21 @@ fn run_bases(w: World, cfgs: &[CorrectionConfig]) -> Vec<Run> {
     runs
 }
 
-/// The two configurations every comparison uses: raw code (the seed's) and the default
-/// carrier-smoothed code (Hatch, τ = 100 s, ionosphere-aided).
-fn raw_and_smoothed() -> [CorrectionConfig; 2] {
+/// Hatch-filter time constant of the smoothed runs (RTCA DO-229 / DO-245A), s.
+const SMOOTHING_TAU_S: f64 = 100.0;
+
+/// Carrier-smoothed corrections (Hatch, τ = 100 s, ionosphere-aided); the default is raw code.
+fn smoothed_cfg() -> CorrectionConfig {
     let d = CorrectionConfig::default();
-    assert!(d.smoothing_tau_s > 0.0, "the default is carrier-smoothed");
-    [d.raw_code(), d]
+    assert_eq!(d.smoothing_tau_s, 0.0, "the default is raw code");
+    assert!(d.smoothing_iono_aided);
+    d.smoothed(SMOOTHING_TAU_S)
+}
+
+/// The two configurations every comparison uses: raw code (the seed's, the default) and
+/// carrier-smoothed code.
+fn raw_and_smoothed() -> [CorrectionConfig; 2] {
+    [CorrectionConfig::default(), smoothed_cfg()]
 }
 
 /// Runs shared by several tests (each 2400 s world is simulated once per test binary):
@@ -320,7 +329,7 @@ fn line_fit_beats_rtcm_beyond_60_s() {
     assert_line_beats_rtcm(&s, &[120, 300, 500, 800], &[120, 300, 500, 800]);
 }
 
-/// With carrier-smoothed base code (the default) both kinds improve, the RTCM-style one most:
+/// With carrier-smoothed base code both kinds improve, the RTCM-style one most:
 /// smoothing removes the code noise that made its 30 s range-rate fit poor. Measured truth RMS
 /// of ĉ(k; k − ℓ), line | RTCM: 0.334 | 0.298 m at ℓ = 0, 0.420 | 0.397 at 120 s,
 /// 0.617 | 0.778 at 300 s, 0.853 | 1.341 at 500 s, 1.304 | 2.248 at 800 s. So with smoothing
@@ -333,12 +342,15 @@ fn smoothed_line_fit_beats_smoothed_rtcm_beyond_300_s() {
     assert_line_beats_rtcm(&s, &[300, 500, 800], &[500, 800]);
 }
 
-/// Seed Fig. 2a on the default scenario (carrier-smoothed corrections, the default).
+/// Seed Fig. 2a on the default scenario, raw code (the default) and carrier-smoothed.
 #[test]
-#[ignore = "seed Fig. 2a claim not met on the default world: worst satellite G03 (el 24->16 deg) e_c mean+1σ 0.45/1.19/1.93 m at l = 120/300/500 s with smoothing (raw code 0.57/1.23/2.02), G13 1.18 m at 500 s (raw 1.14). Cause: the ionosphere residual's curvature, not multipath: with base multipath and noise off G03 still reaches 1.84 m (raw) / 1.79 m (smoothed) at 500 s, with the smooth-ionosphere variant 1.01 / 1.00 m (g03_error_budget); no IODE change in the window"]
+#[ignore = "seed Fig. 2a claim not met on the default world: worst satellite G03 (el 24->16 deg) e_c mean+1σ 0.57/1.23/2.02 m at l = 120/300/500 s with raw code (0.45/1.19/1.93 smoothed), G13 1.14 m at 500 s (1.18 smoothed). Cause: the ionosphere residual's curvature, not multipath: with base multipath and noise off G03 still reaches 1.84 m (raw) / 1.79 m (smoothed) at 500 s, with the smooth-ionosphere variant 1.01 / 1.00 m (g03_error_budget); no IODE change in the window"]
 fn fig2a_correction_error_below_1_m_up_to_500_s() {
-    let s = sweep(&shared_runs(false)[1], CorrectionConfig::default().window_s, "default/smoothed");
-    assert_fig2a(&s);
+    let runs = shared_runs(false);
+    let smoothed = sweep(&runs[1], CorrectionConfig::default().window_s, "default/smoothed");
+    let raw = sweep(&runs[0], CorrectionConfig::default().window_s, "default/raw");
+    assert_fig2a(&raw);
+    assert_fig2a(&smoothed);
 }
 
 /// Seed Fig. 2a with a smooth ionosphere (diagnostic variant, [`smooth_iono`]), smoothed code.
@@ -363,7 +375,7 @@ fn fig2a_holds_with_smooth_ionosphere() {
 /// the run must meet the claim up to 500 s.
 #[test]
 fn fig2a_holds_where_base_multipath_permits() {
-    let cfg = CorrectionConfig::default();
+    let cfg = smoothed_cfg();
     let mp = scenario().multipath.base;
     let run = &shared_runs(true)[1];
     let s = sweep(run, cfg.window_s, "smooth-iono/smoothed");
@@ -452,7 +464,7 @@ fn multipath_ratio(run: &Run) -> (f64, usize) {
     ((se / sm).powi(2), n)
 }
 
-/// Base multipath attenuation (default, carrier-smoothed corrections):
+/// Base multipath attenuation (carrier-smoothed corrections; raw code printed):
 /// var(ĉ(t; t) − (true common mode + c·δt_b)) / var(M_b).
 ///
 /// What the model predicts: for a Gauss–Markov input of correlation time τ, the end point of a
@@ -466,8 +478,11 @@ fn multipath_ratio(run: &Run) -> (f64, usize) {
 #[ignore = "claim not met on the default world: ratio 1.51 smoothed (0.77 raw code): the Hatch filter's residual code-carrier divergence (0.29 m RMS between satellites with multipath off, vs 0.05 m raw) exceeds the multipath it removes; with the smooth-ionosphere variant 0.51 smoothed (0.77 raw), and 0.31 with tau_s = 300 s"]
 fn base_multipath_is_attenuated() {
     for smooth in [false, true] {
+        let (raw, _) = multipath_ratio(&shared_runs(smooth)[0]);
         let (ratio, n) = multipath_ratio(&shared_runs(smooth)[1]);
-        println!("smooth iono {smooth}: var(ĉ(t;t) − truth) / var(M_b) = {ratio:.3} over {n} samples");
+        println!(
+            "smooth iono {smooth}: var(ĉ(t;t) − truth) / var(M_b) = {ratio:.3} smoothed, {raw:.3} raw, over {n} samples"
+        );
         assert!(ratio < 0.5, "ratio {ratio:.3}");
     }
 }
@@ -504,7 +519,7 @@ fn base_multipath_ratio_matches_the_line_fit_model() {
 /// the RMS divergence of both filters; the aided one must be smaller.
 #[test]
 fn smoothing_divergence_matches_the_ionosphere_truth() {
-    let d = CorrectionConfig::default();
+    let d = smoothed_cfg();
     let plain = CorrectionConfig { smoothing_iono_aided: false, ..d.clone() };
     let w = world_with(0.0, 1200.0, |c| {
         c.switches.multipath = false;

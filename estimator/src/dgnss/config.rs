@@ -41,7 +41,8 @@ pub struct RawCorrectionConfig {
     /// RTCM-style baseline: window of the short line fit giving the range-rate correction, s.
     pub rtcm_rate_window_s: f64,
     /// Time constant of the Hatch filter smoothing the base pseudoranges with the carrier
-    /// phase before the fit ([`super::smoothing`]), s; 0 = raw code (no smoothing).
+    /// phase before the fit ([`super::smoothing`]), s; 0 = raw code (no smoothing, the default:
+    /// see [`super::smoothing`] for why the 100 s of RTCA DO-229 is opt-in here).
     pub smoothing_tau_s: f64,
     /// Remove the Klobuchar Î from the code–carrier difference while smoothing (the
     /// single-frequency divergence-reduced filter, [`super::smoothing`]).
@@ -62,7 +63,7 @@ impl Default for RawCorrectionConfig {
             min_samples: 10,
             iode_switch_span_s: None,
             rtcm_rate_window_s: 30.0,
-            smoothing_tau_s: 100.0,
+            smoothing_tau_s: 0.0,
             smoothing_iono_aided: true,
             smoothing_slip_threshold_m: 10.0,
         }
@@ -100,6 +101,13 @@ impl CorrectionConfig {
     /// The same configuration with raw-code corrections (no carrier smoothing).
     pub fn raw_code(&self) -> Self {
         Self { smoothing_tau_s: 0.0, ..self.clone() }
+    }
+
+    /// The same configuration with the base code carrier-smoothed with time constant `tau_s`
+    /// (RTCA DO-229 / DO-245A use 100 s); a non-positive or non-finite `tau_s` means raw code.
+    pub fn smoothed(&self, tau_s: f64) -> Self {
+        let tau = if tau_s.is_finite() && tau_s > 0.0 { tau_s } else { 0.0 };
+        Self { smoothing_tau_s: tau, ..self.clone() }
     }
 }
 
@@ -177,8 +185,9 @@ mod tests {
         assert_eq!(c.window_s, 500.0);
         assert_eq!(c.iode_switch_span_s, 500.0);
         assert_eq!(c.kind, CorrectionKind::LineFit);
-        assert_eq!(c.smoothing_tau_s, 100.0);
-        assert_eq!(c.raw_code().smoothing_tau_s, 0.0);
+        assert_eq!(c.smoothing_tau_s, 0.0, "raw code by default (seed)");
+        assert_eq!(c.smoothed(100.0).smoothing_tau_s, 100.0);
+        assert_eq!(c.smoothed(100.0).raw_code(), c);
     }
 
     #[test]

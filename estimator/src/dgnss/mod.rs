@@ -32,11 +32,12 @@
 //!
 //! # Limitations
 //!
-//! * Single base station, single frequency. The base code is carrier-smoothed by default
-//!   ([`smoothing`], Hatch filter, τ = 100 s, ionosphere-aided with Klobuchar); the rover
-//!   uses raw code, so the residual code–carrier divergence of the base filter
-//!   (≈ −2τ·d(I − Î)/dt) is a correction error (see [`smoothing`]).
-//!   `smoothing_tau_s = 0` gives the raw-code corrections of the seed.
+//! * Single base station, single frequency. The base code can be carrier-smoothed
+//!   (`smoothing_tau_s` > 0: [`smoothing`], Hatch filter, ionosphere-aided with Klobuchar);
+//!   the default is raw code (the seed's). The rover uses raw code, so the residual
+//!   code–carrier divergence of the base filter (≈ −2τ·d(I − Î)/dt) is a correction error:
+//!   on the default world it outweighs the multipath the filter removes, and smoothing both
+//!   kinds removes the line fit's advantage over the RTCM-style baseline (see [`smoothing`]).
 //! * The troposphere is kept inside the correction, as in the seed's eq. 6: the fitted line
 //!   carries T (a slowly varying, highly predictable term), and no tropospheric model has to
 //!   agree between base and rover. A tropospheric model is used only to reduce the spread of

@@ -37,6 +37,23 @@
 //! differential GPS carrier-smoothed code processing using dual-frequency measurements",
 //! Navigation 46(2), 1999); this is the single-frequency approximation.
 //!
+//! # Measured trade-off (why it is opt-in: `smoothing_tau_s` = 0 by default)
+//!
+//! On the default simulated world (tests/corrections_world.rs, 2400 s static base, τ = 100 s,
+//! aided): the smoothed corrections are more self-consistent over latency (worst-satellite e_c
+//! mean + 1σ 1.93 vs 2.02 m at 500 s; RTCM-style 3.56 vs 10.2 m) but *less* accurate against
+//! the truth, because the world's ionosphere residual changes by ≈ 1–2 mm/s at low elevation:
+//! the divergence is 0.34 m RMS (plain) / 0.23 m (aided) with multipath off, and the truth
+//! RMS of ĉ(k; k) between satellites grows from 0.215 m (raw) to 0.334 m. Smoothing both kinds
+//! also removes most of the line fit's advantage over the RTCM-style baseline: over 16 seeds
+//! (tests/claims.rs, PVA) the mean horizontal error is 0.912/0.859/0.898 m line fit vs
+//! 0.891/0.884/0.860 m RTCM-style at ℓ = 120/300/500 s. On one drive (`dgnss sweep-latency
+//! --step 100`) the GNSS/INS line-fit error improved (0.33/0.59/1.09/1.56 → 0.31/0.52/0.90/
+//! 1.14 m at ℓ = 0/300/500/800 s). On the real GEONET base (30 s) the fit residual falls from
+//! 0.23 to 0.095 m. Smoothing pays when the rover smooths the same way or the ionosphere is
+//! quiet; with a raw-code rover and this ionosphere it does not, so the seed's raw code stays
+//! the default.
+//!
 //! # Restarts
 //!
 //! The filter restarts (n = 1, ρ̄ = ρ) when
