@@ -1,132 +1,80 @@
-//! Base-station correction update throughput: one epoch of c̃/d̃ for 9 satellites (geometry
-//! with light time and Sagnac, clock estimate, window update) with and without publishing
-//! line-fit messages (a 500-sample least-squares fit per satellite), and the rover's
-//! compensation of one epoch.
+//! Base-station correction update and rover compensation on the built-in default scenario
+//! (fixture: `dgnss::experiment::prepare` over 650 s, so the 500 s line-fit windows are full
+//! and the fit cost is the steady-state one):
+//!
+//! - `corrections/base_epoch_no_publish/<k>sats`: one base epoch — geometry with light time
+//!   and Sagnac, Klobuchar + tropo, clock estimate, window update of c̃/d̃ for the k
+//!   satellites the base tracks — without building messages.
+//! - `corrections/base_epoch_publish_line_fit/<k>sats`: the same epoch publishing line-fit
+//!   messages (a least-squares line over the 500-sample window per satellite; seed eq. 9).
+//! - `corrections/rover_compensate_epoch/<k>sats`: the rover's compensation of one epoch with
+//!   the line-fit messages of the base.
+//!
+//! Run: `cargo bench --bench corrections`.
+mod common;
 
-use criterion::{criterion_group, criterion_main, Criterion};
-use estimator::dgnss::{BaseStation, CorrectionConfig, CorrectionKind, NoTroposphere, RoverCorrector};
-use estimator::ephemeris::{transmit_state, BroadcastEphemeris, EphemerisStore};
-use estimator::frames::{Ecef, Geodetic, SPEED_OF_LIGHT_M_S};
-use estimator::observation::{Observation, ObservationEpoch, ReceiverRole};
-use estimator::sat::SatId;
+use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
+use estimator::atmosphere::{klobuchar_l1_delay_m, tropo_slant_delay_m};
+use estimator::dgnss::{BaseStation, CorrectionConfig, CorrectionKind, RoverCorrector};
+use estimator::ephemeris::EphemerisStore;
+use estimator::frames::Geodetic;
 use estimator::time::GpsTime;
 use std::hint::black_box;
+use std::time::Duration;
 
-const N_SATS: usize = 9;
-
-fn eph(prn: u8, dm_rad: f64, domega_rad: f64) -> BroadcastEphemeris {
-    let toe = GpsTime::from_week_tow(1590, 345_600.0);
-    BroadcastEphemeris {
-        sat: SatId::gps(prn).unwrap(),
-        iode: 27,
-        iodc: 27,
-        toc: toe,
-        af0_s: 1.0e-4,
-        af1_s_s: 1.0e-12,
-        af2_s_s2: 0.0,
-        toe,
-        sqrt_a_sqrt_m: 5153.7,
-        e: 0.006,
-        i0_rad: 0.96,
-        omega0_rad: 1.2 + domega_rad,
-        omega_rad: -1.7,
-        m0_rad: 0.4 + dm_rad,
-        delta_n_rad_s: 4.5e-9,
-        omega_dot_rad_s: -8.0e-9,
-        idot_rad_s: 1.0e-10,
-        cuc_rad: 1e-6,
-        cus_rad: 5e-6,
-        crc_m: 250.0,
-        crs_m: 20.0,
-        cic_rad: 1e-7,
-        cis_rad: -5e-8,
-        tgd_s: -5e-9,
-        health: 0,
-        ura_m: 2.0,
-        fit_interval_s: 14_400.0,
-        transmit_time: None,
-    }
-}
-
-fn klobuchar_like(_t: GpsTime, _rx: &Geodetic, _az: f64, el: f64) -> f64 {
-    2.0 / el.sin().max(0.1)
-}
-
-struct Setup {
-    ephs: EphemerisStore,
-    base_pos: Ecef,
-    epochs: Vec<ObservationEpoch>,
-}
-
-fn setup(n_epochs: usize) -> Setup {
-    let sets: Vec<_> =
-        (0..N_SATS).map(|i| eph(1 + i as u8, 0.04 * (i as f64 - 4.0), 0.03 * i as f64)).collect();
-    let t_ref = sets[0].toe.add_seconds(3600.0);
-    let sub = sets[0].state_at(t_ref).pos_m.to_geodetic();
-    let base_pos = Geodetic { lat_rad: sub.lat_rad, lon_rad: sub.lon_rad, h_m: 50.0 }.to_ecef();
-    let mut ephs = EphemerisStore::new();
-    let epochs = (0..n_epochs)
-        .map(|k| {
-            let t = t_ref.add_seconds(k as f64);
-            let obs = sets
-                .iter()
-                .enumerate()
-                .map(|(i, e)| {
-                    let ts = transmit_state(e, t, &base_pos);
-                    // Deterministic "noise" keeps the bench free of RNG cost.
-                    let wiggle = 0.5 * ((k as f64) * 0.37 + i as f64).sin();
-                    Observation {
-                        sat: e.sat,
-                        pseudorange_m: ts.range_m - SPEED_OF_LIGHT_M_S * ts.sat.clock_s + 5.0 + wiggle,
-                        doppler_hz: None,
-                        carrier_cycles: None,
-                        cn0_dbhz: Some(45.0),
-                    }
-                })
-                .collect();
-            ObservationEpoch { receiver: ReceiverRole::Base, t, obs }
-        })
-        .collect();
-    for e in sets {
-        ephs.insert(e);
-    }
-    Setup { ephs, base_pos, epochs }
-}
+/// Epoch index of the timed base epoch (after the 500 s window is full).
+const K: usize = 600;
 
 fn bench(c: &mut Criterion) {
-    let s = setup(2000);
-    let mut g = c.benchmark_group("corrections");
-    for (name, interval) in [("base_epoch_no_publish", 1e9), ("base_epoch_publish_line_fit", 1.0)] {
-        let cfg = CorrectionConfig { publish_interval_s: interval, ..CorrectionConfig::default() };
-        let mut base = BaseStation::new(s.base_pos, cfg.clone()).unwrap();
-        // Fill the 500 s windows first so the fit cost is the steady-state one.
-        for ep in &s.epochs[..600] {
-            base.process_epoch(ep, &s.ephs, &klobuchar_like, &NoTroposphere).unwrap();
+    let p = common::prepared(common::default_seed(), 650.0);
+    let d = &p.dataset;
+    let kp = d.klobuchar;
+    let iono = move |t: GpsTime, rx: &Geodetic, az: f64, el: f64| klobuchar_l1_delay_m(&kp, t, rx, az, el);
+    let tropo = |_t: GpsTime, rx: &Geodetic, el: f64| tropo_slant_delay_m(rx, el);
+    // The base's surveyed position, as the pipeline gives it.
+    let base_pos = sim::world::WorldConfig::from_scenario(&p.scenario).base_site.to_ecef();
+    let mut ephs = EphemerisStore::new();
+    for ep in &d.epochs[..=K + 1] {
+        for n in &ep.nav {
+            ephs.insert(n.clone());
         }
-        g.bench_function(name, |b| {
+    }
+    let base_sats = d.epochs[K].base.obs.len();
+    let mut g = c.benchmark_group("corrections");
+    g.sample_size(30).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
+    for (name, interval) in [("base_epoch_no_publish", 1e9), ("base_epoch_publish_line_fit", 1.0)] {
+        let cfg = CorrectionConfig { publish_interval_s: interval, ..d.corrections.clone() };
+        let mut base = BaseStation::new(base_pos, cfg).expect("base");
+        for ep in &d.epochs[..K] {
+            base.process_epoch(&ep.base, &ephs, &iono, &tropo).expect("base epoch");
+        }
+        g.bench_function(BenchmarkId::new(name, format!("{base_sats}sats")), |b| {
             b.iter_batched(
                 || base.clone(),
                 |mut bs| {
-                    let ep = &s.epochs[600];
                     black_box(
-                        bs.process_epoch(black_box(ep), &s.ephs, &klobuchar_like, &NoTroposphere).unwrap(),
+                        bs.process_epoch(black_box(&d.epochs[K].base), &ephs, &iono, &tropo).expect("epoch"),
                     )
                 },
-                criterion::BatchSize::SmallInput,
+                BatchSize::SmallInput,
             )
         });
     }
-    let mut base = BaseStation::new(s.base_pos, CorrectionConfig::default()).unwrap();
-    let mut rover = RoverCorrector::new(900.0);
-    for ep in &s.epochs[..600] {
-        base.process_epoch(ep, &s.ephs, &klobuchar_like, &NoTroposphere).unwrap();
+    let mut base = BaseStation::new(base_pos, d.corrections.clone()).expect("base");
+    for ep in &d.epochs[..=K] {
+        base.process_epoch(&ep.base, &ephs, &iono, &tropo).expect("base epoch");
     }
+    let mut rover = RoverCorrector::new(d.corrections.max_age_s);
     for m in base.build_messages(CorrectionKind::LineFit) {
         rover.receive(m);
     }
-    let ep = &s.epochs[700];
-    g.bench_function("rover_compensate_epoch", |b| {
-        b.iter(|| black_box(rover.compensate(black_box(ep), &s.ephs, &klobuchar_like, &s.base_pos, 0.0)))
+    let ep = &d.epochs[K + 1];
+    // The linearization point: the rover's antenna position (any point within metres gives
+    // the same work); receiver clock 0.
+    let at = ep.rover_antenna_pos_m;
+    let rover_sats = ep.rover.obs.len();
+    g.bench_function(BenchmarkId::new("rover_compensate_epoch", format!("{rover_sats}sats")), |b| {
+        b.iter(|| black_box(rover.compensate(black_box(&ep.rover), &ephs, &iono, &at, 0.0)))
     });
     g.finish();
 }

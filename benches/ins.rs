@@ -1,191 +1,125 @@
-//! Throughput of the GNSS/INS EKF's hot paths (criterion): one strapdown mechanization step,
-//! the error-covariance work per IMU sample (linearize + discretize + accumulate, 15 states)
-//! and per GNSS epoch (full (15+m)² propagation), and one GNSS epoch (propagation + DD
-//! measurement update) with m = 8 satellites (14 DD rows, n = 23 error states).
+//! The GNSS/INS EKF's hot paths on the built-in default scenario (fixture:
+//! `dgnss::experiment::prepare` over 200 s of the street route with the consumer IMU record;
+//! the filter is run through the first 199 GNSS epochs so it is aligned and running):
 //!
-//! Data: a self-consistent synthetic run (truth produced by the mechanization itself from
-//! designed kinematics, eight fixed satellites), enough to bring the filter into its
-//! running state.
+//! - `ins/mechanization_step`: one two-sample strapdown step (`Strapdown::step`) on a
+//!   recorded 200 Hz IMU sample at the filter's current navigation state; ×200 per
+//!   simulated second.
+//! - `ins/covariance_per_imu_sample`: linearize + discretize + accumulate the 15-state
+//!   inertial error transition (`TransitionAccumulator::push`), the per-sample covariance
+//!   work; ×200 per simulated second.
+//! - `ins/covariance_per_gnss_epoch/n`: the full (15 + m)² propagation P ← Φ P Φᵀ + Q once
+//!   per GNSS epoch, with the running filter's P and the accumulated Φ, Q of 200 samples.
+//! - `ins/gnss_epoch_update/m`: one `process_gnss` on the running filter (bridging,
+//!   propagation, DD formation, measurement update with screening, injection) with the
+//!   last epoch's first m satellites (the largest m is the full epoch); includes the filter
+//!   clone, measured separately as `ins/filter_clone_baseline`.
+//! - `ins/imu_sample_full`: `InsFilter::process_imu_sample` (mechanization + accumulator),
+//!   what the filter does per IMU sample.
 //!
 //! Run: `cargo bench --bench ins`.
+mod common;
 
-use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
-use estimator::ddiff::{CompensatedMeasurement, GnssEpoch};
-use estimator::filter::ins::model::{self, ImuErrorModel, Linearization, TransitionAccumulator};
-use estimator::filter::ins::{align, InsConfig, InsFilter};
+use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
+use estimator::ddiff::GnssEpoch;
+use estimator::filter::ins::model::{self, Linearization, TransitionAccumulator};
 use estimator::filter::kalman::{predict_covariance, Workspace};
 use estimator::filter::RoverFilter;
-use estimator::frames::{earth_rate_ecef_rad_s, gravity_ecef_m_s2, Body, Ecef, Geodetic};
-use estimator::insmech::{ImuSample, NavState, Strapdown};
-use estimator::sat::SatId;
-use estimator::time::GpsTime;
-use nalgebra::{DMatrix, Vector3};
+use estimator::frames::Body;
+use estimator::insmech::Strapdown;
+use nalgebra::DMatrix;
 use std::hint::black_box;
-
-const DT: f64 = 0.005;
-
-struct Data {
-    imu: Vec<ImuSample>,
-    gnss: Vec<GnssEpoch>,
-}
-
-/// 10 s parked, then 1 m/s² forward with a gentle turn; GNSS at 1 Hz from 8 satellites.
-fn synthetic(duration_s: f64) -> Data {
-    let site = Geodetic::from_deg(33.97, -117.33, 250.0);
-    let c_en = site.rot_ned_from_ecef().transpose();
-    let p0 = site.to_ecef();
-    let azel = [
-        (0.0, 80.0),
-        (40.0, 35.0),
-        (100.0, 50.0),
-        (160.0, 25.0),
-        (210.0, 60.0),
-        (260.0, 30.0),
-        (310.0, 45.0),
-        (350.0, 20.0),
-    ];
-    let sats: Vec<(SatId, Ecef, f64)> = azel
-        .iter()
-        .enumerate()
-        .map(|(i, &(az, el)): (usize, &(f64, f64))| {
-            let (a, e) = (az.to_radians(), el.to_radians());
-            let u = Vector3::new(a.cos() * e.cos(), a.sin() * e.cos(), -e.sin());
-            (SatId::gps(i as u8 + 1).unwrap(), Ecef(p0.0 + c_en * u * 2.02e7), e)
-        })
-        .collect();
-    let att = align::attitude_ecef_from_body(&site, 0.01, -0.01, 1.0);
-    let mut nav = NavState {
-        t: GpsTime::from_seconds(1e6),
-        pos_m: p0,
-        vel_m_s: Ecef::zeros(),
-        att_ecef_from_body: att,
-    };
-    let mut mech = Strapdown::new();
-    let mut u = 0.0;
-    let mut data = Data { imu: Vec::new(), gnss: Vec::new() };
-    let n = (duration_s / DT) as usize;
-    for k in 1..=n {
-        let t = (k - 1) as f64 * DT;
-        let (udot, r) = if t < 10.0 {
-            (0.0, 0.0)
-        } else if t < 20.0 {
-            (1.0, 0.05)
-        } else {
-            (0.0, 0.05)
-        };
-        let c = nav.att_ecef_from_body.to_rotation_matrix().into_inner();
-        let w_eb = Vector3::new(0.0, 0.0, r);
-        let w_ib = w_eb + c.transpose() * earth_rate_ecef_rad_s().0;
-        let f_b = Vector3::new(udot, 0.0, 0.0)
-            + w_eb.cross(&Vector3::new(u, 0.0, 0.0))
-            + c.transpose()
-                * (-gravity_ecef_m_s2(&nav.pos_m).0 + 2.0 * earth_rate_ecef_rad_s().0.cross(&nav.vel_m_s.0));
-        let s = ImuSample::from_rates(nav.t.add_seconds(DT), DT, Body(w_ib), Body(f_b));
-        nav = mech.step(&nav, &s, &Body::zeros(), &Body::zeros()).unwrap();
-        u += udot * DT;
-        data.imu.push(s);
-        if k % 200 == 0 {
-            let meas = sats
-                .iter()
-                .map(|&(sat, sp, el)| {
-                    let los = (nav.pos_m.0 - sp.0).normalize();
-                    CompensatedMeasurement {
-                        sat,
-                        pseudorange_m: (nav.pos_m.0 - sp.0).norm() + 50.0,
-                        range_rate_m_s: Some(los.dot(&nav.vel_m_s.0) + 0.2),
-                        sat_pos_m: sp,
-                        sat_vel_m_s: Ecef::zeros(),
-                        el_rad: el,
-                        cn0_dbhz: None,
-                        sigma_pr_m: 0.5,
-                        sigma_rr_m_s: 0.05,
-                    }
-                })
-                .collect();
-            data.gnss.push(GnssEpoch { t: nav.t, meas });
-        }
-    }
-    data
-}
+use std::time::Duration;
 
 fn benches(c: &mut Criterion) {
-    let data = synthetic(40.0);
-    let cfg = InsConfig::default();
+    let p = common::prepared(common::default_seed(), 200.0);
+    let (f, last) = common::ins_before_last_epoch(&p);
+    let cfg = *f.config();
+    let nav = *f.nav_state();
+    // The IMU sample right after the filter's state.
+    let k = p.imu.iter().position(|s| s.t > nav.t).unwrap_or(p.imu.len() - 1);
+    let sample = p.imu[k];
+    let dt_s = sample.dt_s;
+    let mut g = c.benchmark_group("ins");
+    g.sample_size(30).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
 
     // 1. Mechanization step.
-    let s0 = NavState {
-        t: GpsTime::from_seconds(1e6),
-        pos_m: Geodetic::from_deg(33.97, -117.33, 250.0).to_ecef(),
-        vel_m_s: Ecef::new(3.0, -10.0, 2.0),
-        att_ecef_from_body: align::attitude_ecef_from_body(
-            &Geodetic::from_deg(33.97, -117.33, 250.0),
-            0.01,
-            0.02,
-            1.0,
-        ),
-    };
-    let sample = data.imu[2500];
     let mut mech = Strapdown::new();
-    let _ = mech.step(&s0, &data.imu[2499], &Body::zeros(), &Body::zeros());
-    c.bench_function("ins/mechanization_step", |b| {
-        b.iter(|| mech.clone().step(black_box(&s0), black_box(&sample), &Body::zeros(), &Body::zeros()))
+    let _ = mech.step(&nav, &p.imu[k - 1], &Body::zeros(), &Body::zeros());
+    let (ba, bg) = f.biases();
+    g.bench_function("mechanization_step", |b| {
+        b.iter(|| mech.clone().step(black_box(&nav), black_box(&sample), &ba, &bg))
     });
 
-    // 2a. Covariance work per IMU sample: F, series Φ/Q, accumulate (15 states).
-    let imu = ImuErrorModel::adis16360();
-    let w = model::gqgt(&imu);
+    // 2a. Covariance work per IMU sample (15 states).
+    let w = model::gqgt(&cfg.imu);
     let lin = Linearization {
-        c_eb: s0.att_ecef_from_body.to_rotation_matrix().into_inner(),
-        f_ib_b_m_s2: Vector3::new(1.0, 0.5, -9.8),
-        pos_m: s0.pos_m.0,
+        c_eb: nav.att_ecef_from_body.to_rotation_matrix().into_inner(),
+        f_ib_b_m_s2: sample.f_ib_b_m_s2().0 - ba.0,
+        pos_m: nav.pos_m.0,
     };
-    let mut acc = TransitionAccumulator::default();
-    c.bench_function("ins/covariance_per_imu_sample", |b| {
-        b.iter(|| {
-            acc.push(black_box(&lin), &imu, &w, DT);
-        })
+    g.bench_function("covariance_per_imu_sample", |b| {
+        b.iter_batched_ref(
+            TransitionAccumulator::default,
+            |acc| acc.push(black_box(&lin), &cfg.imu, &w, dt_s),
+            BatchSize::SmallInput,
+        )
     });
 
-    // 2b. Full propagation once per GNSS epoch, n = 15 + 8.
-    let n = 23;
-    let p0 = DMatrix::<f64>::from_fn(n, n, |i, j| if i == j { 1.0 } else { 0.01 / (1.0 + (i + j) as f64) });
-    let phi =
-        DMatrix::<f64>::from_fn(n, n, |i, j| if i == j { 1.0 } else { 1e-3 * ((i * 7 + j) % 5) as f64 });
-    let q = DMatrix::<f64>::identity(n, n) * 1e-4;
+    // 2b. Full propagation once per GNSS epoch, n = 15 + m (the running filter's P).
+    let mut acc = TransitionAccumulator::default();
+    for _ in 0..200 {
+        acc.push(&lin, &cfg.imu, &w, dt_s);
+    }
+    let p0 = f.covariance().clone();
+    let n = p0.nrows();
+    let mut phi = DMatrix::<f64>::identity(n, n);
+    let mut q = DMatrix::<f64>::zeros(n, n);
+    for i in 0..15 {
+        for j in 0..15 {
+            phi[(i, j)] = acc.phi[(i, j)];
+            q[(i, j)] = acc.q[(i, j)];
+        }
+    }
+    for i in 15..n {
+        phi[(i, i)] = (-1.0f64 / 30.0).exp();
+        q[(i, i)] = 0.1;
+    }
     let mut ws = Workspace::default();
-    c.bench_function("ins/covariance_per_gnss_epoch_n23", |b| {
+    g.bench_function(BenchmarkId::new("covariance_per_gnss_epoch", n), |b| {
         b.iter_batched_ref(
             || p0.clone(),
-            |p| predict_covariance(p, black_box(&phi), &q, &mut ws),
+            |pm| predict_covariance(pm, black_box(&phi), &q, &mut ws),
             BatchSize::SmallInput,
         )
     });
 
-    // 3. One GNSS epoch on a running filter (propagation + 14-row DD update).
-    let mut f = InsFilter::new(cfg).unwrap();
-    let mut k = 0;
-    let last = data.gnss.len() - 1;
-    for ep in &data.gnss[..last] {
-        while data.imu[k].t <= ep.t {
-            f.process_imu_sample(&data.imu[k]).unwrap();
-            k += 1;
-        }
-        f.process_gnss(ep).unwrap();
+    // 3. One GNSS epoch on the running filter, m satellites.
+    let m_all = last.meas.len();
+    for m in (5..m_all).step_by(2).chain([m_all]) {
+        let ep = GnssEpoch { t: last.t, meas: last.meas[..m].to_vec() };
+        let mut probe = f.clone();
+        let used = probe.process_gnss(&ep).map(|s| s.counts.used()).unwrap_or(0);
+        eprintln!("ins/gnss_epoch_update/{m}: n = {n} error states, {used} DD rows used");
+        g.bench_function(BenchmarkId::new("gnss_epoch_update", m), |b| {
+            b.iter_batched(
+                || f.clone(),
+                |mut fi| fi.process_gnss(black_box(&ep)).map(|s| s.counts.used()),
+                BatchSize::SmallInput,
+            )
+        });
     }
-    while k < data.imu.len() && data.imu[k].t <= data.gnss[last].t {
-        f.process_imu_sample(&data.imu[k]).unwrap();
-        k += 1;
-    }
-    assert!(f.is_running(), "synthetic run did not complete alignment");
-    let ep = data.gnss[last].clone();
-    c.bench_function("ins/gnss_epoch_update_m8", |b| {
-        b.iter_batched(
+    g.bench_function("filter_clone_baseline", |b| b.iter(|| black_box(f.clone())));
+
+    // 4. What the filter does per IMU sample.
+    g.bench_function("imu_sample_full", |b| {
+        b.iter_batched_ref(
             || f.clone(),
-            |mut g| g.process_gnss(black_box(&ep)).map(|s| s.counts.used()),
+            |fi| fi.process_imu_sample(black_box(&sample)),
             BatchSize::SmallInput,
         )
     });
-    c.bench_function("ins/filter_clone_baseline", |b| b.iter(|| black_box(f.clone())));
+    g.finish();
 }
 
 criterion_group!(ins, benches);
