@@ -12,12 +12,14 @@ use sim::rng::stream;
 use sim::trajectory::street::{RouteConfig, StreetTrajectory};
 use sim::trajectory::Trajectory;
 use std::hint::black_box;
+use std::time::Duration;
 
 fn bench_imu(c: &mut Criterion) {
     let start = GpsTime::from_week_tow(2000, 345_600.0);
     let route =
         StreetTrajectory::new(start, &RouteConfig::default(), &mut stream(1, "route/traffic")).unwrap();
     let mut g = c.benchmark_group("imu");
+    g.sample_size(30).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
     g.throughput(Throughput::Elements(1));
 
     // One IMU sample (true + measured) per iteration, cycling through the whole route.

@@ -14,9 +14,12 @@
 //!   `dgnss run` writes (summary table, epochs.csv, three PNG figures) from that run.
 //! - `monte_carlo/{replay,independent}/threads/N`: `MC_RUNS` identical-size Monte Carlo jobs
 //!   on a rayon pool of N = 1 or 2 threads; throughput in runs per second, the 2/1 ratio is
-//!   the scaling on 2 cores. `replay`: the outlier Monte Carlo's job (both filters over one
-//!   shared 120 s data set with per-trial seeds and §IX-A outliers of μ = 5 m);
-//!   `independent`: a fresh 120 s simulation per job (per-job scenario seed) + both filters.
+//!   the scaling on 2 cores. `replay`: the sweeps' job pattern (both filters over one shared
+//!   120 s data set, per-trial run seeds; no outliers: with the §IX-A outliers of μ = 5 m the
+//!   PVA filter's start consensus held for only 5 of 121 epochs in 120 s, so the job would
+//!   time a filter that mostly does not run); `independent`: a fresh 120 s simulation per
+//!   job (per-job scenario seed) + both filters. The solutions per filter of one job of
+//!   each kind are printed before the timing.
 //!
 //! Run: `cargo bench --bench scenario` (≈ 3 min on an idle 2-core machine).
 mod common;
@@ -26,7 +29,6 @@ use dgnss::experiment::{self, run_filters, warmup_s, FilterOptions, Prepared};
 use dgnss::pipeline::run_rover;
 use dgnss::report;
 use rayon::prelude::*;
-use sim::outliers::OutlierModel;
 use std::hint::black_box;
 use std::time::Duration;
 
@@ -113,11 +115,22 @@ fn full(c: &mut Criterion) {
 fn monte_carlo(c: &mut Criterion) {
     let seed = common::default_seed();
     let shared = common::prepared(seed, SHORT_S);
-    let outliers = OutlierModel::new(5.0).expect("outlier model");
     let mut g = c.benchmark_group("monte_carlo");
     g.sample_size(10).sampling_mode(SamplingMode::Flat).warm_up_time(Duration::from_secs(1));
     g.measurement_time(Duration::from_secs(8));
     g.throughput(Throughput::Elements(MC_RUNS));
+    // What one job of each kind produces (solutions per filter), printed for the record.
+    let mut spec = common::run_spec(&shared.scenario);
+    spec.seed = dgnss::experiments::run_seed(seed, "outliers/trial", 0);
+    let run = run_filters(&shared, &spec, FilterOptions::default()).expect("run");
+    let counts: Vec<String> =
+        run.filters.iter().zip(&run.records).map(|(f, r)| format!("{f} {} solutions", r.len())).collect();
+    eprintln!("monte_carlo/replay job: {} of {} epochs", counts.join(", "), shared.dataset.epochs.len());
+    let p1 = common::prepared(seed.wrapping_add(1), SHORT_S);
+    let run = run_filters(&p1, &common::run_spec(&p1.scenario), FilterOptions::default()).expect("run");
+    let counts: Vec<String> =
+        run.filters.iter().zip(&run.records).map(|(f, r)| format!("{f} {} solutions", r.len())).collect();
+    eprintln!("monte_carlo/independent job: {} of {} epochs", counts.join(", "), p1.dataset.epochs.len());
     for threads in [1usize, 2] {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
         g.bench_with_input(BenchmarkId::new("replay/threads", threads), &threads, |b, _| {
@@ -128,7 +141,6 @@ fn monte_carlo(c: &mut Criterion) {
                         .map(|trial| {
                             let mut spec = common::run_spec(&shared.scenario);
                             spec.seed = dgnss::experiments::run_seed(seed, "outliers/trial", trial as usize);
-                            spec.outliers = Some(outliers);
                             let run = run_filters(&shared, &spec, FilterOptions::default()).expect("run");
                             run.records.iter().map(Vec::len).sum::<usize>()
                         })

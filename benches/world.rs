@@ -3,12 +3,13 @@
 //! once outside the timed loop (it is benchmarked separately: its least-squares fits are a
 //! one-off cost per scenario).
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, Criterion, SamplingMode};
 use estimator::time::GpsTime;
 use sim::constellation::nominal_ephemerides;
 use sim::trajectory::Static;
 use sim::world::{default_rover_site, World, WorldConfig};
 use std::hint::black_box;
+use std::time::Duration;
 
 fn start() -> GpsTime {
     GpsTime::from_calendar(2026, 3, 20, 18, 0, 0.0)
@@ -17,7 +18,8 @@ fn start() -> GpsTime {
 fn bench_world(c: &mut Criterion) {
     let store = nominal_ephemerides(start(), 1800.0).expect("constellation");
     let mut g = c.benchmark_group("world");
-    g.sample_size(10);
+    g.sample_size(10).sampling_mode(SamplingMode::Flat).warm_up_time(Duration::from_millis(500));
+    g.measurement_time(Duration::from_secs(5));
     g.bench_function("default_1800s_base_rover_1hz", |b| {
         b.iter(|| {
             let cfg = WorldConfig::with_defaults(black_box(1), start(), 1800.0);

@@ -30,7 +30,7 @@ if [ -z "${REPORT_ONLY:-}" ]; then
   done
 fi
 
-echo "== figures (criterion mean point estimate; derived ratios)"
+echo "== figures (criterion point estimate: slope, or mean for flat sampling; derived ratios)"
 python3 - "$CRIT" <<'PY'
 import json, os, sys
 root = sys.argv[1]
@@ -39,7 +39,9 @@ for d, _, files in os.walk(root):
     if d.endswith(os.sep + "new") and "estimates.json" in files and "benchmark.json" in files:
         b = json.load(open(os.path.join(d, "benchmark.json")))
         e = json.load(open(os.path.join(d, "estimates.json")))
-        est[b["full_id"]] = (e["mean"]["point_estimate"] * 1e-9, b.get("throughput"))
+        # The figure criterion prints: the slope of linear sampling, else the mean (flat).
+        pick = e.get("slope") or e["mean"]
+        est[b["full_id"]] = (pick["point_estimate"] * 1e-9, b.get("throughput"))
 def fmt(s):
     for unit, f in (("s", 1), ("ms", 1e3), ("µs", 1e6), ("ns", 1e9)):
         if s * f >= 1:
