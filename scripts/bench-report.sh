@@ -25,7 +25,7 @@ if [ -z "${REPORT_ONLY:-}" ]; then
   for b in $BENCHES; do
     echo "== $b: load before: $(cut -d' ' -f1-3 /proc/loadavg)"
     start=$(date +%s)
-    cargo bench --features faer --bench "$b" -- "$@" 2>&1 | grep -E '^[A-Za-z_0-9]+/|time:|thrpt:|Warning' || true
+    cargo bench --features faer --bench "$b" -- "$@" 2>&1 | grep -E '^[A-Za-z_0-9]+/|time:|thrpt:|Warning' | grep -v '%' || true
     echo "== $b: load after: $(cut -d' ' -f1-3 /proc/loadavg), wall $(( $(date +%s) - start )) s"
   done
 fi
