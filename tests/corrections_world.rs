@@ -66,7 +66,7 @@ struct BaseTruth {
     /// Per satellite: (IODE of the truth, true common-mode error
     /// orbit + sat clock + iono + tropo, multipath), m.
     sats: BTreeMap<SatId, (u16, f64, f64)>,
-    /// Per (satellite, IODE): Î at the base, m.
+    /// Per (satellite, IODE): Î (+ T̂ with `tropo_model`) at the base, m.
     iono_model: BTreeMap<(SatId, u16), f64>,
 }
 
@@ -119,7 +119,8 @@ fn run_bases(w: World, cfgs: &[CorrectionConfig]) -> Vec<Run> {
             let sats = base_ledger()
                 .map(|l| (l.sat, (l.iode, l.orbit_m + l.sat_clock_m + l.iono_m + l.tropo_m, l.multipath_m)))
                 .collect();
-            let iono_model = rep.samples.iter().map(|s| ((s.sat, s.iode), s.iono_m)).collect();
+            let iono_model =
+                rep.samples.iter().map(|s| ((s.sat, s.iode), s.iono_m + s.tropo_model_m)).collect();
             for s in rep.samples.iter().filter(|s| s.selected) {
                 let e = run.min_el.entry(s.sat).or_insert(s.el_rad);
                 *e = e.min(s.el_rad);
@@ -163,8 +164,14 @@ fn raw_and_smoothed() -> [CorrectionConfig; 2] {
     [CorrectionConfig::default(), smoothed_cfg()]
 }
 
+/// Raw code with the standard troposphere removed from the line (`tropo_model`).
+fn tropo_cfg() -> CorrectionConfig {
+    CorrectionConfig { tropo_model: true, ..CorrectionConfig::default() }
+}
+
 /// Runs shared by several tests (each 2400 s world is simulated once per test binary):
-/// [raw, smoothed] on the default world and on the smooth-ionosphere variant.
+/// [raw, smoothed, raw + tropo model] on the default world and on the smooth-ionosphere
+/// variant.
 fn shared_runs(smooth: bool) -> &'static [Run] {
     use std::sync::OnceLock;
     static DEFAULT: OnceLock<Vec<Run>> = OnceLock::new();
@@ -172,7 +179,8 @@ fn shared_runs(smooth: bool) -> &'static [Run] {
     let cell = if smooth { &SMOOTH } else { &DEFAULT };
     cell.get_or_init(|| {
         let w = if smooth { world_with(0.0, 2400.0, smooth_iono) } else { world(0.0, 2400.0) };
-        let runs = run_bases(w, &raw_and_smoothed());
+        let [raw, smoothed] = raw_and_smoothed();
+        let runs = run_bases(w, &[raw, smoothed, tropo_cfg()]);
         for r in &runs {
             // No IODE change inside 18:00–18:40 (sets are cut every 2 h, switched at odd hours):
             // no fit here is affected by the truth orbit's switchover jump.
@@ -344,7 +352,7 @@ fn smoothed_line_fit_beats_smoothed_rtcm_beyond_300_s() {
 
 /// Seed Fig. 2a on the default scenario, raw code (the default) and carrier-smoothed.
 #[test]
-#[ignore = "seed Fig. 2a claim not met on the default world: worst satellite G03 (el 24->16 deg) e_c mean+1σ 0.57/1.23/2.02 m at l = 120/300/500 s with raw code (0.45/1.19/1.93 smoothed), G13 1.14 m at 500 s (1.18 smoothed). Cause: the ionosphere residual's curvature, not multipath: with base multipath and noise off G03 still reaches 1.84 m (raw) / 1.79 m (smoothed) at 500 s, with the smooth-ionosphere variant 1.01 / 1.00 m (g03_error_budget); no IODE change in the window"]
+#[ignore = "seed Fig. 2a claim not met on the default world: worst satellite G03 (el 24->16 deg) e_c mean+1σ 0.57/1.23/2.02 m at l = 120/300/500 s with raw code (0.45/1.19/1.93 smoothed), G13 1.14 m at 500 s (1.18 smoothed); with the standard troposphere removed from the line (tropo_model) G03 0.89/1.20 m at 300/500 s. Cause: the ionosphere residual's curvature, not multipath: with base multipath and noise off G03 still reaches 1.84 m (raw) / 1.79 m (smoothed) at 500 s, with the smooth-ionosphere variant 1.01 / 1.00 m (g03_error_budget); no IODE change in the window"]
 fn fig2a_correction_error_below_1_m_up_to_500_s() {
     let runs = shared_runs(false);
     let smoothed = sweep(&runs[1], CorrectionConfig::default().window_s, "default/smoothed");
@@ -443,6 +451,33 @@ fn g03_error_budget() {
             })
             .collect();
         println!("G03 e_c mean+1σ at 300/500 s [{name}]: raw {} | smoothed {}", row[0], row[1]);
+    }
+}
+
+/// Removing the standard troposphere from the line (`tropo_model`, the rover adds it back)
+/// takes the slant-delay curvature of low satellites out of the fit: the e_c of G03 (24 → 16°)
+/// and the truth RMS of the line fit fall at long latency, on both worlds.
+#[test]
+fn tropo_model_reduces_the_low_satellite_correction_error() {
+    let g03 = SatId::gps(3).unwrap();
+    let window_s = CorrectionConfig::default().window_s;
+    for smooth in [false, true] {
+        let runs = shared_runs(smooth);
+        let label = if smooth { "smooth-iono" } else { "default" };
+        let raw = sweep(&runs[0], window_s, &format!("{label}/raw"));
+        let tropo = sweep(&runs[2], window_s, &format!("{label}/raw+tropo-model"));
+        let g = |s: &Sweep, l: u64| s.ec[&(l, true)].iter().find(|x| x.0 == g03).map(|x| x.1).unwrap();
+        for l in [300u64, 500] {
+            println!(
+                "[{label}] G03 e_c mean+1σ at {l} s: raw {:.3} m, tropo model {:.3} m",
+                g(&raw, l),
+                g(&tropo, l)
+            );
+            assert!(g(&tropo, l) < g(&raw, l));
+        }
+        for l in [500u64, 800] {
+            assert!(tropo.truth_rms[&(l, true)].0 < raw.truth_rms[&(l, true)].0, "truth RMS at {l} s");
+        }
     }
 }
 

@@ -463,6 +463,7 @@ mod tests {
             n_samples: 501,
             residual_rms_m: 0.3,
             kind: CorrectionKind::LineFit,
+            tropo_modelled: false,
         }
     }
 

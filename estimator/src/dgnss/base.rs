@@ -11,7 +11,9 @@
 //!    clock c·t̂ˢ includes the relativistic term and T_GD (IS-GPS-200 §20.3.3.3.3).
 //!    The reception time is the time tag minus the base clock estimate.
 //! 2. c̃ˢ = ρ_bˢ − R(p_b, p̂ˢ) − c·t̂_b + c·t̂ˢ (eq. 5), d̃ˢ = c̃ˢ − Îˢ (eq. 7) with Î from the
-//!    [`IonoModel`] at the base.
+//!    [`IonoModel`] at the base (with `tropo_model`, also − T̂ˢ of [`StandardTroposphere`]:
+//!    the line then carries only T − T̂, without the curvature of the slant delay of a low
+//!    satellite; the rover adds T̂ back for its own position).
 //! 3. d̃ˢ is appended to the satellite's fit window for that IODE; at each publication a
 //!    least-squares line over [t0 − L, t0] gives a, b (§IV-C).
 //!
@@ -52,7 +54,7 @@ use super::config::CorrectionConfig;
 use super::fit::fit_line;
 use super::message::{CorrectionKind, CorrectionMessage};
 use super::smoothing::{HatchBank, HatchConfig, SmoothingCounters};
-use super::{DgnssError, IonoModel, TropoModel};
+use super::{DgnssError, IonoModel, StandardTroposphere, TropoModel};
 use crate::ephemeris::{transmit_state, BroadcastEphemeris, EphemerisStore};
 use crate::frames::{azimuth_elevation, Ecef, Geodetic, GPS_L1_WAVELENGTH_M, SPEED_OF_LIGHT_M_S};
 use crate::observation::ObservationEpoch;
@@ -91,6 +93,9 @@ pub struct BaseSample {
     pub selected: bool,
     /// Carrier smoothing applied to the pseudorange, ρ̄ − ρ, m (0 with raw code).
     pub smoothing_m: f64,
+    /// Standard troposphere T̂ removed from d̃ with `tropo_model`, m (0 otherwise):
+    /// d̃ = c̃ − Î − T̂.
+    pub tropo_model_m: f64,
 }
 
 /// What the base did at one epoch.
@@ -351,12 +356,13 @@ impl BaseStation {
                     sat: cand.sat,
                     iode: cand.eph.iode,
                     c_m,
-                    d_m: c_m - r.iono_m,
+                    d_m: c_m - r.iono_m - r.tropo_std_m,
                     iono_m: r.iono_m,
                     az_rad: r.az_rad,
                     el_rad: r.el_rad,
                     selected: cand.selected,
                     smoothing_m: *sm,
+                    tropo_model_m: r.tropo_std_m,
                 };
                 self.push_sample(t, &s);
                 samples.push(s);
@@ -397,7 +403,12 @@ impl BaseStation {
                 let iono_m = iono.l1_delay_m(t_rx, &self.geo, az, el);
                 let tropo_m = tropo.slant_delay_m(t_rx, &self.geo, el);
                 let c_before_clock_m = c.pseudorange_m - ts.range_m + SPEED_OF_LIGHT_M_S * ts.sat.clock_s;
-                RawResidual { c_before_clock_m, iono_m, tropo_m, az_rad: az, el_rad: el }
+                let tropo_std_m = if self.config.tropo_model {
+                    StandardTroposphere.slant_delay_m(t_rx, &self.geo, el)
+                } else {
+                    0.0
+                };
+                RawResidual { c_before_clock_m, iono_m, tropo_m, tropo_std_m, az_rad: az, el_rad: el }
             })
             .collect()
     }
@@ -483,6 +494,7 @@ impl BaseStation {
                         n_samples: f.n as u32,
                         residual_rms_m: f.residual_rms,
                         kind,
+                        tropo_modelled: self.config.tropo_model,
                     }),
                 CorrectionKind::Rtcm => {
                     let rw = self.config.rtcm_rate_window_s;
@@ -502,6 +514,7 @@ impl BaseStation {
                         n_samples: f.n as u32,
                         residual_rms_m: f.residual_rms,
                         kind,
+                        tropo_modelled: false,
                     })
                 }
             };
@@ -517,6 +530,8 @@ struct RawResidual {
     c_before_clock_m: f64,
     iono_m: f64,
     tropo_m: f64,
+    /// T̂ of the standard troposphere removed from d̃ (0 without `tropo_model`).
+    tropo_std_m: f64,
     az_rad: f64,
     el_rad: f64,
 }

@@ -50,6 +50,10 @@ pub struct RawCorrectionConfig {
     /// Code–carrier innovation that restarts a satellite's smoothing filter (cycle slip or
     /// clock jump), m.
     pub smoothing_slip_threshold_m: f64,
+    /// Line fit: also remove the standard troposphere T̂ (Saastamoinen + Niell,
+    /// [`super::StandardTroposphere`]) from d̃, like Î, so the line carries only the residual
+    /// T − T̂; the rover adds T̂ for its own position. Off: T stays in the line (seed eq. 6).
+    pub tropo_model: bool,
 }
 
 impl Default for RawCorrectionConfig {
@@ -66,6 +70,7 @@ impl Default for RawCorrectionConfig {
             smoothing_tau_s: 0.0,
             smoothing_iono_aided: true,
             smoothing_slip_threshold_m: 10.0,
+            tropo_model: false,
         }
     }
 }
@@ -95,6 +100,8 @@ pub struct CorrectionConfig {
     pub smoothing_iono_aided: bool,
     /// Slip threshold of the smoothing filter, m (> 0).
     pub smoothing_slip_threshold_m: f64,
+    /// Remove the standard troposphere from the line-fit d̃ (the rover adds it back).
+    pub tropo_model: bool,
 }
 
 impl CorrectionConfig {
@@ -171,6 +178,7 @@ impl TryFrom<RawCorrectionConfig> for CorrectionConfig {
             smoothing_tau_s: r.smoothing_tau_s,
             smoothing_iono_aided: r.smoothing_iono_aided,
             smoothing_slip_threshold_m: positive("smoothing_slip_threshold_m", r.smoothing_slip_threshold_m)?,
+            tropo_model: r.tropo_model,
         })
     }
 }

@@ -45,6 +45,11 @@ pub struct CorrectionMessage {
     pub residual_rms_m: f64,
     /// Reconstruction rule.
     pub kind: CorrectionKind,
+    /// Line fit only: the base removed the standard troposphere T̂
+    /// ([`super::StandardTroposphere`]) from d̃ as well as Î, so the rover adds T̂ for its own
+    /// position (`tropo_model` in the configuration). False: T stays inside the line (eq. 6).
+    #[serde(default)]
+    pub tropo_modelled: bool,
 }
 
 impl CorrectionMessage {

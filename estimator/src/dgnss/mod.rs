@@ -38,7 +38,8 @@
 //!   code–carrier divergence of the base filter (≈ −2τ·d(I − Î)/dt) is a correction error:
 //!   on the default world it outweighs the multipath the filter removes, and smoothing both
 //!   kinds removes the line fit's advantage over the RTCM-style baseline (see [`smoothing`]).
-//! * The troposphere is kept inside the correction, as in the seed's eq. 6: the fitted line
+//! * The troposphere is kept inside the correction (unless `tropo_model`, which removes the
+//!   standard model T̂ at the base and adds it back at the rover), as in the seed's eq. 6: the fitted line
 //!   carries T (a slowly varying, highly predictable term), and no tropospheric model has to
 //!   agree between base and rover. A tropospheric model is used only to reduce the spread of
 //!   the base clock estimate (see [`base`]).

@@ -18,7 +18,8 @@
 //! Line fit: ĉ = a + b(t − t0) + Î(t), Î from the same [`IonoModel`] as the base, evaluated
 //! for the rover's approximate position (its latest fix, or the base position: Î varies by
 //! millimetres over a few kilometres of model gradient) and the satellite direction computed
-//! with the message's IODE. RTCM-style: ĉ = PRC + RRC(t − t0).
+//! with the message's IODE; plus the standard troposphere T̂ for that position if the message
+//! says the base removed it (`tropo_modelled`). RTCM-style: ĉ = PRC + RRC(t − t0).
 //!
 //! The model of Δρ is R(p_r, p̂ˢ) + c·t_r − c·t̂ˢ − c·δt_b + M_rˢ + η_rˢ + (ĉ(t;t) − ĉ(t;t0))
 //! with p̂ˢ and t̂ˢ from the ephemeris of `iode` (eq. 11 with the satellite clock written out;
@@ -26,7 +27,7 @@
 //! IODE).
 
 use super::message::{CorrectionKind, CorrectionMessage};
-use super::IonoModel;
+use super::{IonoModel, StandardTroposphere, TropoModel};
 use crate::ddiff::{CompensatedMeasurement, GnssEpoch, NoiseModel};
 use crate::ephemeris::{transmit_state, EphemerisStore, TransmitState};
 use crate::frames::{azimuth_elevation, Ecef, SPEED_OF_LIGHT_M_S};
@@ -180,7 +181,10 @@ fn reconstruct(
     let lin = msg.linear_part_m(t);
     let c = match msg.kind {
         CorrectionKind::Rtcm => lin,
-        CorrectionKind::LineFit => lin + iono.l1_delay_m(t, &geo, az, el),
+        CorrectionKind::LineFit => {
+            let tropo = if msg.tropo_modelled { StandardTroposphere.slant_delay_m(t, &geo, el) } else { 0.0 };
+            lin + iono.l1_delay_m(t, &geo, az, el) + tropo
+        }
     };
     Ok((c, ts, el))
 }

@@ -557,3 +557,38 @@ fn compensated_measurement_adapter() {
         assert!(r.abs() < 5.0, "{r}");
     }
 }
+
+/// `tropo_model`: the base removes the standard troposphere T̂ from d̃ and flags its line-fit
+/// messages; the rover adds T̂ back, so at the base position the reconstructed correction is
+/// the one without the option (to 1 mm over a 60 s fit, where T̂ is linear to well below a
+/// millimetre), while the line itself carries T̂ less.
+#[test]
+fn tropo_model_round_trips_through_the_rover() {
+    let mut sy = Synth::new(5, 0.0, 21);
+    let ephs = sy.store();
+    let mut plain = BaseStation::new(sy.base, CorrectionConfig::default()).unwrap();
+    let mut with = BaseStation::new(sy.base, cfg(|c| c.tropo_model = true)).unwrap();
+    let (mut mp, mut mw) = (Vec::new(), Vec::new());
+    for k in 0..60 {
+        let t = sy.t_ref.add_seconds(k as f64);
+        let ep = sy.epoch(t, &[]);
+        let rp = plain.process_epoch(&ep, &ephs, &iono_model, &NoTroposphere).unwrap();
+        let rw = with.process_epoch(&ep, &ephs, &iono_model, &NoTroposphere).unwrap();
+        for (a, b) in rp.samples.iter().zip(&rw.samples) {
+            assert_eq!(a.tropo_model_m, 0.0);
+            assert!(b.tropo_model_m > 2.0, "slant troposphere {} m", b.tropo_model_m);
+            assert!((a.d_m - (b.d_m + b.tropo_model_m)).abs() < 1e-9);
+        }
+        mp = rp.messages;
+        mw = rw.messages;
+    }
+    assert_eq!(mp.len(), 5);
+    let t = sy.t_ref.add_seconds(59.0);
+    for (a, b) in mp.iter().zip(&mw) {
+        assert!(!a.tropo_modelled && b.tropo_modelled);
+        assert!(b.a_m < a.a_m - 2.0, "the line must not carry T̂");
+        let ca = reconstruct_m(a, t, &ephs, &iono_model, &sy.base).unwrap();
+        let cb = reconstruct_m(b, t, &ephs, &iono_model, &sy.base).unwrap();
+        assert!((ca - cb).abs() < 1e-3, "reconstructed {ca} vs {cb}");
+    }
+}
