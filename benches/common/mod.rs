@@ -19,7 +19,7 @@ use std::sync::{Arc, Mutex};
 
 /// The built-in default scenario with `seed` over its first `duration_s`.
 pub fn scenario(seed: u64, duration_s: f64) -> Scenario {
-    let mut sc = experiment::load_scenario(None).expect("built-in scenario");
+    let mut sc = experiment::load_scenario(None).expect("built-in scenario").scenario;
     sc.seed = seed;
     sc.time.duration_s = duration_s;
     sc
@@ -27,7 +27,7 @@ pub fn scenario(seed: u64, duration_s: f64) -> Scenario {
 
 /// The built-in scenario's own seed.
 pub fn default_seed() -> u64 {
-    experiment::load_scenario(None).expect("built-in scenario").seed
+    experiment::load_scenario(None).expect("built-in scenario").scenario.seed
 }
 
 /// World + base station + IMU record of the default scenario over `duration_s`.
