@@ -548,6 +548,7 @@ fn epoch(m: usize, t: GpsTime, rx: &Geodetic) -> GnssEpoch {
                 cn0_dbhz: None,
                 sigma_pr_m: 0.5,
                 sigma_rr_m_s: 0.05,
+                correction_age_s: None,
             }
         })
         .collect();

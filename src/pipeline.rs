@@ -285,6 +285,7 @@ fn rover_epoch(
                     cn0_dbhz: o.cn0_dbhz,
                     sigma_pr_m,
                     sigma_rr_m_s,
+                    correction_age_s: Some(c.age_s),
                 })
             })
             .collect();

@@ -64,6 +64,97 @@ pub struct CompensatedMeasurement {
     pub sigma_pr_m: f64,
     /// Standard deviation of the undifferenced range-rate white noise, m/s.
     pub sigma_rr_m_s: f64,
+    /// Age t − t0 of the differential correction applied to the pseudorange, s (`None`:
+    /// unknown or no correction). A receiver knows it from the message's time of
+    /// applicability; [`CorrectionErrorModel`] turns it into a variance.
+    pub correction_age_s: Option<f64>,
+}
+
+/// The error of an aged differential correction, one first-order Gauss–Markov process per
+/// satellite (an undifferenced pseudorange bias, like multipath): correlation time τ_c and
+/// an age-dependent variance σ_c²(age) = σ₀² + (k·age)².
+///
+/// The variance law is the age-degradation term of SBAS and DGNSS error bounds (RTCA DO-229
+/// §A.4.5: the fast/long-term correction degradation grows with the age of the message;
+/// RTCM SC-104's UDRE plus the rate-of-change uncertainty times the age): a correction
+/// extrapolated with its rate drifts away from the truth about linearly with the
+/// extrapolation time, because the fitted rate is itself uncertain. The error is a Markov
+/// process, not white noise, because consecutive messages come from line fits over almost
+/// the same window (seed §VI-A: L = 500 s) and are extrapolated over the same age: it
+/// changes over the time the window needs to renew, and a filter that treated it as white
+/// would average it away (measured: white inflation left the NEES optimistic and made the
+/// NIS conservative, `tests/prop_consistency.rs`).
+///
+/// Default parameters, from what the base station itself can compute (seed eq. 40, Fig. 2a):
+/// the RMS over satellites and epochs of e_c(ℓ) = ĉ(k; k) − ĉ(k; k − ℓ) on the default drive
+/// (line fit, L = 500 s, three seeds) grows as 0.0022–0.0036·ℓ m for ℓ = 30–500 s, and
+/// nothing of it is common to the satellites (so all of it survives double differencing;
+/// `tests/diag_dd_errors.rs::base_ec_between_satellites_rms_vs_latency`): k = 0.0028 m/s,
+/// the pooled slope. τ_c = L = 500 s, the time over which the fit window is renewed. σ₀, the
+/// error of a fresh correction (base multipath left after the fit, spatial decorrelation),
+/// is invisible to e_c (0 at ℓ = 0); it is 0 by default because the rover's own multipath
+/// model already bounds the double-difference error at ℓ = 0 (measured row by row in
+/// `tests/diag_dd_errors.rs::dd_error_budget_actual_vs_assumed`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CorrectionErrorModel {
+    /// σ₀, the error of a fresh correction, m.
+    pub sigma0_m: f64,
+    /// Growth rate k of the error standard deviation with the age, m/s.
+    pub growth_m_s: f64,
+    /// Correlation time τ_c, s.
+    pub tau_s: f64,
+}
+
+/// Variance floor of a correction-error state, m² (keeps the covariance positive definite
+/// when the model is switched off or the age is unknown).
+pub const CORRECTION_ERROR_FLOOR_M2: f64 = 1e-6;
+
+impl Default for CorrectionErrorModel {
+    /// σ₀ = 0, k = 0.0028 m/s, τ_c = 500 s (see the type's docs).
+    fn default() -> Self {
+        Self { sigma0_m: 0.0, growth_m_s: 0.0028, tau_s: 500.0 }
+    }
+}
+
+impl CorrectionErrorModel {
+    /// No correction error (the seed's model): the states stay at the floor variance.
+    pub fn none() -> Self {
+        Self { sigma0_m: 0.0, growth_m_s: 0.0, tau_s: 500.0 }
+    }
+
+    /// σ_c²(age), m², never below [`CORRECTION_ERROR_FLOOR_M2`]; the floor for an unknown
+    /// age.
+    pub fn variance_m2(&self, age_s: Option<f64>) -> f64 {
+        let v = match age_s {
+            Some(a) if a.is_finite() => self.sigma0_m.powi(2) + (self.growth_m_s * a.max(0.0)).powi(2),
+            _ => 0.0,
+        };
+        v.max(CORRECTION_ERROR_FLOOR_M2)
+    }
+
+    /// Transition and process noise (φ, q) of one state over `dt_s` whose variance target
+    /// moves from `var_prev_m2` to `var_now_m2`: φ = e^{−T/τ_c},
+    /// q = max(σ_now²(1 − φ²), σ_now² − φ² σ_prev²), so the state's variance follows a
+    /// growing age (outage) at once and otherwise stays at its stationary value.
+    pub fn discretize(&self, dt_s: f64, var_prev_m2: f64, var_now_m2: f64) -> (f64, f64) {
+        let phi = (-dt_s / self.tau_s).exp();
+        let q = (var_now_m2 * (1.0 - phi * phi)).max(var_now_m2 - phi * phi * var_prev_m2);
+        (phi, q.max(0.0))
+    }
+
+    /// Check the values; the error names the field.
+    pub fn validate(&self) -> Result<(), (&'static str, f64)> {
+        if !(self.sigma0_m >= 0.0 && self.sigma0_m.is_finite()) {
+            return Err(("correction_error.sigma0_m", self.sigma0_m));
+        }
+        if !(self.growth_m_s >= 0.0 && self.growth_m_s.is_finite()) {
+            return Err(("correction_error.growth_m_s", self.growth_m_s));
+        }
+        if !(self.tau_s > 0.0 && self.tau_s.is_finite()) {
+            return Err(("correction_error.tau_s", self.tau_s));
+        }
+        Ok(())
+    }
 }
 
 /// All compensated rover measurements at one receiver epoch.
@@ -384,6 +475,7 @@ mod tests {
             cn0_dbhz: None,
             sigma_pr_m: 0.5 + prn as f64 * 0.1,
             sigma_rr_m_s: 0.05,
+            correction_age_s: None,
         }
     }
 

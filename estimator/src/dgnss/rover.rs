@@ -242,6 +242,7 @@ impl CompensatedPseudorange {
             cn0_dbhz: obs.cn0_dbhz,
             sigma_pr_m,
             sigma_rr_m_s,
+            correction_age_s: Some(self.age_s),
         }
     }
 }

@@ -1,8 +1,11 @@
 //! The GNSS-only PVA Kalman filter (seed §V-A1, §V-B1: eq. 20–23 and 36).
 //!
-//! **State** x = [p, v, a, M] ∈ ℝ^{9+m} (eq. 20): ECEF antenna position, velocity and
-//! acceleration, and one *undifferenced* pseudorange multipath state M^s per tracked
-//! satellite. Offsets are the constants [`POS`], [`VEL`], [`ACC`], [`MP`].
+//! **State** x = [p, v, a, (M, E)] ∈ ℝ^{9+2m} (eq. 20): ECEF antenna position, velocity and
+//! acceleration, and per tracked satellite two *undifferenced* pseudorange bias states: the
+//! rover multipath M^s and the error E^s of the aged differential correction
+//! ([`crate::ddiff::CorrectionErrorModel`]; not in the seed, whose eq. 20 has M only), stored
+//! as the pair (M^s, E^s) at [`MP`] + 2i. Offsets are the constants [`POS`], [`VEL`], [`ACC`],
+//! [`MP`].
 //!
 //! **Process model.** Per ECEF axis the acceleration is a first-order Gauss–Markov
 //! ("Singer") process ȧ = −a/τ_a + w, with the white jerk w of power spectral density q
@@ -15,10 +18,13 @@
 //! [[−F, GGᵀ], [0, Fᵀ]]·T (Φ₁ is also known in closed form, Singer 1970, which the tests
 //! compare). Each multipath state is an independent Gauss–Markov process with correlation
 //! time τ_M and an elevation-dependent stationary variance σ_M²(el) = σ_M0² (1 + a/sin² el):
-//! Φ = e^{−T/τ_M}, Q = σ_M²(1 − e^{−2T/τ_M}) (Farrell §4.9).
+//! Φ = e^{−T/τ_M}, Q = σ_M²(1 − e^{−2T/τ_M}) (Farrell §4.9). The correction error E^s is a
+//! Gauss–Markov process too, with a long correlation time and a variance that grows with
+//! the correction's age (which the receiver knows from the message):
+//! [`crate::ddiff::CorrectionErrorModel::discretize`].
 //!
 //! **Measurements** (eq. 14, 18, 36): pseudorange DDs ∇Δρ^s with H row
-//! [(1^s − 1^{s_p}), 0, 0, e_s − e_{s_p}] and Doppler DDs with [0, (1^s − 1^{s_p}), 0, 0].
+//! [(1^s − 1^{s_p}), 0, 0, e_s − e_{s_p}] (e_s selecting both bias states of s) and Doppler DDs with [0, (1^s − 1^{s_p}), 0, 0].
 //! The predicted pseudorange DD uses the exact ranges (an EKF step in position; the DD
 //! Doppler is linear). The DD noise covariance is the full D Σ Dᵀ by default
 //! ([`crate::ddiff::DdCovariance`]); rows failing the Neyman–Pearson test are dropped with
@@ -58,7 +64,7 @@
 
 use super::kalman::{self, LinearMeasurement, RowLabel, Workspace};
 use super::{Divergence, FilterError, MeasurementCounts, RoverFilter, Solution, SolutionStatus};
-use crate::ddiff::{DdCovariance, DdKind, DdOptions, DdSet, GnssEpoch};
+use crate::ddiff::{CorrectionErrorModel, DdCovariance, DdKind, DdOptions, DdSet, GnssEpoch};
 use crate::frames::Ecef;
 use crate::lsq::{single_epoch_fix, LsqOptions};
 use crate::outlier::NpTest;
@@ -72,7 +78,8 @@ pub const POS: usize = 0;
 pub const VEL: usize = 3;
 /// Offset of the acceleration block.
 pub const ACC: usize = 6;
-/// Offset of the first multipath state.
+/// Offset of the first multipath state; satellite i has its multipath at `MP + 2i` and its
+/// correction error at `MP + 2i + 1`.
 pub const MP: usize = 9;
 
 /// Configuration of the PVA filter.
@@ -90,6 +97,8 @@ pub struct PvaConfig {
     pub mp_sigma0_m: f64,
     /// Multipath elevation coefficient a: σ_M² = σ_M0² (1 + a / sin² el).
     pub mp_elevation_a: f64,
+    /// Error model of the aged differential corrections (one state per satellite).
+    pub correction_error: CorrectionErrorModel,
     /// Double-difference formation options (mask, Doppler on/off).
     pub dd: DdOptions,
     /// DD covariance model.
@@ -134,6 +143,7 @@ impl Default for PvaConfig {
             mp_tau_s: 30.0,
             mp_sigma0_m: 0.4,
             mp_elevation_a: 1.0,
+            correction_error: CorrectionErrorModel::default(),
             dd: DdOptions::default(),
             covariance: DdCovariance::Full,
             np: NpTest::default(),
@@ -186,7 +196,9 @@ impl PvaConfig {
                 return Err(FilterError::Config { field, value, reason });
             }
         }
-        Ok(())
+        self.correction_error
+            .validate()
+            .map_err(|(field, value)| FilterError::Config { field, value, reason: "must be >= 0 (tau > 0)" })
     }
 
     /// Stationary multipath variance at elevation `el_rad`, m².
@@ -242,6 +254,10 @@ pub struct PvaFilter {
     mp_last_seen: Vec<GpsTime>,
     /// Last elevation of each, rad.
     mp_el_rad: Vec<f64>,
+    /// Age of each satellite's correction at the latest epoch, s.
+    ce_age_s: Vec<Option<f64>>,
+    /// Variance target of each correction-error state at the last prediction, m².
+    ce_var_m2: Vec<f64>,
     t: Option<GpsTime>,
     ws: Workspace,
     phi: DMatrix<f64>,
@@ -265,6 +281,8 @@ impl PvaFilter {
             mp_sats: Vec::new(),
             mp_last_seen: Vec::new(),
             mp_el_rad: Vec::new(),
+            ce_age_s: Vec::new(),
+            ce_var_m2: Vec::new(),
             t: None,
             ws: Workspace::default(),
             phi: DMatrix::zeros(0, 0),
@@ -280,7 +298,7 @@ impl PvaFilter {
         &self.cfg
     }
 
-    /// The state vector [p, v, a, M].
+    /// The state vector [p, v, a, (M, E) per satellite].
     pub fn state(&self) -> &DVector<f64> {
         &self.x
     }
@@ -306,33 +324,41 @@ impl PvaFilter {
     }
 
     fn n(&self) -> usize {
-        MP + self.mp_sats.len()
+        MP + 2 * self.mp_sats.len()
     }
 
+    /// Index of `sat`'s multipath state (its correction-error state follows it).
     fn mp_index(&self, sat: SatId) -> Option<usize> {
-        self.mp_sats.iter().position(|&s| s == sat).map(|i| MP + i)
+        self.mp_sats.iter().position(|&s| s == sat).map(|i| MP + 2 * i)
     }
 
-    /// Add a multipath state for `sat` at 0 with its stationary variance.
-    fn add_sat(&mut self, sat: SatId, el_rad: f64, t: GpsTime) {
+    /// Add the multipath and correction-error states of `sat` at 0 with their stationary
+    /// variances.
+    fn add_sat(&mut self, sat: SatId, el_rad: f64, age_s: Option<f64>, t: GpsTime) {
         let n = self.n();
-        self.x = std::mem::replace(&mut self.x, DVector::zeros(0)).insert_row(n, 0.0);
+        self.x = std::mem::replace(&mut self.x, DVector::zeros(0)).insert_rows(n, 2, 0.0);
         let p = std::mem::replace(&mut self.p, DMatrix::zeros(0, 0));
-        self.p = p.insert_row(n, 0.0).insert_column(n, 0.0);
+        self.p = p.insert_rows(n, 2, 0.0).insert_columns(n, 2, 0.0);
         self.p[(n, n)] = self.cfg.mp_variance_m2(el_rad);
+        let ce = self.cfg.correction_error.variance_m2(age_s);
+        self.p[(n + 1, n + 1)] = ce;
         self.mp_sats.push(sat);
         self.mp_last_seen.push(t);
         self.mp_el_rad.push(el_rad);
+        self.ce_age_s.push(age_s);
+        self.ce_var_m2.push(ce);
     }
 
     fn remove_state(&mut self, i: usize) {
-        let k = MP + i;
-        self.x = std::mem::replace(&mut self.x, DVector::zeros(0)).remove_row(k);
+        let k = MP + 2 * i;
+        self.x = std::mem::replace(&mut self.x, DVector::zeros(0)).remove_rows(k, 2);
         let p = std::mem::replace(&mut self.p, DMatrix::zeros(0, 0));
-        self.p = p.remove_row(k).remove_column(k);
+        self.p = p.remove_rows(k, 2).remove_columns(k, 2);
         self.mp_sats.remove(i);
         self.mp_last_seen.remove(i);
         self.mp_el_rad.remove(i);
+        self.ce_age_s.remove(i);
+        self.ce_var_m2.remove(i);
     }
 
     /// ECEF jerk PSD matrix Q_c at the current position.
@@ -380,13 +406,19 @@ impl PvaFilter {
         }
         let e = (-dt_s / self.cfg.mp_tau_s).exp();
         for i in 0..self.mp_sats.len() {
-            self.phi[(MP + i, MP + i)] = e;
-            self.q[(MP + i, MP + i)] = self.cfg.mp_variance_m2(self.mp_el_rad[i]) * (1.0 - e * e);
+            let (k, c) = (MP + 2 * i, MP + 2 * i + 1);
+            self.phi[(k, k)] = e;
+            self.q[(k, k)] = self.cfg.mp_variance_m2(self.mp_el_rad[i]) * (1.0 - e * e);
+            let var_now = self.cfg.correction_error.variance_m2(self.ce_age_s[i]);
+            let (phi_c, q_c) = self.cfg.correction_error.discretize(dt_s, self.ce_var_m2[i], var_now);
+            self.ce_var_m2[i] = var_now;
+            self.phi[(c, c)] = phi_c;
+            self.q[(c, c)] = q_c;
         }
         let pva = SMatrix::<f64, 9, 9>::from_fn(|i, j| self.phi[(i, j)]) * self.x.fixed_rows::<9>(0);
         self.x.fixed_rows_mut::<9>(0).copy_from(&pva);
         for i in MP..n {
-            self.x[i] *= e;
+            self.x[i] *= self.phi[(i, i)];
         }
         kalman::predict_covariance(&mut self.p, &self.phi, &self.q, &mut self.ws)?;
         Ok(())
@@ -434,6 +466,8 @@ impl PvaFilter {
         self.mp_sats.clear();
         self.mp_last_seen.clear();
         self.mp_el_rad.clear();
+        self.ce_age_s.clear();
+        self.ce_var_m2.clear();
         self.x = DVector::zeros(MP);
         self.p = DMatrix::zeros(MP, MP);
         self.x.fixed_rows_mut::<3>(POS).copy_from(&fix.pos_m.0);
@@ -459,8 +493,10 @@ impl PvaFilter {
     fn manage_satellites(&mut self, epoch: &GnssEpoch) {
         for m in &epoch.meas {
             if let Some(k) = self.mp_index(m.sat) {
-                self.mp_last_seen[k - MP] = epoch.t;
-                self.mp_el_rad[k - MP] = m.el_rad;
+                let i = (k - MP) / 2;
+                self.mp_last_seen[i] = epoch.t;
+                self.mp_el_rad[i] = m.el_rad;
+                self.ce_age_s[i] = m.correction_age_s;
             }
         }
         let mut i = 0;
@@ -490,8 +526,9 @@ impl PvaFilter {
         counts.sats_usable = dd.sats_used.len();
         for &sat in &dd.sats_used {
             if self.mp_index(sat).is_none() {
-                let el = epoch.meas.iter().find(|m| m.sat == sat).map_or(0.5, |m| m.el_rad);
-                self.add_sat(sat, el, epoch.t);
+                let m = epoch.meas.iter().find(|m| m.sat == sat);
+                let (el, age) = m.map_or((0.5, None), |m| (m.el_rad, m.correction_age_s));
+                self.add_sat(sat, el, age, epoch.t);
             }
         }
         let n = self.n();
@@ -510,10 +547,13 @@ impl PvaFilter {
                         h[(j, POS + k)] = g[k];
                     }
                     // Both indices exist: every satellite in the set was just ensured a state.
+                    // Multipath and correction error of the satellite, minus the pivot's.
                     if let (Some(is), Some(ip)) = (self.mp_index(row.sat), self.mp_index(row.pivot)) {
-                        h[(j, is)] += 1.0;
-                        h[(j, ip)] -= 1.0;
-                        pred += self.x[is] - self.x[ip];
+                        for d in 0..2 {
+                            h[(j, is + d)] += 1.0;
+                            h[(j, ip + d)] -= 1.0;
+                            pred += self.x[is + d] - self.x[ip + d];
+                        }
                     }
                     counts.pr_available += 1;
                 }
@@ -684,6 +724,8 @@ impl PvaFilter {
         self.mp_sats.clear();
         self.mp_last_seen.clear();
         self.mp_el_rad.clear();
+        self.ce_age_s.clear();
+        self.ce_var_m2.clear();
         self.x = DVector::zeros(MP);
         self.p = DMatrix::zeros(MP, MP);
         self.disc = None;

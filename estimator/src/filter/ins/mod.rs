@@ -3,8 +3,11 @@
 //! **Nominal state** (eq. 24): the strapdown navigation state of the IMU reference point
 //! ([`crate::insmech::NavState`]: ECEF position, velocity, attitude quaternion), the
 //! accelerometer and gyro bias estimates b̂_a, b̂_g (body axes) and one undifferenced
-//! multipath estimate M̂^s per tracked satellite. **Error state** (eq. 37): δx ∈ ℝ^{15+m},
-//! see [`model`] for its definition, dynamics and discretization.
+//! multipath estimate M̂^s per tracked satellite, followed by the estimate Ê^s of the error
+//! of that satellite's aged differential correction (not in the seed; the model and its
+//! parameters are [`crate::ddiff::CorrectionErrorModel`]'s, the same as the PVA filter's).
+//! **Error state** (eq. 37): δx ∈ ℝ^{15+2m} (the pair δM^s, δE^s at `MP + 2i`), see
+//! [`model`] for the inertial part's definition, dynamics and discretization.
 //!
 //! **Time propagation** (eq. 27–31): every IMU sample (200 Hz) advances the nominal state
 //! with the two-sample strapdown algorithm of [`crate::insmech::Strapdown`] using the
@@ -21,7 +24,7 @@
 //! lever-arm helpers). With g = 1^s − 1^{s_p} the Jacobian rows are
 //!
 //! ```text
-//! pseudorange DD:  [ gᵀ, 0, −gᵀ[(Ĉl)×], 0, 0, e_s − e_{s_p} ]
+//! pseudorange DD:  [ gᵀ, 0, −gᵀ[(Ĉl)×], 0, 0, e_s − e_{s_p} ]   (e_s: both bias states of s)
 //! Doppler DD:      [ 0, gᵀ, −gᵀ[(Ĉ(ω̂_eb×l))×], 0, gᵀ Ĉ [l×], 0 ]
 //! ```
 //!
@@ -87,7 +90,7 @@ pub mod replay;
 
 use super::kalman::{self, LinearMeasurement, RowLabel, UpdateOutcome, Workspace};
 use super::{Divergence, FilterError, MeasurementCounts, RoverFilter, Solution, SolutionStatus};
-use crate::ddiff::{DdCovariance, DdKind, DdOptions, DdSet, GnssEpoch};
+use crate::ddiff::{CorrectionErrorModel, DdCovariance, DdKind, DdOptions, DdSet, GnssEpoch};
 use crate::frames::{earth_rate_ecef_rad_s, normal_gravity_m_s2, skew, Body, Ecef};
 use crate::insmech::{ImuSample, NavState, Strapdown};
 use crate::lsq::{single_epoch_fix, LsqOptions, PointFix};
@@ -116,6 +119,8 @@ pub struct InsConfig {
     pub mp_sigma0_m: f64,
     /// Multipath elevation coefficient a: σ_M² = σ_M0² (1 + a / sin² el).
     pub mp_elevation_a: f64,
+    /// Error model of the aged differential corrections (one state per satellite).
+    pub correction_error: CorrectionErrorModel,
     /// Double-difference options.
     pub dd: DdOptions,
     /// DD covariance model.
@@ -171,6 +176,7 @@ impl Default for InsConfig {
             mp_tau_s: 30.0,
             mp_sigma0_m: 0.4,
             mp_elevation_a: 1.0,
+            correction_error: CorrectionErrorModel::default(),
             dd: DdOptions::default(),
             covariance: DdCovariance::Full,
             np: NpTest::default(),
@@ -237,7 +243,9 @@ impl InsConfig {
                 reason: "must be finite",
             });
         }
-        Ok(())
+        self.correction_error
+            .validate()
+            .map_err(|(field, value)| FilterError::Config { field, value, reason: "out of range" })
     }
 
     /// Stationary multipath variance at elevation `el_rad`, m².
@@ -298,12 +306,16 @@ pub struct InsFilter {
     nav: NavState,
     ba: Vector3<f64>,
     bg: Vector3<f64>,
-    /// Multipath estimates M̂, one per `mp_sats` entry.
+    /// Bias estimates (M̂, Ê), two per `mp_sats` entry.
     mp: Vec<f64>,
     mp_sats: Vec<SatId>,
     mp_last_seen: Vec<GpsTime>,
     mp_el_rad: Vec<f64>,
-    /// Error covariance (15 + m).
+    /// Age of each satellite's correction at the latest epoch, s.
+    ce_age_s: Vec<Option<f64>>,
+    /// Variance target of each correction-error state at the last prediction, m².
+    ce_var_m2: Vec<f64>,
+    /// Error covariance (15 + 2m).
     p: DMatrix<f64>,
     running: bool,
     provisional: Option<Provisional>,
@@ -345,6 +357,8 @@ impl InsFilter {
             mp_sats: Vec::new(),
             mp_last_seen: Vec::new(),
             mp_el_rad: Vec::new(),
+            ce_age_s: Vec::new(),
+            ce_var_m2: Vec::new(),
             p: DMatrix::zeros(N_INS, N_INS),
             running: false,
             provisional: None,
@@ -419,7 +433,7 @@ impl InsFilter {
     }
 
     fn n(&self) -> usize {
-        MP + self.mp_sats.len()
+        MP + 2 * self.mp_sats.len()
     }
 
     fn mp_index(&self, sat: SatId) -> Option<usize> {
@@ -495,25 +509,31 @@ impl InsFilter {
         j
     }
 
-    fn add_sat(&mut self, sat: SatId, el_rad: f64, t: GpsTime) {
+    fn add_sat(&mut self, sat: SatId, el_rad: f64, age_s: Option<f64>, t: GpsTime) {
         let n = self.n();
         let p = std::mem::replace(&mut self.p, DMatrix::zeros(0, 0));
-        self.p = p.insert_row(n, 0.0).insert_column(n, 0.0);
+        self.p = p.insert_rows(n, 2, 0.0).insert_columns(n, 2, 0.0);
         self.p[(n, n)] = self.cfg.mp_variance_m2(el_rad);
-        self.mp.push(0.0);
+        let ce = self.cfg.correction_error.variance_m2(age_s);
+        self.p[(n + 1, n + 1)] = ce;
+        self.mp.extend([0.0, 0.0]);
         self.mp_sats.push(sat);
         self.mp_last_seen.push(t);
         self.mp_el_rad.push(el_rad);
+        self.ce_age_s.push(age_s);
+        self.ce_var_m2.push(ce);
     }
 
     fn remove_sat(&mut self, i: usize) {
-        let k = MP + i;
+        let k = MP + 2 * i;
         let p = std::mem::replace(&mut self.p, DMatrix::zeros(0, 0));
-        self.p = p.remove_row(k).remove_column(k);
-        self.mp.remove(i);
+        self.p = p.remove_rows(k, 2).remove_columns(k, 2);
+        self.mp.drain(2 * i..2 * i + 2);
         self.mp_sats.remove(i);
         self.mp_last_seen.remove(i);
         self.mp_el_rad.remove(i);
+        self.ce_age_s.remove(i);
+        self.ce_var_m2.remove(i);
     }
 
     fn manage_satellites(&mut self, epoch: &GnssEpoch) {
@@ -521,6 +541,7 @@ impl InsFilter {
             if let Some(i) = self.mp_index(m.sat) {
                 self.mp_last_seen[i] = epoch.t;
                 self.mp_el_rad[i] = m.el_rad;
+                self.ce_age_s[i] = m.correction_age_s;
             }
         }
         let mut i = 0;
@@ -549,9 +570,16 @@ impl InsFilter {
         self.q.view_mut((0, 0), (N_INS, N_INS)).copy_from(&self.acc.q);
         let e = (-dt_s / self.cfg.mp_tau_s).exp();
         for i in 0..self.mp_sats.len() {
-            self.phi[(MP + i, MP + i)] = e;
-            self.q[(MP + i, MP + i)] = self.cfg.mp_variance_m2(self.mp_el_rad[i]) * (1.0 - e * e);
-            self.mp[i] *= e;
+            let (k, c) = (MP + 2 * i, MP + 2 * i + 1);
+            self.phi[(k, k)] = e;
+            self.q[(k, k)] = self.cfg.mp_variance_m2(self.mp_el_rad[i]) * (1.0 - e * e);
+            self.mp[2 * i] *= e;
+            let var_now = self.cfg.correction_error.variance_m2(self.ce_age_s[i]);
+            let (phi_c, q_c) = self.cfg.correction_error.discretize(dt_s, self.ce_var_m2[i], var_now);
+            self.ce_var_m2[i] = var_now;
+            self.phi[(c, c)] = phi_c;
+            self.q[(c, c)] = q_c;
+            self.mp[2 * i + 1] *= phi_c;
         }
         self.acc.reset();
         kalman::predict_covariance(&mut self.p, &self.phi, &self.q, &mut self.ws)?;
@@ -578,8 +606,9 @@ impl InsFilter {
         counts.sats_usable = dd.sats_used.len();
         for &sat in &dd.sats_used {
             if self.mp_index(sat).is_none() {
-                let el = epoch.meas.iter().find(|m| m.sat == sat).map_or(0.5, |m| m.el_rad);
-                self.add_sat(sat, el, epoch.t);
+                let m = epoch.meas.iter().find(|m| m.sat == sat);
+                let (el, age) = m.map_or((0.5, None), |m| (m.el_rad, m.correction_age_s));
+                self.add_sat(sat, el, age, epoch.t);
             }
         }
         let n = self.n();
@@ -595,9 +624,12 @@ impl InsFilter {
                 DdKind::Pseudorange => {
                     counts.pr_available += 1;
                     if let (Some(is), Some(ip)) = (self.mp_index(row.sat), self.mp_index(row.pivot)) {
-                        h[(r, MP + is)] += 1.0;
-                        h[(r, MP + ip)] -= 1.0;
-                        pred += self.mp[is] - self.mp[ip];
+                        // Multipath and correction error of the satellite, minus the pivot's.
+                        for d in 0..2 {
+                            h[(r, MP + 2 * is + d)] += 1.0;
+                            h[(r, MP + 2 * ip + d)] -= 1.0;
+                            pred += self.mp[2 * is + d] - self.mp[2 * ip + d];
+                        }
                     }
                     0
                 }
@@ -755,6 +787,8 @@ impl InsFilter {
         self.mp_sats.clear();
         self.mp_last_seen.clear();
         self.mp_el_rad.clear();
+        self.ce_age_s.clear();
+        self.ce_var_m2.clear();
         self.p = DMatrix::zeros(N_INS, N_INS);
         let g = fix.pos_m.to_geodetic();
         let c_en = g.rot_ned_from_ecef().transpose();
@@ -1066,6 +1100,8 @@ impl RoverFilter for InsFilter {
         self.mp_sats.clear();
         self.mp_last_seen.clear();
         self.mp_el_rad.clear();
+        self.ce_age_s.clear();
+        self.ce_var_m2.clear();
         self.p = DMatrix::zeros(N_INS, N_INS);
         self.ba = Vector3::zeros();
         self.bg = Vector3::zeros();

@@ -149,6 +149,7 @@ fn simulate_with(
                         cn0_dbhz: None,
                         sigma_pr_m: pr_sigma_m,
                         sigma_rr_m_s: rr_sigma_m_s,
+                        correction_age_s: None,
                     }
                 })
                 .collect();

@@ -128,6 +128,7 @@ impl World {
                 cn0_dbhz: None,
                 sigma_pr_m: s_pr,
                 sigma_rr_m_s: s_rr,
+                correction_age_s: None,
             });
         }
         GnssEpoch { t: t0().add_seconds(t_s), meas }
@@ -426,7 +427,7 @@ fn satellites_come_and_go_without_reset() {
         }
         started = true;
         assert!(kalman::is_positive_definite(f.covariance()), "epoch {k}");
-        assert_eq!(f.state().len(), MP + f.tracked().len());
+        assert_eq!(f.state().len(), MP + 2 * f.tracked().len());
         seen.extend(f.tracked().iter().copied());
         min_tracked = min_tracked.min(f.tracked().len());
     }

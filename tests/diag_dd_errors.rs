@@ -1,0 +1,203 @@
+//! Diagnostic (issue 9, filter consistency): the actual double-difference pseudorange errors
+//! of the default drive against what the filters assume, split with the world's truth ledger
+//! into the rover part (multipath + thermal noise) and the correction part (everything the
+//! correction did not remove: base multipath/noise left after the line fit, extrapolation
+//! over the age, spatial decorrelation). Prints tables; asserts only that data were seen.
+//!
+//! Run: `cargo test --release --test diag_dd_errors -- --ignored --nocapture`.
+
+use dgnss::experiment::prepare;
+use estimator::dgnss::{CorrectionKind, RoverCorrector};
+use estimator::ephemeris::EphemerisStore;
+use estimator::filter::pva::PvaConfig;
+use estimator::frames::Geodetic;
+use estimator::observation::ReceiverRole;
+use estimator::time::GpsTime;
+use sim::channel::{ChannelConfig, CorrectionChannel, LatencyModel};
+
+#[derive(Default, Clone, Copy)]
+struct Acc {
+    n: usize,
+    rover: f64,
+    corr: f64,
+    assumed_noise: f64,
+    assumed_mp: f64,
+    mp_true: f64,
+    noise_true: f64,
+}
+
+fn diag(latency_s: f64, kind: CorrectionKind) {
+    let mut sc = dgnss::experiment::load_scenario(None).expect("scenario");
+    sc.time.duration_s = 500.0 + latency_s + 300.0;
+    let p = prepare(&sc).expect("prepare");
+    let data = &p.dataset;
+    let noise = dgnss::experiments::rover_noise();
+    let pva = PvaConfig::default();
+    let msgs = &data.messages[&kind];
+    let mut channel = CorrectionChannel::new(
+        ChannelConfig { latency: LatencyModel::Fixed { latency_s }, ..Default::default() },
+        data.start,
+        1,
+    );
+    let mut corr = RoverCorrector::new(latency_s + 900.0);
+    let mut ephs = EphemerisStore::new();
+    let p_iono = data.klobuchar;
+    let iono = move |t: GpsTime, rx: &Geodetic, az: f64, el: f64| {
+        estimator::atmosphere::klobuchar_l1_delay_m(&p_iono, t, rx, az, el)
+    };
+    // Elevation bins of 10° for the undifferenced rover terms; DD rows pooled.
+    let mut bins = [Acc::default(); 9];
+    let mut dd = Acc::default();
+    // Correction error per satellite (undifferenced, common mode removed per epoch).
+    let t_from = 500.0 + latency_s;
+    for (k, ep) in data.epochs.iter().enumerate() {
+        if !msgs[k].is_empty() {
+            channel.send(ep.t, &msgs[k]);
+        }
+        for m in channel.deliver_until(ep.t) {
+            corr.receive(m);
+        }
+        for n in &ep.nav {
+            ephs.insert(n.clone());
+        }
+        let ant = ep.rover_antenna_pos_m;
+        let clock_s = ep.rover_clock.bias_s;
+        let comp = corr.compensate(&ep.rover, &ephs, &iono, &ant, clock_s);
+        if data.elapsed_s(ep.t) < t_from {
+            continue;
+        }
+        // (el, rover part, correction part, assumed noise var, assumed mp var)
+        let mut rows = Vec::new();
+        for c in &comp.measurements {
+            let Some(l) = ep.ledger.iter().find(|l| l.receiver == ReceiverRole::Rover && l.sat == c.sat) else {
+                continue;
+            };
+            let Some(o) = ep.rover.get(c.sat) else { continue };
+            let geom = (ant.0 - c.sat_pos_m.0).norm();
+            let total = c.compensated_m + c.sat_clock_m - geom - l.rx_clock_m;
+            let rover = l.multipath_m + l.noise_m;
+            let (s_pr, _) = noise.sigmas(c.el_rad, o.cn0_dbhz);
+            rows.push((c.el_rad, rover, total - rover, s_pr * s_pr, pva.mp_variance_m2(c.el_rad), l.multipath_m, l.noise_m));
+        }
+        rows.retain(|r| r.0 >= 10f64.to_radians());
+        if rows.len() < 2 {
+            continue;
+        }
+        for r in &rows {
+            let b = &mut bins[((r.0.to_degrees() / 10.0) as usize).min(8)];
+            b.n += 1;
+            b.mp_true += r.5 * r.5;
+            b.noise_true += r.6 * r.6;
+            b.assumed_noise += r.3;
+            b.assumed_mp += r.4;
+        }
+        let piv = rows.iter().copied().max_by(|a, b| a.0.total_cmp(&b.0)).unwrap();
+        for r in rows.iter().filter(|r| r.0 != piv.0) {
+            dd.n += 1;
+            dd.rover += (r.1 - piv.1).powi(2);
+            dd.corr += (r.2 - piv.2).powi(2);
+            dd.assumed_noise += r.3 + piv.3;
+            dd.assumed_mp += r.4 + piv.4;
+        }
+    }
+    println!("ℓ = {latency_s} s {kind:?}, epochs [{t_from}, {}) s", sc.time.duration_s);
+    println!("  el bin | n | rms true MP | rms true noise | assumed σ_noise (Cn0) | assumed σ_M prior (PVA/INS)");
+    for (i, b) in bins.iter().enumerate().filter(|(_, b)| b.n > 0) {
+        let n = b.n as f64;
+        println!(
+            "  {:2}-{:2}° | {:5} | {:.3} | {:.3} | {:.3} | {:.3}",
+            10 * i,
+            10 * i + 10,
+            b.n,
+            (b.mp_true / n).sqrt(),
+            (b.noise_true / n).sqrt(),
+            (b.assumed_noise / n).sqrt(),
+            (b.assumed_mp / n).sqrt()
+        );
+    }
+    let n = dd.n as f64;
+    println!(
+        "  DD rows {}: actual rms rover part {:.3} m, correction part {:.3} m; assumed rms noise {:.3} m, MP prior {:.3} m (sum {:.3})",
+        dd.n,
+        (dd.rover / n).sqrt(),
+        (dd.corr / n).sqrt(),
+        (dd.assumed_noise / n).sqrt(),
+        (dd.assumed_mp / n).sqrt(),
+        ((dd.assumed_noise + dd.assumed_mp) / n).sqrt()
+    );
+    assert!(dd.n > 100);
+}
+
+#[test]
+#[ignore = "diagnostic: prints the DD error budget (actual vs assumed), ~1 min"]
+fn dd_error_budget_actual_vs_assumed() {
+    for l in [0.0, 100.0, 250.0, 500.0] {
+        diag(l, CorrectionKind::LineFit);
+    }
+}
+
+/// What the base itself can compute (seed eq. 40, Fig. 2a): the RMS over satellites and
+/// epochs of e_c(ℓ) = ĉ(k; k) − ĉ(k; k − ℓ), line-fit corrections, three seeds.
+#[test]
+#[ignore = "diagnostic: prints the base's e_c(ℓ) RMS, ~1 min"]
+fn base_ec_rms_vs_latency() {
+    for seed in [1u64, 2, 3] {
+        let mut sc = dgnss::experiment::load_scenario(None).expect("scenario");
+        sc.seed = seed;
+        sc.time.duration_s = 1800.0;
+        let p = prepare(&sc).expect("prepare");
+        let mut line = format!("seed {seed}:");
+        for l in [30.0, 60.0, 120.0, 250.0, 500.0] {
+            let ec = dgnss::experiments::ec_per_satellite(&p.dataset, CorrectionKind::LineFit, l);
+            let n: usize = ec.iter().map(|s| s.n).sum();
+            let ms: f64 = ec.iter().map(|s| s.n as f64 * (s.mean_m.powi(2) + s.std_m.powi(2))).sum::<f64>() / n as f64;
+            line += &format!(" ℓ={l}: rms {:.3} m ({:.5} m/s)", ms.sqrt(), ms.sqrt() / l);
+        }
+        println!("{line}");
+    }
+}
+
+/// The part of e_c(ℓ) that survives between-satellite differencing: per epoch, e_c of every
+/// satellite minus the epoch's mean over satellites (what is common cancels in DDs).
+#[test]
+#[ignore = "diagnostic: prints the base's between-satellite e_c(ℓ) RMS, ~1 min"]
+fn base_ec_between_satellites_rms_vs_latency() {
+    use std::collections::BTreeMap;
+    for seed in [1u64, 2, 3] {
+        let mut sc = dgnss::experiment::load_scenario(None).expect("scenario");
+        sc.seed = seed;
+        sc.time.duration_s = 1800.0;
+        let p = prepare(&sc).expect("prepare");
+        let msgs = &p.dataset.messages[&CorrectionKind::LineFit];
+        let mut by_t: BTreeMap<GpsTime, Vec<estimator::dgnss::CorrectionMessage>> = BTreeMap::new();
+        for m in msgs.iter().flatten() {
+            by_t.entry(m.t0).or_default().push(*m);
+        }
+        let mut line = format!("seed {seed}:");
+        for l in [30.0, 120.0, 250.0, 500.0] {
+            let (mut ss, mut n, mut ss_raw) = (0.0, 0usize, 0.0);
+            for (t, now) in by_t.range(p.dataset.start.add_seconds(500.0)..) {
+                let Some(old) = by_t.get(&t.add_seconds(-l)) else { continue };
+                let d: Vec<f64> = now
+                    .iter()
+                    .filter_map(|m| {
+                        let o = old.iter().find(|o| o.sat == m.sat && o.iode == m.iode)?;
+                        Some(m.linear_part_m(*t) - o.linear_part_m(*t))
+                    })
+                    .collect();
+                if d.len() < 2 {
+                    continue;
+                }
+                let mean = d.iter().sum::<f64>() / d.len() as f64;
+                for v in &d {
+                    ss += (v - mean).powi(2) * d.len() as f64 / (d.len() - 1) as f64;
+                    ss_raw += v * v;
+                    n += 1;
+                }
+            }
+            let r = (ss / n as f64).sqrt();
+            line += &format!(" ℓ={l}: rms {:.3} (raw {:.3}) m = {:.5}·ℓ", r, (ss_raw / n as f64).sqrt(), r / l);
+        }
+        println!("{line}");
+    }
+}
