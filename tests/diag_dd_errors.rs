@@ -24,6 +24,8 @@ struct Acc {
     assumed_mp: f64,
     mp_true: f64,
     noise_true: f64,
+    dop_true: f64,
+    dop_assumed: f64,
 }
 
 fn diag(latency_s: f64, kind: CorrectionKind) {
@@ -69,15 +71,27 @@ fn diag(latency_s: f64, kind: CorrectionKind) {
         // (el, rover part, correction part, assumed noise var, assumed mp var)
         let mut rows = Vec::new();
         for c in &comp.measurements {
-            let Some(l) = ep.ledger.iter().find(|l| l.receiver == ReceiverRole::Rover && l.sat == c.sat) else {
+            let Some(l) = ep.ledger.iter().find(|l| l.receiver == ReceiverRole::Rover && l.sat == c.sat)
+            else {
                 continue;
             };
             let Some(o) = ep.rover.get(c.sat) else { continue };
             let geom = (ant.0 - c.sat_pos_m.0).norm();
             let total = c.compensated_m + c.sat_clock_m - geom - l.rx_clock_m;
             let rover = l.multipath_m + l.noise_m;
-            let (s_pr, _) = noise.sigmas(c.el_rad, o.cn0_dbhz);
-            rows.push((c.el_rad, rover, total - rover, s_pr * s_pr, pva.mp_variance_m2(c.el_rad), l.multipath_m, l.noise_m));
+            let (s_pr, s_rr) = noise.sigmas(c.el_rad, o.cn0_dbhz);
+            let dop = l.doppler_noise_hz * estimator::frames::GPS_L1_WAVELENGTH_M;
+            rows.push((
+                c.el_rad,
+                rover,
+                total - rover,
+                s_pr * s_pr,
+                pva.mp_variance_m2(c.el_rad),
+                l.multipath_m,
+                l.noise_m,
+                dop,
+                s_rr,
+            ));
         }
         rows.retain(|r| r.0 >= 10f64.to_radians());
         if rows.len() < 2 {
@@ -88,6 +102,8 @@ fn diag(latency_s: f64, kind: CorrectionKind) {
             b.n += 1;
             b.mp_true += r.5 * r.5;
             b.noise_true += r.6 * r.6;
+            b.dop_true += r.7 * r.7;
+            b.dop_assumed += r.8 * r.8;
             b.assumed_noise += r.3;
             b.assumed_mp += r.4;
         }
@@ -101,18 +117,20 @@ fn diag(latency_s: f64, kind: CorrectionKind) {
         }
     }
     println!("ℓ = {latency_s} s {kind:?}, epochs [{t_from}, {}) s", sc.time.duration_s);
-    println!("  el bin | n | rms true MP | rms true noise | assumed σ_noise (Cn0) | assumed σ_M prior (PVA/INS)");
+    println!("  el bin | n | rms true MP | rms true noise | assumed σ_noise (Cn0) | assumed σ_M prior (PVA/INS) | rms true Doppler noise m/s | assumed σ_rr");
     for (i, b) in bins.iter().enumerate().filter(|(_, b)| b.n > 0) {
         let n = b.n as f64;
         println!(
-            "  {:2}-{:2}° | {:5} | {:.3} | {:.3} | {:.3} | {:.3}",
+            "  {:2}-{:2}° | {:5} | {:.3} | {:.3} | {:.3} | {:.3} | {:.4} | {:.4}",
             10 * i,
             10 * i + 10,
             b.n,
             (b.mp_true / n).sqrt(),
             (b.noise_true / n).sqrt(),
             (b.assumed_noise / n).sqrt(),
-            (b.assumed_mp / n).sqrt()
+            (b.assumed_mp / n).sqrt(),
+            (b.dop_true / n).sqrt(),
+            (b.dop_assumed / n).sqrt()
         );
     }
     let n = dd.n as f64;
@@ -150,7 +168,8 @@ fn base_ec_rms_vs_latency() {
         for l in [30.0, 60.0, 120.0, 250.0, 500.0] {
             let ec = dgnss::experiments::ec_per_satellite(&p.dataset, CorrectionKind::LineFit, l);
             let n: usize = ec.iter().map(|s| s.n).sum();
-            let ms: f64 = ec.iter().map(|s| s.n as f64 * (s.mean_m.powi(2) + s.std_m.powi(2))).sum::<f64>() / n as f64;
+            let ms: f64 =
+                ec.iter().map(|s| s.n as f64 * (s.mean_m.powi(2) + s.std_m.powi(2))).sum::<f64>() / n as f64;
             line += &format!(" ℓ={l}: rms {:.3} m ({:.5} m/s)", ms.sqrt(), ms.sqrt() / l);
         }
         println!("{line}");
@@ -196,7 +215,74 @@ fn base_ec_between_satellites_rms_vs_latency() {
                 }
             }
             let r = (ss / n as f64).sqrt();
-            line += &format!(" ℓ={l}: rms {:.3} (raw {:.3}) m = {:.5}·ℓ", r, (ss_raw / n as f64).sqrt(), r / l);
+            line +=
+                &format!(" ℓ={l}: rms {:.3} (raw {:.3}) m = {:.5}·ℓ", r, (ss_raw / n as f64).sqrt(), r / l);
+        }
+        println!("{line}");
+    }
+}
+
+/// The base as its own integrity monitor (the RTCM/DO-229 practice of checking broadcast
+/// corrections against the reference receiver's later measurements): e_mon(k, ℓ) =
+/// d̃(k) − (a + b·ℓ) of the message published at k − ℓ (same satellite and IODE), with d̃ the
+/// base's raw iono-free correction sample (eq. 7) at k. Its variance is the aged-correction
+/// error variance plus the base's own multipath + noise at k (independent of the aged fit
+/// for ℓ ≫ the base multipath correlation time); the latter is what the fit residual RMS
+/// (`residual_rms_m`, carried in every message) measures. Prints
+/// √(Var e_mon(ℓ) − mean residual²).
+#[test]
+#[ignore = "diagnostic: prints the base monitor's aged-correction error, ~1 min"]
+fn base_monitor_aged_correction_error() {
+    use estimator::dgnss::BaseStation;
+    use std::collections::BTreeMap;
+    for seed in [1u64, 2, 3] {
+        let mut sc = dgnss::experiment::load_scenario(None).expect("scenario");
+        sc.seed = seed;
+        sc.time.duration_s = 1800.0;
+        let p = prepare(&sc).expect("prepare");
+        let data = &p.dataset;
+        let base_pos = sc.base.position.to_ecef();
+        let mut base = BaseStation::new(base_pos, data.corrections.clone()).expect("base");
+        let kl = data.klobuchar;
+        let iono = move |t: GpsTime, rx: &Geodetic, az: f64, el: f64| {
+            estimator::atmosphere::klobuchar_l1_delay_m(&kl, t, rx, az, el)
+        };
+        let tropo = |_t: GpsTime, rx: &Geodetic, el: f64| estimator::atmosphere::tropo_slant_delay_m(rx, el);
+        let mut ephs = EphemerisStore::new();
+        // (sat, iode, t) → d̃; (sat, iode, t0) → message.
+        let mut samples = BTreeMap::new();
+        let mut msgs = BTreeMap::new();
+        for ep in &data.epochs {
+            for n in &ep.nav {
+                ephs.insert(n.clone());
+            }
+            let rep = base.process_epoch(&ep.base, &ephs, &iono, &tropo).expect("base epoch");
+            for s in rep.samples.iter().filter(|s| s.selected) {
+                samples.insert((s.sat, s.iode, ep.t), s.d_m);
+            }
+            for m in rep.messages {
+                msgs.insert((m.sat, m.iode, m.t0), m);
+            }
+        }
+        let mut line = format!("seed {seed}:");
+        for l in [0.0, 60.0, 120.0, 250.0, 500.0] {
+            let (mut ss, mut res2, mut n) = (0.0, 0.0, 0usize);
+            for (&(sat, iode, t), &d) in samples.range(..) {
+                if t.seconds_since(data.start) < 500.0 + l {
+                    continue;
+                }
+                let Some(m) = msgs.get(&(sat, iode, t.add_seconds(-l))) else { continue };
+                ss += (d - m.linear_part_m(t)).powi(2);
+                res2 += m.residual_rms_m.powi(2);
+                n += 1;
+            }
+            let (v, r) = (ss / n as f64, res2 / n as f64);
+            line += &format!(
+                " ℓ={l}: rms e_mon {:.3}, residual {:.3}, aged error {:.3} m",
+                v.sqrt(),
+                r.sqrt(),
+                (v - r).max(0.0).sqrt()
+            );
         }
         println!("{line}");
     }

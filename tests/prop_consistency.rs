@@ -42,7 +42,7 @@ use rayon::prelude::*;
 use sim::imu::ImuSpec;
 
 /// Scenario variations drawn at random.
-const CASES: usize = 4;
+const CASES: usize = 6;
 /// Monte Carlo runs per variation.
 const RUNS: u64 = 6;
 /// Analysed span after warm-up and latency, s.
@@ -311,7 +311,12 @@ fn measure(case: &Case) -> Vec<Measured> {
             let pos: Vec<Vec<f64>> = per_run.iter().map(|(_, s)| s[f].pos.clone()).collect();
             let pv: Vec<Vec<f64>> = per_run.iter().map(|(_, s)| s[f].pv.clone()).collect();
             let nis: Vec<Vec<(f64, usize)>> = per_run.iter().map(|(_, s)| s[f].nis.clone()).collect();
-            Measured { filter: name.clone(), pos: nees_stat(&pos, 3), pv: nees_stat(&pv, 6), nis: nis_stat(&nis) }
+            Measured {
+                filter: name.clone(),
+                pos: nees_stat(&pos, 3),
+                pv: nees_stat(&pv, 6),
+                nis: nis_stat(&nis),
+            }
         })
         .collect()
 }
@@ -330,22 +335,61 @@ fn variations() -> Vec<Case> {
         .collect()
 }
 
-fn report(cases: &[Case]) -> (bool, Vec<String>) {
+/// A statistic of one filter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum What {
+    Pos,
+    PosVel,
+    Nis,
+}
+
+/// Which (filter, variation, statistic) a test asserts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Scope {
+    /// GNSS/INS NEES (position, position + velocity) on the driven route: asserted in CI.
+    InsNeesOnRoute,
+    /// Everything else that has epochs: PVA NEES, both filters' NIS (ignored test).
+    Rest,
+}
+
+impl Scope {
+    fn asserts(self, filter: &str, case: &Case, what: What) -> bool {
+        // Parked, the INS never leaves alignment (heading unobservable without motion): its
+        // output is the single-epoch fix, not the filter, so nothing is asserted for it.
+        if filter == "INS" && !case.route {
+            return false;
+        }
+        let ins_nees = filter == "INS" && what != What::Nis;
+        match self {
+            Scope::InsNeesOnRoute => ins_nees,
+            Scope::Rest => !ins_nees,
+        }
+    }
+}
+
+fn report(cases: &[Case], scope: Scope) -> (bool, Vec<String>) {
     let mut lines = Vec::new();
     let mut ok = true;
     for case in cases {
         for m in measure(case) {
-            let show = |s: &Option<Stat>| s.as_ref().map_or("no epochs".to_string(), |s| s.to_string());
+            let show = |s: &Option<Stat>, what: What| {
+                let mark = if scope.asserts(&m.filter, case, what) { " [asserted]" } else { "" };
+                s.as_ref().map_or("no epochs".to_string(), |s| s.to_string()) + mark
+            };
             let line = format!(
                 "{} {}: NEES pos {}; pos+vel {}; NIS/row {}",
                 m.filter,
                 case.label(),
-                show(&m.pos),
-                show(&m.pv),
-                show(&m.nis)
+                show(&m.pos, What::Pos),
+                show(&m.pv, What::PosVel),
+                show(&m.nis, What::Nis)
             );
             println!("{line}");
-            ok &= [&m.pos, &m.pv, &m.nis].iter().all(|s| s.as_ref().is_some_and(Stat::ok));
+            for (s, what) in [(&m.pos, What::Pos), (&m.pv, What::PosVel), (&m.nis, What::Nis)] {
+                if scope.asserts(&m.filter, case, what) {
+                    ok &= s.as_ref().is_some_and(Stat::ok);
+                }
+            }
             lines.push(line);
         }
     }
@@ -353,9 +397,16 @@ fn report(cases: &[Case]) -> (bool, Vec<String>) {
 }
 
 #[test]
-#[ignore = "measuring"]
-fn monte_carlo_average_nees_and_nis_inside_two_sided_95pct_chi2_band() {
-    let (ok, lines) = report(&variations());
+#[ignore = "INS conservative at high masks (work in progress): measured NEES pos/dof 0.68 (ℓ=136 s, mask 12°), 0.81 (ℓ=9 s, 23°), 0.40 (ℓ=309 s, 18°: below the band [0.57, 1.56])"]
+fn ins_monte_carlo_average_nees_inside_two_sided_95pct_chi2_band() {
+    let (ok, lines) = report(&variations(), Scope::InsNeesOnRoute);
+    assert!(ok, "{lines:#?}");
+}
+
+#[test]
+#[ignore = "MEASURED"]
+fn pva_nees_and_nis_of_both_filters_inside_two_sided_95pct_chi2_band() {
+    let (ok, lines) = report(&variations(), Scope::Rest);
     assert!(ok, "{lines:#?}");
 }
 
@@ -367,5 +418,5 @@ fn consistency_grid() {
     for (latency_s, route) in [(0.0, true), (500.0, true), (0.0, false), (500.0, false)] {
         cases.push(Case { latency_s, mask_deg: 10.0, route, grade: Grade::Consumer, seed0: 100 });
     }
-    let _ = report(&cases);
+    let _ = report(&cases, Scope::Rest);
 }

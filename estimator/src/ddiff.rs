@@ -72,34 +72,41 @@ pub struct CompensatedMeasurement {
 
 /// The error of an aged differential correction, one first-order Gauss–Markov process per
 /// satellite (an undifferenced pseudorange bias, like multipath): correlation time τ_c and
-/// an age-dependent variance σ_c²(age) = σ₀² + (k·age)².
+/// an age-dependent variance σ_c²(age) = σ₀² + q·age + (k·age)².
 ///
-/// The variance law is the age-degradation term of SBAS and DGNSS error bounds (RTCA DO-229
+/// The variance law is the age-degradation model of SBAS and DGNSS error bounds (RTCA DO-229
 /// §A.4.5: the fast/long-term correction degradation grows with the age of the message;
-/// RTCM SC-104's UDRE plus the rate-of-change uncertainty times the age): a correction
-/// extrapolated with its rate drifts away from the truth about linearly with the
-/// extrapolation time, because the fitted rate is itself uncertain. The error is a Markov
-/// process, not white noise, because consecutive messages come from line fits over almost
-/// the same window (seed §VI-A: L = 500 s) and are extrapolated over the same age: it
+/// RTCM SC-104's UDRE plus the rate-of-change uncertainty times the age): σ₀ is the error of
+/// a fresh correction, q·age the random-walk part (the truth wanders away from the fitted
+/// line), (k·age)² the error of the fitted rate extrapolated over the age. The error is a
+/// Markov process, not white noise, because consecutive messages come from line fits over
+/// almost the same window (seed §VI-A: L = 500 s) extrapolated over the same age: it
 /// changes over the time the window needs to renew, and a filter that treated it as white
-/// would average it away (measured: white inflation left the NEES optimistic and made the
-/// NIS conservative, `tests/prop_consistency.rs`).
+/// would average it away (measured: white inflation of R left the NEES optimistic and made
+/// the NIS conservative, `tests/prop_consistency.rs` module docs).
 ///
-/// Default parameters, from what the base station itself can compute (seed eq. 40, Fig. 2a):
-/// the RMS over satellites and epochs of e_c(ℓ) = ĉ(k; k) − ĉ(k; k − ℓ) on the default drive
-/// (line fit, L = 500 s, three seeds) grows as 0.0022–0.0036·ℓ m for ℓ = 30–500 s, and
-/// nothing of it is common to the satellites (so all of it survives double differencing;
-/// `tests/diag_dd_errors.rs::base_ec_between_satellites_rms_vs_latency`): k = 0.0028 m/s,
-/// the pooled slope. τ_c = L = 500 s, the time over which the fit window is renewed. σ₀, the
-/// error of a fresh correction (base multipath left after the fit, spatial decorrelation),
-/// is invisible to e_c (0 at ℓ = 0); it is 0 by default because the rover's own multipath
-/// model already bounds the double-difference error at ℓ = 0 (measured row by row in
-/// `tests/diag_dd_errors.rs::dd_error_budget_actual_vs_assumed`).
+/// Default parameters, from what the base station itself can compute, acting as its own
+/// integrity monitor (the reference-station practice of checking broadcast corrections
+/// against later measurements): e_mon(k, ℓ) = d̃(k) − (a + b·ℓ) of the message published at
+/// k − ℓ, d̃ the base's raw correction sample (eq. 7). Var e_mon(ℓ) minus the fit's residual
+/// variance (the base's own multipath + noise, carried as `residual_rms_m` in every message)
+/// is the aged-correction error variance: 0.0225, 0.089, 0.170, 0.393, 1.037 m² at ℓ = 0,
+/// 60, 120, 250, 500 s on the default drive (three seeds, line fit, L = 500 s;
+/// `tests/diag_dd_errors.rs::base_monitor_aged_correction_error`). The law fits them within
+/// 2%: σ₀ = 0.15 m, q = 9.8·10⁻⁴ m²/s, k = 0.00145 m/s. τ_c = L = 500 s, the time over
+/// which the fit window is renewed. (The base's e_c of seed eq. 40, fresh minus aged fit,
+/// overestimates the aged error: it contains the fresh fit's own error too.)
+///
+/// Limitations: the parameters belong to the base's receiver, antenna and fit window; a
+/// different base needs its own monitor statistics. The spatial decorrelation over the
+/// baseline is not in the base's statistics.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CorrectionErrorModel {
     /// σ₀, the error of a fresh correction, m.
     pub sigma0_m: f64,
-    /// Growth rate k of the error standard deviation with the age, m/s.
+    /// Random-walk rate q of the error variance, m²/s.
+    pub random_walk_m2_s: f64,
+    /// Growth rate k of the rate-error part with the age, m/s.
     pub growth_m_s: f64,
     /// Correlation time τ_c, s.
     pub tau_s: f64,
@@ -110,23 +117,26 @@ pub struct CorrectionErrorModel {
 pub const CORRECTION_ERROR_FLOOR_M2: f64 = 1e-6;
 
 impl Default for CorrectionErrorModel {
-    /// σ₀ = 0, k = 0.0028 m/s, τ_c = 500 s (see the type's docs).
+    /// σ₀ = 0.15 m, q = 9.8·10⁻⁴ m²/s, k = 0.00145 m/s, τ_c = 500 s (see the type's docs).
     fn default() -> Self {
-        Self { sigma0_m: 0.0, growth_m_s: 0.0028, tau_s: 500.0 }
+        Self { sigma0_m: 0.15, random_walk_m2_s: 9.8e-4, growth_m_s: 0.00145, tau_s: 500.0 }
     }
 }
 
 impl CorrectionErrorModel {
     /// No correction error (the seed's model): the states stay at the floor variance.
     pub fn none() -> Self {
-        Self { sigma0_m: 0.0, growth_m_s: 0.0, tau_s: 500.0 }
+        Self { sigma0_m: 0.0, random_walk_m2_s: 0.0, growth_m_s: 0.0, tau_s: 500.0 }
     }
 
     /// σ_c²(age), m², never below [`CORRECTION_ERROR_FLOOR_M2`]; the floor for an unknown
     /// age.
     pub fn variance_m2(&self, age_s: Option<f64>) -> f64 {
         let v = match age_s {
-            Some(a) if a.is_finite() => self.sigma0_m.powi(2) + (self.growth_m_s * a.max(0.0)).powi(2),
+            Some(a) if a.is_finite() => {
+                let a = a.max(0.0);
+                self.sigma0_m.powi(2) + self.random_walk_m2_s * a + (self.growth_m_s * a).powi(2)
+            }
             _ => 0.0,
         };
         v.max(CORRECTION_ERROR_FLOOR_M2)
@@ -146,6 +156,9 @@ impl CorrectionErrorModel {
     pub fn validate(&self) -> Result<(), (&'static str, f64)> {
         if !(self.sigma0_m >= 0.0 && self.sigma0_m.is_finite()) {
             return Err(("correction_error.sigma0_m", self.sigma0_m));
+        }
+        if !(self.random_walk_m2_s >= 0.0 && self.random_walk_m2_s.is_finite()) {
+            return Err(("correction_error.random_walk_m2_s", self.random_walk_m2_s));
         }
         if !(self.growth_m_s >= 0.0 && self.growth_m_s.is_finite()) {
             return Err(("correction_error.growth_m_s", self.growth_m_s));

@@ -196,9 +196,11 @@ impl PvaConfig {
                 return Err(FilterError::Config { field, value, reason });
             }
         }
-        self.correction_error
-            .validate()
-            .map_err(|(field, value)| FilterError::Config { field, value, reason: "must be >= 0 (tau > 0)" })
+        self.correction_error.validate().map_err(|(field, value)| FilterError::Config {
+            field,
+            value,
+            reason: "must be >= 0 (tau > 0)",
+        })
     }
 
     /// Stationary multipath variance at elevation `el_rad`, m².

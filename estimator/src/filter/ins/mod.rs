@@ -243,9 +243,11 @@ impl InsConfig {
                 reason: "must be finite",
             });
         }
-        self.correction_error
-            .validate()
-            .map_err(|(field, value)| FilterError::Config { field, value, reason: "out of range" })
+        self.correction_error.validate().map_err(|(field, value)| FilterError::Config {
+            field,
+            value,
+            reason: "out of range",
+        })
     }
 
     /// Stationary multipath variance at elevation `el_rad`, m².
