@@ -29,7 +29,7 @@ struct Acc {
 }
 
 fn diag(latency_s: f64, kind: CorrectionKind) {
-    let mut sc = dgnss::experiment::load_scenario(None).expect("scenario");
+    let mut sc = dgnss::experiment::load_scenario(None).expect("scenario").scenario;
     sc.time.duration_s = 500.0 + latency_s + 300.0;
     let p = prepare(&sc).expect("prepare");
     let data = &p.dataset;
@@ -160,7 +160,7 @@ fn dd_error_budget_actual_vs_assumed() {
 #[ignore = "diagnostic: prints the base's e_c(ℓ) RMS, ~1 min"]
 fn base_ec_rms_vs_latency() {
     for seed in [1u64, 2, 3] {
-        let mut sc = dgnss::experiment::load_scenario(None).expect("scenario");
+        let mut sc = dgnss::experiment::load_scenario(None).expect("scenario").scenario;
         sc.seed = seed;
         sc.time.duration_s = 1800.0;
         let p = prepare(&sc).expect("prepare");
@@ -183,7 +183,7 @@ fn base_ec_rms_vs_latency() {
 fn base_ec_between_satellites_rms_vs_latency() {
     use std::collections::BTreeMap;
     for seed in [1u64, 2, 3] {
-        let mut sc = dgnss::experiment::load_scenario(None).expect("scenario");
+        let mut sc = dgnss::experiment::load_scenario(None).expect("scenario").scenario;
         sc.seed = seed;
         sc.time.duration_s = 1800.0;
         let p = prepare(&sc).expect("prepare");
@@ -236,7 +236,7 @@ fn base_monitor_aged_correction_error() {
     use estimator::dgnss::BaseStation;
     use std::collections::BTreeMap;
     for seed in [1u64, 2, 3] {
-        let mut sc = dgnss::experiment::load_scenario(None).expect("scenario");
+        let mut sc = dgnss::experiment::load_scenario(None).expect("scenario").scenario;
         sc.seed = seed;
         sc.time.duration_s = 1800.0;
         let p = prepare(&sc).expect("prepare");
@@ -286,4 +286,92 @@ fn base_monitor_aged_correction_error() {
         }
         println!("{line}");
     }
+}
+
+/// Rover code-multipath calibration from the rover's own data, as a receiver maker or
+/// integrator does it: code-minus-carrier CMC = ρ − λφ = M + η + 2I − λN (carrier multipath
+/// and noise negligible), per continuous arc minus its centred 600 s moving average (removes
+/// λN and the slowly varying 2I), binned by elevation; the code noise variance of the
+/// filters' C/N0 model is subtracted. Prints σ_M per bin and the least-squares fit of the
+/// exponential elevation law σ_M(el) = f + h·e^{−el/e₀} (Hofmann-Wellenhof et al., *GNSS*,
+/// §5.3.2; Rost & Wanninger 2009). Two seeds of the default drive.
+#[test]
+#[ignore = "diagnostic: rover multipath calibration from code-minus-carrier, ~1 min"]
+fn rover_multipath_from_code_minus_carrier() {
+    use std::collections::BTreeMap;
+    const W: usize = 600;
+    let noise = dgnss::experiments::rover_noise();
+    let mut bins = vec![(0.0f64, 0usize); 18];
+    for seed in [1u64, 2] {
+        let mut sc = dgnss::experiment::load_scenario(None).expect("scenario").scenario;
+        sc.seed = seed;
+        let p = prepare(&sc).expect("prepare");
+        // Per satellite: consecutive (epoch index, cmc, el, σ_noise²).
+        let mut arcs: BTreeMap<_, Vec<(usize, f64, f64, f64)>> = BTreeMap::new();
+        for (k, ep) in p.dataset.epochs.iter().enumerate() {
+            for o in &ep.rover.obs {
+                let (Some(phi), Some(l)) = (
+                    o.carrier_cycles,
+                    ep.ledger.iter().find(|l| l.receiver == ReceiverRole::Rover && l.sat == o.sat),
+                ) else {
+                    continue;
+                };
+                let cmc = o.pseudorange_m - phi * estimator::frames::GPS_L1_WAVELENGTH_M;
+                let s = noise.sigmas(l.el_rad, o.cn0_dbhz).0;
+                arcs.entry(o.sat).or_default().push((k, cmc, l.el_rad, s * s));
+            }
+        }
+        for v in arcs.values() {
+            // Split into gap-free arcs.
+            let mut start = 0;
+            for i in 1..=v.len() {
+                if i == v.len() || v[i].0 != v[i - 1].0 + 1 {
+                    let arc = &v[start..i];
+                    if arc.len() > W {
+                        let mut sum: f64 = arc[..W].iter().map(|x| x.1).sum();
+                        for c in W / 2..arc.len() - W / 2 {
+                            if c > W / 2 {
+                                sum += arc[c + W / 2 - 1].1 - arc[c - W / 2 - 1].1;
+                            }
+                            let r = arc[c].1 - sum / W as f64;
+                            let b = ((arc[c].2.to_degrees() / 5.0) as usize).min(17);
+                            bins[b].0 += r * r - arc[c].3;
+                            bins[b].1 += 1;
+                        }
+                    }
+                    start = i;
+                }
+            }
+        }
+    }
+    let pts: Vec<(f64, f64, usize)> = bins
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| b.1 > 200)
+        .map(|(i, b)| (5.0 * i as f64 + 2.5, (b.0 / b.1 as f64).max(0.0).sqrt(), b.1))
+        .collect();
+    for (el, s, n) in &pts {
+        println!("  el {el:4.1}°: σ_M {s:.3} m ({n} samples)");
+    }
+    // Grid search of (f, h, e0) minimizing the relative squared error of σ.
+    let mut best = (f64::INFINITY, 0.0, 0.0, 0.0);
+    for fi in 0..=60 {
+        for hi in 0..=100 {
+            for ei in 10..=60 {
+                let (f, h, e0) = (0.01 * fi as f64, 0.05 * hi as f64, 0.5 * ei as f64);
+                let c: f64 =
+                    pts.iter().map(|(el, s, _)| ((f + h * (-el / e0).exp()) / s - 1.0).powi(2)).sum();
+                if c < best.0 {
+                    best = (c, f, h, e0);
+                }
+            }
+        }
+    }
+    println!(
+        "fit σ_M(el) = {:.2} + {:.2}·exp(−el/{:.1}°), rms relative error {:.3}",
+        best.1,
+        best.2,
+        best.3,
+        (best.0 / pts.len() as f64).sqrt()
+    );
 }

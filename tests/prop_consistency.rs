@@ -71,7 +71,7 @@ struct Case {
 
 impl Case {
     fn prepared(&self, seed: u64) -> Prepared {
-        let mut sc = load_scenario(None).expect("default scenario");
+        let mut sc = load_scenario(None).expect("default scenario").scenario;
         sc.seed = seed;
         sc.time.duration_s = (WARMUP_S + self.latency_s + SPAN_S + 2.0).ceil();
         sc.constellation.elevation_mask_rad = self.mask_deg.to_radians();
