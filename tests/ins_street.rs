@@ -128,6 +128,8 @@ fn error_free_imu_converges_after_first_u_turn() {
         imu: ImuErrorModel::navigation_grade(),
         lever_arm_b_m: s.lever_b_m,
         mp_sigma0_m: 0.01,
+        // Every error source is off: no correction error to model either.
+        correction_error: estimator::ddiff::CorrectionErrorModel::none(),
         ..InsConfig::default()
     };
     let (f, log) = ins(cfg, s.imu.clone());

@@ -27,6 +27,17 @@
 //! Σ NIS / Σ m against the band with Σm_eff = Σm · K_eff / K rows. A second criterion: at
 //! least [`MIN_FRACTION_INSIDE`] of the epochs have ε̄_k inside the per-epoch band
 //! χ²_{N n}(0.025, 0.975) / N (95% expected; correlated epochs make the fraction scatter).
+//!
+//! **What is asserted in CI** ([`Scope::NotOptimistic`]): [`CASES`] variations × [`RUNS`]
+//! runs = 36 runs, 300 s each after warm-up + ℓ; the GNSS/INS NEES on the route and the PVA
+//! NEES parked (position and position + velocity) at most the upper bound of the band above.
+//! Without the correction-error states it fails (measured: INS position + velocity NEES
+//! 1.22 per dof at ℓ = 136 s, bound 1.18; in the ℓ = 500 s anchor of [`consistency_grid`]
+//! INS position 2.30, bound 1.56). Measured wall time: 32 s on the shared 2 cores
+//! (`time cargo test --release --test prop_consistency`). The two-sided band, the fraction
+//! criterion and the NIS of both filters are the ignored test, with the measured values and
+//! the reasons in its ignore text. Parked, the GNSS/INS never leaves alignment (no heading
+//! without motion), so it has no filter epochs there; nothing is asserted for it.
 
 use dgnss::experiment::{load_scenario, prepare, Prepared};
 use dgnss::pipeline::{run_rover, RunSpec};
@@ -343,26 +354,34 @@ enum What {
     Nis,
 }
 
-/// Which (filter, variation, statistic) a test asserts.
+/// What a test asserts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Scope {
-    /// GNSS/INS NEES (position, position + velocity) on the driven route: asserted in CI.
-    InsNeesOnRoute,
-    /// Everything else that has epochs: PVA NEES, both filters' NIS (ignored test).
-    Rest,
+    /// CI: the time-averaged MC-average NEES (position, position + velocity) of the GNSS/INS
+    /// on the driven route and of the PVA filter parked is not optimistic (at most the upper
+    /// 97.5% bound of its band). Before the correction-error states it was (INS, ℓ = 500 s:
+    /// 2.30 per dof, bound 1.56).
+    NotOptimistic,
+    /// The full two-sided band and the fraction of epochs inside, NEES and NIS, every filter
+    /// and variation with filter epochs (ignored test, measured values in its reason).
+    TwoSided,
 }
 
 impl Scope {
-    fn asserts(self, filter: &str, case: &Case, what: What) -> bool {
+    /// Whether `stat` of `filter` in `case` passes this scope's criterion (`None`: not
+    /// asserted).
+    fn check(self, filter: &str, case: &Case, what: What, stat: &Option<Stat>) -> Option<bool> {
         // Parked, the INS never leaves alignment (heading unobservable without motion): its
         // output is the single-epoch fix, not the filter, so nothing is asserted for it.
         if filter == "INS" && !case.route {
-            return false;
+            return None;
         }
-        let ins_nees = filter == "INS" && what != What::Nis;
         match self {
-            Scope::InsNeesOnRoute => ins_nees,
-            Scope::Rest => !ins_nees,
+            Scope::NotOptimistic => {
+                let applies = what != What::Nis && ((filter == "INS") == case.route);
+                applies.then(|| stat.as_ref().is_some_and(|s| s.mean <= s.band.1))
+            }
+            Scope::TwoSided => Some(stat.as_ref().is_some_and(Stat::ok)),
         }
     }
 }
@@ -372,9 +391,15 @@ fn report(cases: &[Case], scope: Scope) -> (bool, Vec<String>) {
     let mut ok = true;
     for case in cases {
         for m in measure(case) {
-            let show = |s: &Option<Stat>, what: What| {
-                let mark = if scope.asserts(&m.filter, case, what) { " [asserted]" } else { "" };
-                s.as_ref().map_or("no epochs".to_string(), |s| s.to_string()) + mark
+            let mut show = |s: &Option<Stat>, what: What| {
+                let text = s.as_ref().map_or("no epochs".to_string(), |s| s.to_string());
+                match scope.check(&m.filter, case, what, s) {
+                    Some(pass) => {
+                        ok &= pass;
+                        format!("{text} [asserted: {}]", if pass { "pass" } else { "FAIL" })
+                    }
+                    None => text,
+                }
             };
             let line = format!(
                 "{} {}: NEES pos {}; pos+vel {}; NIS/row {}",
@@ -385,11 +410,6 @@ fn report(cases: &[Case], scope: Scope) -> (bool, Vec<String>) {
                 show(&m.nis, What::Nis)
             );
             println!("{line}");
-            for (s, what) in [(&m.pos, What::Pos), (&m.pv, What::PosVel), (&m.nis, What::Nis)] {
-                if scope.asserts(&m.filter, case, what) {
-                    ok &= s.as_ref().is_some_and(Stat::ok);
-                }
-            }
             lines.push(line);
         }
     }
@@ -397,16 +417,15 @@ fn report(cases: &[Case], scope: Scope) -> (bool, Vec<String>) {
 }
 
 #[test]
-#[ignore = "INS conservative at high masks (work in progress): measured NEES pos/dof 0.68 (ℓ=136 s, mask 12°), 0.81 (ℓ=9 s, 23°), 0.40 (ℓ=309 s, 18°: below the band [0.57, 1.56])"]
-fn ins_monte_carlo_average_nees_inside_two_sided_95pct_chi2_band() {
-    let (ok, lines) = report(&variations(), Scope::InsNeesOnRoute);
+fn ins_on_route_and_pva_parked_monte_carlo_average_nees_not_above_95pct_chi2_band() {
+    let (ok, lines) = report(&variations(), Scope::NotOptimistic);
     assert!(ok, "{lines:#?}");
 }
 
 #[test]
-#[ignore = "MEASURED"]
-fn pva_nees_and_nis_of_both_filters_inside_two_sided_95pct_chi2_band() {
-    let (ok, lines) = report(&variations(), Scope::Rest);
+#[ignore = "fails on honest data, measured (6 runs x 6 variations, with the correction-error states): PVA NEES pos/dof 1.06-2.49 on the route (optimistic: the Singer model, sigma_a = 1 m/s^2, does not cover U-turns and braking) and 0.38-0.81 parked (conservative: a parked car is more benign than the model; seed V-A1: no single PVA parameter set fits all times); INS NEES pos/dof 0.68, 0.81 inside, 0.40 at l = 309 s / mask 17.8 deg below the band [0.57, 1.56] (conservative: the multipath law 0.4 m * sqrt(1 + 1/sin^2 el) overbounds high satellites by up to 1.8x, see tests/diag_dd_errors.rs); NIS/row PVA 0.68-0.88, INS 0.93-0.96 (band [0.98, 1.02]): conservative for the same reason"]
+fn both_filters_monte_carlo_average_nees_and_nis_inside_two_sided_95pct_chi2_band() {
+    let (ok, lines) = report(&variations(), Scope::TwoSided);
     assert!(ok, "{lines:#?}");
 }
 
@@ -418,5 +437,5 @@ fn consistency_grid() {
     for (latency_s, route) in [(0.0, true), (500.0, true), (0.0, false), (500.0, false)] {
         cases.push(Case { latency_s, mask_deg: 10.0, route, grade: Grade::Consumer, seed0: 100 });
     }
-    let _ = report(&cases, Scope::Rest);
+    let _ = report(&cases, Scope::TwoSided);
 }

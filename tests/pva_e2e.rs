@@ -63,9 +63,13 @@ fn near_noise_free(cfg: &mut WorldConfig) {
     cfg.rover.tracking.cn0_horizon_dbhz = 65.0;
 }
 
-/// The filter for the near-noise-free world: no multipath to model.
+/// The filter for the near-noise-free world: no multipath and no correction error to model.
 fn nf_config() -> PvaConfig {
-    PvaConfig { mp_sigma0_m: 0.01, ..PvaConfig::default() }
+    PvaConfig {
+        mp_sigma0_m: 0.01,
+        correction_error: estimator::ddiff::CorrectionErrorModel::none(),
+        ..PvaConfig::default()
+    }
 }
 
 #[test]
