@@ -7,7 +7,7 @@
 //! experiment compares both on identical data through [`run_rover`].
 
 use crate::pipeline::{run_rover, Dataset, PipelineError, RunRecords, RunSpec};
-use estimator::ddiff::DdCovariance;
+use estimator::ddiff::{CorrectionErrorModel, DdCovariance};
 use estimator::filter::ins::model::ImuErrorModel;
 use estimator::filter::ins::replay::ImuReplay;
 use estimator::filter::ins::{InsConfig, InsFilter};
@@ -113,11 +113,14 @@ pub struct FilterOptions {
     pub gamma: Option<f64>,
     /// Double-difference covariance model.
     pub covariance: DdCovariance,
+    /// Error model of aged corrections (per-satellite states; off by default, see
+    /// [`CorrectionErrorModel`]).
+    pub correction_error: CorrectionErrorModel,
 }
 
 impl Default for FilterOptions {
     fn default() -> Self {
-        Self { gamma: None, covariance: DdCovariance::Full }
+        Self { gamma: None, covariance: DdCovariance::Full, correction_error: CorrectionErrorModel::none() }
     }
 }
 
@@ -137,12 +140,17 @@ pub fn filters(
     prepared: &Prepared,
     opts: FilterOptions,
 ) -> Result<Vec<Box<dyn RoverFilter + Send>>, ExperimentError> {
-    let mut pva = PvaConfig { covariance: opts.covariance, ..PvaConfig::default() };
+    let mut pva = PvaConfig {
+        covariance: opts.covariance,
+        correction_error: opts.correction_error,
+        ..PvaConfig::default()
+    };
     let mut ins = InsConfig {
         imu: filter_imu_model(&prepared.scenario.imu.spec),
         lever_arm_b_m: prepared.scenario.imu.antenna_lever_arm_b_m,
         imu_dt_s: 1.0 / prepared.scenario.time.imu_rate_hz,
         covariance: opts.covariance,
+        correction_error: opts.correction_error,
         ..InsConfig::default()
     };
     if let Some(g) = opts.gamma {

@@ -42,6 +42,7 @@
 use dgnss::experiment::{load_scenario, prepare, Prepared};
 use dgnss::pipeline::{run_rover, RunSpec};
 use estimator::consistency::chi2_quantile;
+use estimator::ddiff::CorrectionErrorModel;
 use estimator::dgnss::CorrectionKind;
 use estimator::filter::ins::model::ImuErrorModel;
 use estimator::filter::ins::replay::ImuReplay;
@@ -98,7 +99,10 @@ impl Case {
 
     /// PVA and INS as `dgnss::experiment::filters` builds them, with this case's mask.
     fn filters(&self, p: &Prepared) -> Vec<Box<dyn RoverFilter + Send>> {
-        let mut pva = PvaConfig::default();
+        // The consistency claim is the filters' with the aged-correction error model on
+        // (`dgnss run --age-model`); off, as by default, they are optimistic at large ℓ.
+        let correction_error = CorrectionErrorModel::base_monitor();
+        let mut pva = PvaConfig { correction_error, ..PvaConfig::default() };
         pva.dd.elevation_mask_rad = self.mask_deg.to_radians();
         let mut ins = InsConfig {
             imu: match self.grade {
@@ -107,6 +111,7 @@ impl Case {
             },
             lever_arm_b_m: p.scenario.imu.antenna_lever_arm_b_m,
             imu_dt_s: 1.0 / p.scenario.time.imu_rate_hz,
+            correction_error,
             ..InsConfig::default()
         };
         ins.dd.elevation_mask_rad = self.mask_deg.to_radians();

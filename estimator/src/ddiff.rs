@@ -85,7 +85,16 @@ pub struct CompensatedMeasurement {
 /// would average it away (measured: white inflation of R left the NEES optimistic and made
 /// the NIS conservative, `tests/prop_consistency.rs` module docs).
 ///
-/// Default parameters, from what the base station itself can compute, acting as its own
+/// Off by default ([`CorrectionErrorModel::none`], the seed's model): on the default drive the
+/// states make both filters consistent at large ℓ but less accurate — `dgnss run --latency
+/// 500`: INS mean H 1.09 → 1.49 m, < 1 m 71.9 → 18.5 %; PVA 1.37 → 1.57 m (ℓ = 0: INS
+/// 0.331 → 0.347 m) — because a per-satellite bias of σ_c ≈ 1 m leaves the double differences
+/// little to say about position; a longer τ_c (3000 s, 20 000 s) recovered only part of it
+/// (INS < 1 m 40 %, 54 %). Enable it where honest covariances matter more than the last
+/// decimetre (integrity, consistency tests): [`CorrectionErrorModel::base_monitor`],
+/// `dgnss run --age-model`.
+///
+/// [`CorrectionErrorModel::base_monitor`] parameters, from what the base station itself can compute, acting as its own
 /// integrity monitor (the reference-station practice of checking broadcast corrections
 /// against later measurements): e_mon(k, ℓ) = d̃(k) − (a + b·ℓ) of the message published at
 /// k − ℓ, d̃ the base's raw correction sample (eq. 7). Var e_mon(ℓ) minus the fit's residual
@@ -117,13 +126,19 @@ pub struct CorrectionErrorModel {
 pub const CORRECTION_ERROR_FLOOR_M2: f64 = 1e-6;
 
 impl Default for CorrectionErrorModel {
-    /// σ₀ = 0.15 m, q = 9.8·10⁻⁴ m²/s, k = 0.00145 m/s, τ_c = 500 s (see the type's docs).
+    /// [`CorrectionErrorModel::none`] (see the type's docs for why).
     fn default() -> Self {
-        Self { sigma0_m: 0.15, random_walk_m2_s: 9.8e-4, growth_m_s: 0.00145, tau_s: 500.0 }
+        Self::none()
     }
 }
 
 impl CorrectionErrorModel {
+    /// The base station's own monitor statistics of the default drive: σ₀ = 0.15 m,
+    /// q = 9.8·10⁻⁴ m²/s, k = 0.00145 m/s, τ_c = 500 s (see the type's docs).
+    pub fn base_monitor() -> Self {
+        Self { sigma0_m: 0.15, random_walk_m2_s: 9.8e-4, growth_m_s: 0.00145, tau_s: 500.0 }
+    }
+
     /// No correction error (the seed's model): the states stay at the floor variance.
     pub fn none() -> Self {
         Self { sigma0_m: 0.0, random_walk_m2_s: 0.0, growth_m_s: 0.0, tau_s: 500.0 }

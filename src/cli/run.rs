@@ -31,6 +31,11 @@ pub struct Args {
     /// Use the seed's diagonal double-difference covariance instead of the full one.
     #[arg(long)]
     pub diagonal: bool,
+    /// Model the error of aged corrections with per-satellite states whose variance grows
+    /// with the correction's age (the base's monitor statistics): consistent covariances at
+    /// large latency, at some cost in accuracy (estimator::ddiff::CorrectionErrorModel).
+    #[arg(long)]
+    pub age_model: bool,
     /// Output directory (default out/<scenario name>/).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -88,7 +93,12 @@ pub fn run(args: Args) -> Result<(), CliError> {
         max_age_s: sc.corrections.max_age_s.max(latency_s.unwrap_or(0.0) + 1.0),
     };
     let covariance = if args.diagonal { DdCovariance::Diagonal } else { DdCovariance::Full };
-    let opts = FilterOptions { gamma: args.gamma, covariance };
+    let correction_error = if args.age_model {
+        estimator::ddiff::CorrectionErrorModel::base_monitor()
+    } else {
+        estimator::ddiff::CorrectionErrorModel::none()
+    };
+    let opts = FilterOptions { gamma: args.gamma, covariance, correction_error };
     let run = run_filters(&prepared, &spec, opts).map_err(CliError::msg)?;
     let warmup = warmup_s(&prepared);
     let expected = count_analysed_epochs(&prepared, warmup);

@@ -97,7 +97,8 @@ pub struct PvaConfig {
     pub mp_sigma0_m: f64,
     /// Multipath elevation coefficient a: σ_M² = σ_M0² (1 + a / sin² el).
     pub mp_elevation_a: f64,
-    /// Error model of the aged differential corrections (one state per satellite).
+    /// Error model of the aged differential corrections (one state per satellite; off by
+    /// default, [`CorrectionErrorModel`] says why).
     pub correction_error: CorrectionErrorModel,
     /// Double-difference formation options (mask, Doppler on/off).
     pub dd: DdOptions,
