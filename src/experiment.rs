@@ -102,7 +102,10 @@ pub fn prepare(sc: &Scenario) -> Result<Prepared, ExperimentError> {
     let traj = sc.rover_trajectory().map_err(setup)?;
     let rng = sim::rng::stream(sc.seed, "imu/rover");
     let imu_sim = ImuSimulator::new(&*traj, &sc.imu.spec, sc.time.imu_rate_hz, rng).map_err(setup)?;
-    let imu = imu_sim.map(|p| p.measured).collect();
+    // The record stops with the scenario (the route's own span may be longer): one interval
+    // past the last GNSS epoch covers the INS's propagation to it.
+    let end = sc.time.start.add_seconds(sc.time.duration_s + 1.0 / sc.time.imu_rate_hz);
+    let imu: Vec<ImuSample> = imu_sim.map(|p| p.measured).take_while(|s| s.t <= end).collect();
     Ok(Prepared { scenario: sc.clone(), dataset, imu })
 }
 
@@ -175,4 +178,24 @@ pub fn run_filters(
 /// The base warm-up excluded from statistics: the line-fit window L (seed §VI-A).
 pub fn warmup_s(prepared: &Prepared) -> f64 {
     prepared.dataset.corrections.window_s.min(0.5 * prepared.scenario.time.duration_s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The IMU record ends with the scenario, not with the (longer) street route.
+    #[test]
+    fn imu_record_stops_with_the_scenario() {
+        let mut sc = load_scenario(None).expect("built-in scenario").scenario;
+        sc.time.duration_s = 60.0;
+        let p = prepare(&sc).expect("prepare");
+        let dt_s = 1.0 / sc.time.imu_rate_hz;
+        let end = sc.time.start.add_seconds(sc.time.duration_s);
+        let last = p.imu.last().expect("samples").t.seconds_since(end);
+        assert!((-dt_s..=dt_s + 1e-9).contains(&last), "last sample {last} s after the end");
+        let first = p.imu[0].t;
+        let expected = (end.seconds_since(first) / dt_s).round() as usize + 1;
+        assert!(p.imu.len().abs_diff(expected) <= 1, "{} samples, expected {expected}", p.imu.len());
+    }
 }
