@@ -226,6 +226,30 @@ mod tests {
         }
     }
 
+    /// Monte Carlo of (endpoint variance, e_c variance) of a line over `n` samples, for `m`
+    /// series of `n + lag` samples drawn by `series`: the window ending at the series' end
+    /// evaluated there, minus the window `lag` samples older evaluated `lag` after its end.
+    fn monte_carlo_factors(
+        m: usize,
+        n: usize,
+        lag: usize,
+        mut series: impl FnMut() -> Vec<f64>,
+    ) -> (f64, f64) {
+        let fit = |s: &[f64], at: f64| {
+            let f = fit_line(s.iter().enumerate().map(|(i, y)| (i as f64 - (n - 1) as f64, *y))).unwrap();
+            f.a + f.b * at
+        };
+        let (mut se, mut sc) = (0.0, 0.0);
+        for _ in 0..m {
+            let s = series();
+            let now = fit(&s[lag..], 0.0);
+            let old = fit(&s[..n], lag as f64);
+            se += now * now;
+            sc += (now - old).powi(2);
+        }
+        (se / m as f64, sc / m as f64)
+    }
+
     /// The analytic factors against a Monte Carlo of the GM process (M = 4000 realisations,
     /// L = 100 s, τ = 30 s, ℓ = 50 s); the sample variance has relative standard error
     /// √(2/M) ≈ 0.022, bound 5 × that. Plus the closed-form check: for τ → 0 (white noise)
@@ -237,30 +261,20 @@ mod tests {
         let phi = (-1.0f64 / tau).exp();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         let w = Normal::new(0.0, 1.0).unwrap();
-        let m = 4000;
-        let (mut se, mut sc) = (0.0, 0.0);
-        let n = 101;
-        for _ in 0..m {
+        let (m, n) = (4000, 101);
+        let (ve, vc) = monte_carlo_factors(m, n, lag, || {
             let mut x = w.sample(&mut rng);
-            let series: Vec<f64> = (0..n + lag)
+            (0..n + lag)
                 .map(|_| {
                     let v = x;
                     x = phi * x + (1.0 - phi * phi).sqrt() * w.sample(&mut rng);
                     v
                 })
-                .collect();
-            let fit = |s: &[f64], at: f64| {
-                let f = fit_line(s.iter().enumerate().map(|(i, y)| (i as f64 - (n - 1) as f64, *y))).unwrap();
-                f.a + f.b * at
-            };
-            let now = fit(&series[lag..], 0.0);
-            let old = fit(&series[..n], lag as f64);
-            se += now * now;
-            sc += (now - old).powi(2);
-        }
+                .collect()
+        });
         let tol = 5.0 * (2.0 / m as f64).sqrt();
-        assert!(((se / m as f64) / fe - 1.0).abs() < tol, "endpoint {} vs {fe}", se / m as f64);
-        assert!(((sc / m as f64) / fc - 1.0).abs() < tol, "e_c {} vs {fc}", sc / m as f64);
+        assert!((ve / fe - 1.0).abs() < tol, "endpoint {ve} vs {fe}");
+        assert!((vc / fc - 1.0).abs() < tol, "e_c {vc} vs {fc}");
         let nf = 501.0;
         let white = gm_line_variance_factors(500.0, 1.0, 1e-9, 0.0).0;
         assert!((white - 2.0 * (2.0 * nf - 1.0) / (nf * (nf + 1.0))).abs() < 1e-12);
@@ -281,30 +295,21 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(13);
         let w = Normal::new(0.0, 1.0).unwrap();
         let (m, n, burn) = (4000, 101, 400);
-        let (mut se, mut sc) = (0.0, 0.0);
-        for _ in 0..m {
+        let (ve, vc) = monte_carlo_factors(m, n, lag, || {
             let mut x: f64 = w.sample(&mut rng);
             let mut y = x;
-            let series: Vec<f64> = (0..burn + n + lag)
+            (0..burn + n + lag)
                 .map(|_| {
                     x = phi * x + (1.0 - phi * phi).sqrt() * w.sample(&mut rng);
                     y += alpha * (x - y);
                     y
                 })
                 .skip(burn)
-                .collect();
-            let fit = |s: &[f64], at: f64| {
-                let f = fit_line(s.iter().enumerate().map(|(i, y)| (i as f64 - (n - 1) as f64, *y))).unwrap();
-                f.a + f.b * at
-            };
-            let now = fit(&series[lag..], 0.0);
-            let old = fit(&series[..n], lag as f64);
-            se += now * now;
-            sc += (now - old).powi(2);
-        }
+                .collect()
+        });
         let tol = 5.0 * (2.0 / m as f64).sqrt();
-        assert!(((se / m as f64) / fe - 1.0).abs() < tol, "endpoint {} vs {fe}", se / m as f64);
-        assert!(((sc / m as f64) / fc - 1.0).abs() < tol, "e_c {} vs {fc}", sc / m as f64);
+        assert!((ve / fe - 1.0).abs() < tol, "endpoint {ve} vs {fe}");
+        assert!((vc / fc - 1.0).abs() < tol, "e_c {vc} vs {fc}");
         assert_eq!(
             gm_smoothed_line_variance_factors(500.0, 1.0, 120.0, 0.0, 300.0),
             gm_line_variance_factors(500.0, 1.0, 120.0, 300.0)

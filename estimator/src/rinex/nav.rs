@@ -411,9 +411,9 @@ impl NavFile {
         let mut skipped_records = 0;
         let mut unreadable = Vec::new();
         let mut first_error: Option<NavError> = None;
-        let mut skip = |line: usize, sat_text: String, e: NavError, first: &mut Option<NavError>| {
+        let mut skip = |line: usize, sat_text: String, e: NavError| {
             unreadable.push(UnreadableRecord { line, sat_text, reason: e.to_string() });
-            first.get_or_insert(e);
+            first_error.get_or_insert(e);
         };
         while let Some((ln, l)) = it.next() {
             if is_blank(l, l.len()) {
@@ -430,23 +430,13 @@ impl NavFile {
                         continue;
                     }
                     _ => {
-                        skip(
-                            ln,
-                            snippet(l),
-                            NavError::UnexpectedLine { line: ln, text: snippet(l) },
-                            &mut first_error,
-                        );
+                        skip(ln, snippet(l), NavError::UnexpectedLine { line: ln, text: snippet(l) });
                         continue;
                     }
                 }
             } else if is_blank(l, 3) {
                 // A continuation line without its record start: skip it.
-                skip(
-                    ln,
-                    String::new(),
-                    NavError::UnexpectedLine { line: ln, text: snippet(l) },
-                    &mut first_error,
-                );
+                skip(ln, String::new(), NavError::UnexpectedLine { line: ln, text: snippet(l) });
                 continue;
             }
             let sat_text = col(l, 0, if v3 { 3 } else { 2 }).unwrap_or("?").to_string();
@@ -465,12 +455,12 @@ impl NavFile {
                 let line = it.peek().map_or(rec[rec.len() - 1].0 + 1, |(cl, _)| *cl);
                 let have = rec.len();
                 let e = NavError::Truncated { line, start: ln, sat: sat_text.clone(), have };
-                skip(ln, sat_text, e, &mut first_error);
+                skip(ln, sat_text, e);
                 continue;
             }
             match parse_record(&rec, v3, &layout) {
                 Ok(e) => parsed.push((ln, e)),
-                Err(e) => skip(ln, sat_text, e, &mut first_error),
+                Err(e) => skip(ln, sat_text, e),
             }
         }
         if parsed.is_empty() {

@@ -72,14 +72,26 @@ fn checked_text(field: &'static str, text: &str, max: usize) -> Result<String, W
     }
 }
 
-/// `F14.3`: |value| < 10¹⁰ (one column for the sign).
-fn f14_3(what: impl FnOnce() -> String, v: f64) -> Result<String, WriteError> {
-    let s = format!("{v:14.3}");
-    if v.is_finite() && s.len() == 14 {
+/// Fortran `Fw.d` (`format` names it in the error): the value in `width` columns with
+/// `decimals` decimals, or an error when it is not finite or needs more columns.
+fn fortran_f(
+    what: impl FnOnce() -> String,
+    v: f64,
+    width: usize,
+    decimals: usize,
+    format: &'static str,
+) -> Result<String, WriteError> {
+    let s = format!("{v:width$.decimals$}");
+    if v.is_finite() && s.len() == width {
         Ok(s)
     } else {
-        Err(WriteError::DoesNotFit { what: what(), value: v, format: "F14.3" })
+        Err(WriteError::DoesNotFit { what: what(), value: v, format })
     }
+}
+
+/// `F14.3`, the observation field: |value| < 10¹⁰ (one column for the sign).
+fn f14_3(what: impl FnOnce() -> String, v: f64) -> Result<String, WriteError> {
+    fortran_f(what, v, 14, 3, "F14.3")
 }
 
 /// RINEX 2.11 signal strength indicator from C/N0 (RINEX 3.05 Table 7 mapping, the one RINEX
@@ -89,11 +101,6 @@ pub fn signal_strength_indicator(cn0_dbhz: f64) -> u8 {
         return 0;
     }
     (((cn0_dbhz - 12.0) / 6.0).floor() + 2.0).clamp(1.0, 9.0) as u8
-}
-
-/// The epoch's calendar fields (year, month, day, hour, minute, second).
-fn calendar(t: GpsTime) -> (i32, u32, u32, u32, u32, f64) {
-    t.to_calendar()
 }
 
 /// Write a RINEX 2.11 GPS observation file of `epochs` (observation types C1, L1, D1, S1;
@@ -118,15 +125,7 @@ pub fn write_obs(header: &ObsHeader, epochs: &[ObservationEpoch]) -> Result<Stri
     let p = header.approx_position_m;
     let mut pos = String::new();
     for (k, v) in [p.x, p.y, p.z].into_iter().enumerate() {
-        let s = format!("{v:14.4}");
-        if !v.is_finite() || s.len() != 14 {
-            return Err(WriteError::DoesNotFit {
-                what: format!("APPROX POSITION XYZ component {k}"),
-                value: v,
-                format: "F14.4",
-            });
-        }
-        pos += &s;
+        pos += &fortran_f(|| format!("APPROX POSITION XYZ component {k}"), v, 14, 4, "F14.4")?;
     }
     header_line(&mut out, &pos, "APPROX POSITION XYZ");
     header_line(&mut out, &format!("{:14.4}{:14.4}{:14.4}", 0.0, 0.0, 0.0), "ANTENNA: DELTA H/E/N");
@@ -139,7 +138,7 @@ pub fn write_obs(header: &ObsHeader, epochs: &[ObservationEpoch]) -> Result<Stri
     if header.interval_s.is_finite() && header.interval_s > 0.0 {
         header_line(&mut out, &format!("{:10.3}", header.interval_s), "INTERVAL");
     }
-    let (y, mo, d, h, mi, s) = calendar(first.t);
+    let (y, mo, d, h, mi, s) = first.t.to_calendar();
     header_line(
         &mut out,
         &format!("{y:6}{mo:6}{d:6}{h:6}{mi:6}{s:13.7}{:5}{:<3}", "", "GPS"),
@@ -148,7 +147,7 @@ pub fn write_obs(header: &ObsHeader, epochs: &[ObservationEpoch]) -> Result<Stri
     header_line(&mut out, "", "END OF HEADER");
 
     for ep in epochs {
-        let (y, mo, d, h, mi, s) = calendar(ep.t);
+        let (y, mo, d, h, mi, s) = ep.t.to_calendar();
         let _ = write!(out, " {:02}{mo:3}{d:3}{h:3}{mi:3}{s:11.7}  0{:3}", y.rem_euclid(100), ep.obs.len());
         for (k, o) in ep.obs.iter().enumerate() {
             if k > 0 && k % 12 == 0 {
@@ -193,8 +192,8 @@ fn fortran_d(
     v: f64,
     width: usize,
     digits: usize,
+    format: &'static str,
 ) -> Result<String, WriteError> {
-    let format = if digits == 12 { "D19.12" } else { "D12.4" };
     let misfit = |what: String| WriteError::DoesNotFit { what, value: v, format };
     if !v.is_finite() {
         return Err(misfit(what()));
@@ -216,7 +215,7 @@ fn fortran_d(
 }
 
 fn d19_12(what: impl FnOnce() -> String, v: f64) -> Result<String, WriteError> {
-    fortran_d(what, v, 19, 12)
+    fortran_d(what, v, 19, 12, "D19.12")
 }
 
 /// Write a RINEX 2.11 GPS navigation file: `ION ALPHA`/`ION BETA` from `klobuchar` and one
@@ -241,7 +240,7 @@ pub fn write_nav(
     }
     if let Some(k) = klobuchar {
         // Header ION lines: 2X,4D12.4.
-        let d12 = |v: f64| fortran_d(|| "ION ALPHA/BETA".to_string(), v, 12, 4);
+        let d12 = |v: f64| fortran_d(|| "ION ALPHA/BETA".to_string(), v, 12, 4, "D12.4");
         let mut a = "  ".to_string();
         let mut b = "  ".to_string();
         for i in 0..4 {
@@ -254,7 +253,7 @@ pub fn write_nav(
     header_line(&mut out, "", "END OF HEADER");
     for e in ephemerides {
         let what = |f: &'static str| move || format!("{} IODE {} {f}", e.sat, e.iode);
-        let (y, mo, d, h, mi, s) = calendar(e.toc);
+        let (y, mo, d, h, mi, s) = e.toc.to_calendar();
         let week = e.toe.week();
         let ttr = e.transmit_time.map_or(0.9e9, |t| t.seconds_since(GpsTime::from_week_tow(week, 0.0)));
         let rows: [[f64; 4]; 7] = [
@@ -303,8 +302,8 @@ mod tests {
         }
         assert!(d19_12(|| "x".into(), f64::NAN).is_err());
         assert!(d19_12(|| "x".into(), 1e120).is_err());
-        assert_eq!(fortran_d(|| "x".into(), 0.1118e-7, 12, 4).unwrap(), "  0.1118D-07");
-        assert_eq!(fortran_d(|| "x".into(), -0.5961e-7, 12, 4).unwrap(), " -0.5961D-07");
+        assert_eq!(fortran_d(|| "x".into(), 0.1118e-7, 12, 4, "D12.4").unwrap(), "  0.1118D-07");
+        assert_eq!(fortran_d(|| "x".into(), -0.5961e-7, 12, 4, "D12.4").unwrap(), " -0.5961D-07");
     }
 
     #[test]
