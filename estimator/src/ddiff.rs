@@ -122,7 +122,7 @@ pub struct CorrectionErrorModel {
 }
 
 /// Variance floor of a correction-error state, m² (keeps the covariance positive definite
-/// when the model is switched off or the age is unknown).
+/// when the age is unknown; with the model off there are no such states).
 pub const CORRECTION_ERROR_FLOOR_M2: f64 = 1e-6;
 
 impl Default for CorrectionErrorModel {
@@ -139,9 +139,24 @@ impl CorrectionErrorModel {
         Self { sigma0_m: 0.15, random_walk_m2_s: 9.8e-4, growth_m_s: 0.00145, tau_s: 500.0 }
     }
 
-    /// No correction error (the seed's model): the states stay at the floor variance.
+    /// No correction error (the seed's model): the filters allocate no correction-error
+    /// states ([`CorrectionErrorModel::is_active`] is false).
     pub fn none() -> Self {
         Self { sigma0_m: 0.0, random_walk_m2_s: 0.0, growth_m_s: 0.0, tau_s: 500.0 }
+    }
+
+    /// Whether the model carries any error: false for [`CorrectionErrorModel::none`] (σ₀ = q =
+    /// k = 0, every variance is the floor [`CORRECTION_ERROR_FLOOR_M2`]). The rover filters
+    /// allocate a correction-error state per satellite only for an active model.
+    pub fn is_active(&self) -> bool {
+        self.sigma0_m > 0.0 || self.random_walk_m2_s > 0.0 || self.growth_m_s > 0.0
+    }
+
+    /// Bias states per tracked satellite in a rover filter with this model: the multipath
+    /// state, followed by the correction-error state if the model [is
+    /// active](CorrectionErrorModel::is_active).
+    pub fn states_per_satellite(&self) -> usize {
+        1 + usize::from(self.is_active())
     }
 
     /// σ_c²(age), m², never below [`CORRECTION_ERROR_FLOOR_M2`]; the floor for an unknown

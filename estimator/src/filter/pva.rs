@@ -1,11 +1,14 @@
 //! The GNSS-only PVA Kalman filter (seed §V-A1, §V-B1: eq. 20–23 and 36).
 //!
-//! **State** x = [p, v, a, (M, E)] ∈ ℝ^{9+2m} (eq. 20): ECEF antenna position, velocity and
-//! acceleration, and per tracked satellite two *undifferenced* pseudorange bias states: the
-//! rover multipath M^s and the error E^s of the aged differential correction
-//! ([`crate::ddiff::CorrectionErrorModel`]; not in the seed, whose eq. 20 has M only), stored
-//! as the pair (M^s, E^s) at [`MP`] + 2i. Offsets are the constants [`POS`], [`VEL`], [`ACC`],
-//! [`MP`].
+//! **State** x = [p, v, a, M] ∈ ℝ^{9+m} (eq. 20): ECEF antenna position, velocity and
+//! acceleration, and per tracked satellite an *undifferenced* pseudorange bias state, the
+//! rover multipath M^s, at [`MP`] + i. With the aged-correction error model on
+//! ([`crate::ddiff::CorrectionErrorModel::is_active`]; not in the seed) every satellite has a
+//! second state, the error E^s of its aged differential correction: x = [p, v, a, (M, E)] ∈
+//! ℝ^{9+2m}, the pair (M^s, E^s) at [`MP`] + 2i. With the model off (the default) that state
+//! would only sit at a floor variance, so it is not allocated: every O(n³) covariance
+//! operation runs at n = 9 + m. Offsets are the constants [`POS`], [`VEL`], [`ACC`], [`MP`];
+//! the per-satellite stride is [`crate::ddiff::CorrectionErrorModel::states_per_satellite`].
 //!
 //! **Process model.** Per ECEF axis the acceleration is a first-order Gauss–Markov
 //! ("Singer") process ȧ = −a/τ_a + w, with the white jerk w of power spectral density q
@@ -24,7 +27,7 @@
 //! [`crate::ddiff::CorrectionErrorModel::discretize`].
 //!
 //! **Measurements** (eq. 14, 18, 36): pseudorange DDs ∇Δρ^s with H row
-//! [(1^s − 1^{s_p}), 0, 0, e_s − e_{s_p}] (e_s selecting both bias states of s) and Doppler DDs with [0, (1^s − 1^{s_p}), 0, 0].
+//! [(1^s − 1^{s_p}), 0, 0, e_s − e_{s_p}] (e_s selecting the bias states of s) and Doppler DDs with [0, (1^s − 1^{s_p}), 0, 0].
 //! The predicted pseudorange DD uses the exact ranges (an EKF step in position; the DD
 //! Doppler is linear). The DD noise covariance is the full D Σ Dᵀ by default
 //! ([`crate::ddiff::DdCovariance`]); rows failing the Neyman–Pearson test are dropped with
@@ -78,8 +81,9 @@ pub const POS: usize = 0;
 pub const VEL: usize = 3;
 /// Offset of the acceleration block.
 pub const ACC: usize = 6;
-/// Offset of the first multipath state; satellite i has its multipath at `MP + 2i` and its
-/// correction error at `MP + 2i + 1`.
+/// Offset of the first multipath state; satellite i has its multipath at `MP + s·i` and, with
+/// the correction-error model on, its correction error at `MP + s·i + 1`, with the stride
+/// s = [`CorrectionErrorModel::states_per_satellite`] (1 with the model off, 2 with it on).
 pub const MP: usize = 9;
 
 /// Configuration of the PVA filter.
@@ -301,7 +305,8 @@ impl PvaFilter {
         &self.cfg
     }
 
-    /// The state vector [p, v, a, (M, E) per satellite].
+    /// The state vector [p, v, a, then per satellite M (and E with the correction-error model
+    /// on)]; see [`PvaFilter::states_per_satellite`].
     pub fn state(&self) -> &DVector<f64> {
         &self.x
     }
@@ -326,25 +331,39 @@ impl PvaFilter {
         Ecef(self.x.fixed_rows::<3>(VEL).into_owned())
     }
 
+    /// Bias states per tracked satellite: 1 (multipath), 2 with the correction-error model on.
+    pub fn states_per_satellite(&self) -> usize {
+        self.cfg.correction_error.states_per_satellite()
+    }
+
+    /// Number of states, 9 + s·m.
     fn n(&self) -> usize {
-        MP + 2 * self.mp_sats.len()
+        MP + self.states_per_satellite() * self.mp_sats.len()
     }
 
-    /// Index of `sat`'s multipath state (its correction-error state follows it).
+    /// Position of `sat` in `tracked()`.
+    fn slot(&self, sat: SatId) -> Option<usize> {
+        self.mp_sats.iter().position(|&s| s == sat)
+    }
+
+    /// Index of `sat`'s multipath state (its correction-error state, if any, follows it).
     fn mp_index(&self, sat: SatId) -> Option<usize> {
-        self.mp_sats.iter().position(|&s| s == sat).map(|i| MP + 2 * i)
+        self.slot(sat).map(|i| MP + self.states_per_satellite() * i)
     }
 
-    /// Add the multipath and correction-error states of `sat` at 0 with their stationary
-    /// variances.
+    /// Add the multipath (and, with the model on, correction-error) states of `sat` at 0 with
+    /// their stationary variances.
     fn add_sat(&mut self, sat: SatId, el_rad: f64, age_s: Option<f64>, t: GpsTime) {
         let n = self.n();
-        self.x = std::mem::replace(&mut self.x, DVector::zeros(0)).insert_rows(n, 2, 0.0);
+        let s = self.states_per_satellite();
+        self.x = std::mem::replace(&mut self.x, DVector::zeros(0)).insert_rows(n, s, 0.0);
         let p = std::mem::replace(&mut self.p, DMatrix::zeros(0, 0));
-        self.p = p.insert_rows(n, 2, 0.0).insert_columns(n, 2, 0.0);
+        self.p = p.insert_rows(n, s, 0.0).insert_columns(n, s, 0.0);
         self.p[(n, n)] = self.cfg.mp_variance_m2(el_rad);
         let ce = self.cfg.correction_error.variance_m2(age_s);
-        self.p[(n + 1, n + 1)] = ce;
+        if s == 2 {
+            self.p[(n + 1, n + 1)] = ce;
+        }
         self.mp_sats.push(sat);
         self.mp_last_seen.push(t);
         self.mp_el_rad.push(el_rad);
@@ -352,11 +371,13 @@ impl PvaFilter {
         self.ce_var_m2.push(ce);
     }
 
+    /// Remove the bias states of the `i`-th tracked satellite (rows and columns deleted).
     fn remove_state(&mut self, i: usize) {
-        let k = MP + 2 * i;
-        self.x = std::mem::replace(&mut self.x, DVector::zeros(0)).remove_rows(k, 2);
+        let s = self.states_per_satellite();
+        let k = MP + s * i;
+        self.x = std::mem::replace(&mut self.x, DVector::zeros(0)).remove_rows(k, s);
         let p = std::mem::replace(&mut self.p, DMatrix::zeros(0, 0));
-        self.p = p.remove_rows(k, 2).remove_columns(k, 2);
+        self.p = p.remove_rows(k, s).remove_columns(k, s);
         self.mp_sats.remove(i);
         self.mp_last_seen.remove(i);
         self.mp_el_rad.remove(i);
@@ -408,10 +429,15 @@ impl PvaFilter {
             }
         }
         let e = (-dt_s / self.cfg.mp_tau_s).exp();
+        let s = self.states_per_satellite();
         for i in 0..self.mp_sats.len() {
-            let (k, c) = (MP + 2 * i, MP + 2 * i + 1);
+            let k = MP + s * i;
             self.phi[(k, k)] = e;
             self.q[(k, k)] = self.cfg.mp_variance_m2(self.mp_el_rad[i]) * (1.0 - e * e);
+            if s < 2 {
+                continue;
+            }
+            let c = k + 1;
             let var_now = self.cfg.correction_error.variance_m2(self.ce_age_s[i]);
             let (phi_c, q_c) = self.cfg.correction_error.discretize(dt_s, self.ce_var_m2[i], var_now);
             self.ce_var_m2[i] = var_now;
@@ -495,8 +521,7 @@ impl PvaFilter {
     /// Remove stale multipath states and refresh the elevations of the satellites seen.
     fn manage_satellites(&mut self, epoch: &GnssEpoch) {
         for m in &epoch.meas {
-            if let Some(k) = self.mp_index(m.sat) {
-                let i = (k - MP) / 2;
+            if let Some(i) = self.slot(m.sat) {
                 self.mp_last_seen[i] = epoch.t;
                 self.mp_el_rad[i] = m.el_rad;
                 self.ce_age_s[i] = m.correction_age_s;
@@ -535,6 +560,7 @@ impl PvaFilter {
             }
         }
         let n = self.n();
+        let s = self.states_per_satellite();
         let m = dd.rows.len();
         let pos = self.pos_m();
         let vel = self.vel_m_s();
@@ -550,9 +576,9 @@ impl PvaFilter {
                         h[(j, POS + k)] = g[k];
                     }
                     // Both indices exist: every satellite in the set was just ensured a state.
-                    // Multipath and correction error of the satellite, minus the pivot's.
+                    // Multipath (and correction error) of the satellite, minus the pivot's.
                     if let (Some(is), Some(ip)) = (self.mp_index(row.sat), self.mp_index(row.pivot)) {
-                        for d in 0..2 {
+                        for d in 0..s {
                             h[(j, is + d)] += 1.0;
                             h[(j, ip + d)] -= 1.0;
                             pred += self.x[is + d] - self.x[ip + d];

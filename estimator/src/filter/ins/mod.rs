@@ -3,11 +3,15 @@
 //! **Nominal state** (eq. 24): the strapdown navigation state of the IMU reference point
 //! ([`crate::insmech::NavState`]: ECEF position, velocity, attitude quaternion), the
 //! accelerometer and gyro bias estimates b̂_a, b̂_g (body axes) and one undifferenced
-//! multipath estimate M̂^s per tracked satellite, followed by the estimate Ê^s of the error
-//! of that satellite's aged differential correction (not in the seed; the model and its
-//! parameters are [`crate::ddiff::CorrectionErrorModel`]'s, the same as the PVA filter's).
-//! **Error state** (eq. 37): δx ∈ ℝ^{15+2m} (the pair δM^s, δE^s at `MP + 2i`), see
-//! [`model`] for the inertial part's definition, dynamics and discretization.
+//! multipath estimate M̂^s per tracked satellite; with the aged-correction error model on
+//! ([`crate::ddiff::CorrectionErrorModel::is_active`]; not in the seed; the model and its
+//! parameters are the same as the PVA filter's) each is followed by the estimate Ê^s of the
+//! error of that satellite's aged differential correction.
+//! **Error state** (eq. 37): δx ∈ ℝ^{15+m} (δM^s at `MP + i`), or with the model on
+//! δx ∈ ℝ^{15+2m} (the pair δM^s, δE^s at `MP + 2i`); with the model off the E^s states would
+//! only sit at a floor variance and are not allocated (stride
+//! [`crate::ddiff::CorrectionErrorModel::states_per_satellite`]). See [`model`] for the
+//! inertial part's definition, dynamics and discretization.
 //!
 //! **Time propagation** (eq. 27–31): every IMU sample (200 Hz) advances the nominal state
 //! with the two-sample strapdown algorithm of [`crate::insmech::Strapdown`] using the
@@ -24,7 +28,7 @@
 //! lever-arm helpers). With g = 1^s − 1^{s_p} the Jacobian rows are
 //!
 //! ```text
-//! pseudorange DD:  [ gᵀ, 0, −gᵀ[(Ĉl)×], 0, 0, e_s − e_{s_p} ]   (e_s: both bias states of s)
+//! pseudorange DD:  [ gᵀ, 0, −gᵀ[(Ĉl)×], 0, 0, e_s − e_{s_p} ]   (e_s: the bias states of s)
 //! Doppler DD:      [ 0, gᵀ, −gᵀ[(Ĉ(ω̂_eb×l))×], 0, gᵀ Ĉ [l×], 0 ]
 //! ```
 //!
@@ -309,7 +313,8 @@ pub struct InsFilter {
     nav: NavState,
     ba: Vector3<f64>,
     bg: Vector3<f64>,
-    /// Bias estimates (M̂, Ê), two per `mp_sats` entry.
+    /// Bias estimates per `mp_sats` entry: M̂, followed by Ê with the correction-error model
+    /// on (`states_per_satellite` values each).
     mp: Vec<f64>,
     mp_sats: Vec<SatId>,
     mp_last_seen: Vec<GpsTime>,
@@ -318,7 +323,7 @@ pub struct InsFilter {
     ce_age_s: Vec<Option<f64>>,
     /// Variance target of each correction-error state at the last prediction, m².
     ce_var_m2: Vec<f64>,
-    /// Error covariance (15 + 2m).
+    /// Error covariance (15 + s·m, s = `states_per_satellite`).
     p: DMatrix<f64>,
     running: bool,
     provisional: Option<Provisional>,
@@ -435,8 +440,14 @@ impl InsFilter {
         })
     }
 
+    /// Bias states per tracked satellite: 1 (multipath), 2 with the correction-error model on.
+    pub fn states_per_satellite(&self) -> usize {
+        self.cfg.correction_error.states_per_satellite()
+    }
+
+    /// Number of error states, 15 + s·m.
     fn n(&self) -> usize {
-        MP + 2 * self.mp_sats.len()
+        MP + self.states_per_satellite() * self.mp_sats.len()
     }
 
     fn mp_index(&self, sat: SatId) -> Option<usize> {
@@ -512,14 +523,19 @@ impl InsFilter {
         j
     }
 
+    /// Add the multipath (and, with the model on, correction-error) states of `sat` at 0 with
+    /// their stationary variances.
     fn add_sat(&mut self, sat: SatId, el_rad: f64, age_s: Option<f64>, t: GpsTime) {
         let n = self.n();
+        let s = self.states_per_satellite();
         let p = std::mem::replace(&mut self.p, DMatrix::zeros(0, 0));
-        self.p = p.insert_rows(n, 2, 0.0).insert_columns(n, 2, 0.0);
+        self.p = p.insert_rows(n, s, 0.0).insert_columns(n, s, 0.0);
         self.p[(n, n)] = self.cfg.mp_variance_m2(el_rad);
         let ce = self.cfg.correction_error.variance_m2(age_s);
-        self.p[(n + 1, n + 1)] = ce;
-        self.mp.extend([0.0, 0.0]);
+        if s == 2 {
+            self.p[(n + 1, n + 1)] = ce;
+        }
+        self.mp.resize(self.mp.len() + s, 0.0);
         self.mp_sats.push(sat);
         self.mp_last_seen.push(t);
         self.mp_el_rad.push(el_rad);
@@ -527,11 +543,13 @@ impl InsFilter {
         self.ce_var_m2.push(ce);
     }
 
+    /// Remove the bias states of the `i`-th tracked satellite (rows and columns deleted).
     fn remove_sat(&mut self, i: usize) {
-        let k = MP + 2 * i;
+        let s = self.states_per_satellite();
+        let k = MP + s * i;
         let p = std::mem::replace(&mut self.p, DMatrix::zeros(0, 0));
-        self.p = p.remove_rows(k, 2).remove_columns(k, 2);
-        self.mp.drain(2 * i..2 * i + 2);
+        self.p = p.remove_rows(k, s).remove_columns(k, s);
+        self.mp.drain(s * i..s * i + s);
         self.mp_sats.remove(i);
         self.mp_last_seen.remove(i);
         self.mp_el_rad.remove(i);
@@ -572,17 +590,22 @@ impl InsFilter {
         self.phi.view_mut((0, 0), (N_INS, N_INS)).copy_from(&self.acc.phi);
         self.q.view_mut((0, 0), (N_INS, N_INS)).copy_from(&self.acc.q);
         let e = (-dt_s / self.cfg.mp_tau_s).exp();
+        let s = self.states_per_satellite();
         for i in 0..self.mp_sats.len() {
-            let (k, c) = (MP + 2 * i, MP + 2 * i + 1);
+            let k = MP + s * i;
             self.phi[(k, k)] = e;
             self.q[(k, k)] = self.cfg.mp_variance_m2(self.mp_el_rad[i]) * (1.0 - e * e);
-            self.mp[2 * i] *= e;
+            self.mp[s * i] *= e;
+            if s < 2 {
+                continue;
+            }
+            let c = k + 1;
             let var_now = self.cfg.correction_error.variance_m2(self.ce_age_s[i]);
             let (phi_c, q_c) = self.cfg.correction_error.discretize(dt_s, self.ce_var_m2[i], var_now);
             self.ce_var_m2[i] = var_now;
             self.phi[(c, c)] = phi_c;
             self.q[(c, c)] = q_c;
-            self.mp[2 * i + 1] *= phi_c;
+            self.mp[s * i + 1] *= phi_c;
         }
         self.acc.reset();
         kalman::predict_covariance(&mut self.p, &self.phi, &self.q, &mut self.ws)?;
@@ -615,6 +638,7 @@ impl InsFilter {
             }
         }
         let n = self.n();
+        let s = self.states_per_satellite();
         let m = dd.rows.len();
         let jac = self.antenna_jacobian();
         let mut h = DMatrix::zeros(m, n);
@@ -627,11 +651,11 @@ impl InsFilter {
                 DdKind::Pseudorange => {
                     counts.pr_available += 1;
                     if let (Some(is), Some(ip)) = (self.mp_index(row.sat), self.mp_index(row.pivot)) {
-                        // Multipath and correction error of the satellite, minus the pivot's.
-                        for d in 0..2 {
-                            h[(r, MP + 2 * is + d)] += 1.0;
-                            h[(r, MP + 2 * ip + d)] -= 1.0;
-                            pred += self.mp[2 * is + d] - self.mp[2 * ip + d];
+                        // Multipath (and correction error) of the satellite, minus the pivot's.
+                        for d in 0..s {
+                            h[(r, MP + s * is + d)] += 1.0;
+                            h[(r, MP + s * ip + d)] -= 1.0;
+                            pred += self.mp[s * is + d] - self.mp[s * ip + d];
                         }
                     }
                     0

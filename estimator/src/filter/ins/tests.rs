@@ -370,3 +370,143 @@ fn nees_is_consistent_on_model_matched_data() {
     assert!((0.6 * 9.0..=1.4 * 9.0).contains(&mean), "mean NEES {mean}");
     assert!(max < 18.0, "max epoch-average NEES {max}");
 }
+
+/// `cfg` with the correction-error `model`, run over `run` with corrections `age_s` old and
+/// satellite `lost` missing for epochs `gap` (a loss of lock longer than `drop_after_s`).
+fn run_with_model(
+    cfg: InsConfig,
+    model: CorrectionErrorModel,
+    run: &Run,
+    age_s: Option<f64>,
+    lost: Option<(SatId, std::ops::Range<usize>)>,
+) -> (InsFilter, Vec<Result<Solution, FilterError>>) {
+    let mut f = InsFilter::new(InsConfig { correction_error: model, ..cfg }).unwrap();
+    let mut out = Vec::new();
+    let mut k = 0;
+    for (j, ep) in run.gnss.iter().enumerate() {
+        while k < run.imu.len() && run.imu[k].t <= ep.t {
+            f.process_imu_sample(&run.imu[k]).unwrap();
+            k += 1;
+        }
+        let mut ep = ep.clone();
+        for m in &mut ep.meas {
+            m.correction_age_s = age_s;
+        }
+        if let Some((sat, gap)) = &lost {
+            if gap.contains(&j) {
+                ep.meas.retain(|m| m.sat != *sat);
+            }
+        }
+        out.push(f.process_gnss(&ep));
+    }
+    (f, out)
+}
+
+fn cfg_noisy() -> InsConfig {
+    InsConfig {
+        imu: ImuErrorModel::navigation_grade(),
+        lever_arm_b_m: Body(Vector3::new(0.8, -0.3, -1.2)),
+        ..InsConfig::default()
+    }
+}
+
+/// The error state is 15 + m with the correction-error model off (the default) and 15 + 2m
+/// with it on.
+#[test]
+fn error_state_dimension_follows_the_correction_error_model() {
+    let run = simulate(60.0, &cfg_noisy().lever_arm_b_m.0, 0.3, 0.02, 4);
+    for (model, stride) in [(CorrectionErrorModel::none(), 1), (CorrectionErrorModel::base_monitor(), 2)] {
+        let (f, sols) = run_with_model(cfg_noisy(), model, &run, Some(40.0), None);
+        assert!(f.is_running(), "{:?}", sols.last());
+        let m = f.tracked().len();
+        assert_eq!(m, 8);
+        assert_eq!(f.states_per_satellite(), stride);
+        assert_eq!(f.covariance().shape(), (15 + stride * m, 15 + stride * m));
+        assert_eq!(f.mp.len(), stride * m);
+    }
+    assert_eq!(InsFilter::new(InsConfig::default()).unwrap().states_per_satellite(), 1);
+}
+
+/// Removing a satellite deletes its own states only: the other satellites' bias estimates,
+/// variances and correlations (with each other and the 15 inertial states) are kept at their
+/// shifted indices; one added later is appended at 0 with its prior variance(s). Both modes.
+#[test]
+fn bias_states_follow_their_satellite_on_removal_and_addition() {
+    let run = simulate(60.0, &cfg_noisy().lever_arm_b_m.0, 0.3, 0.02, 5);
+    for model in [CorrectionErrorModel::none(), CorrectionErrorModel::base_monitor()] {
+        let (mut f, _) = run_with_model(cfg_noisy(), model, &run, Some(60.0), None);
+        assert!(f.is_running());
+        let s = f.states_per_satellite();
+        let sats = f.tracked().to_vec();
+        let (mp0, p0) = (f.mp.clone(), f.covariance().clone());
+        assert!(mp0.iter().all(|v| *v != 0.0), "estimates not trivially zero");
+        let gone = 2;
+        f.remove_sat(gone);
+        assert!(!f.tracked().contains(&sats[gone]));
+        assert_eq!(f.mp.len(), s * (sats.len() - 1));
+        let mut map: Vec<(usize, usize)> = (0..MP).map(|k| (k, k)).collect();
+        for (i, &sat) in sats.iter().enumerate().filter(|&(i, _)| i != gone) {
+            let j = f.mp_index(sat).unwrap();
+            for d in 0..s {
+                assert_eq!(f.mp[s * j + d], mp0[s * i + d], "{sat} state {d}");
+                map.push((MP + s * j + d, MP + s * i + d));
+            }
+        }
+        assert_eq!(map.len(), f.covariance().nrows());
+        for &(a, oa) in &map {
+            for &(b, ob) in &map {
+                assert_eq!(f.covariance()[(a, b)], p0[(oa, ob)], "P[{a},{b}] (was [{oa},{ob}])");
+            }
+        }
+        let t = f.last_gnss_t.unwrap();
+        f.add_sat(sats[gone], 0.6, Some(60.0), t);
+        let k = MP + s * f.mp_index(sats[gone]).unwrap();
+        assert_eq!(k, MP + s * (sats.len() - 1));
+        assert_eq!(f.covariance().nrows(), k + s);
+        assert_eq!(f.covariance()[(k, k)], f.cfg.mp_variance_m2(0.6));
+        if s == 2 {
+            assert_eq!(f.covariance()[(k + 1, k + 1)], model.variance_m2(Some(60.0)));
+        }
+        for d in 0..s {
+            assert_eq!(f.mp[k - MP + d], 0.0);
+            for j in 0..k {
+                assert_eq!(f.covariance()[(k + d, j)], 0.0);
+                assert_eq!(f.covariance()[(j, k + d)], 0.0);
+            }
+        }
+    }
+}
+
+/// With the model off the correction-error states are not allocated; the old layout kept
+/// them at the floor variance 10⁻⁶ m². An active model that always sits at the floor
+/// (σ₀ = 10⁻⁹ m, q = k = 0) reproduces the old layout, so both must agree up to the floor's
+/// effect (micrometres) through a 10 s loss of lock (removal and re-addition of a state).
+#[test]
+fn model_off_matches_the_old_floor_layout() {
+    let floor = CorrectionErrorModel { sigma0_m: 1e-9, ..CorrectionErrorModel::none() };
+    let run = simulate(120.0, &cfg_noisy().lever_arm_b_m.0, 0.3, 0.02, 6);
+    let lost = run.gnss[0].meas[3].sat;
+    let (f_off, off) =
+        run_with_model(cfg_noisy(), CorrectionErrorModel::none(), &run, None, Some((lost, 80..90)));
+    let (f_old, old) = run_with_model(cfg_noisy(), floor, &run, None, Some((lost, 80..90)));
+    assert_eq!((f_off.states_per_satellite(), f_old.states_per_satellite()), (1, 2));
+    let (mut max_dp, mut max_dv, mut n7) = (0.0f64, 0.0f64, 0);
+    for (k, (a, b)) in off.iter().zip(&old).enumerate() {
+        let (a, b) = (a.as_ref().unwrap(), b.as_ref().unwrap());
+        assert_eq!(a.status, b.status, "epoch {k}");
+        assert_eq!(a.counts, b.counts, "epoch {k}");
+        n7 += usize::from(a.status == SolutionStatus::Updated && a.counts.sats_usable == 7);
+        max_dp = max_dp.max((a.pos_m.0 - b.pos_m.0).norm());
+        max_dv = max_dv.max((a.vel_m_s.0 - b.vel_m_s.0).norm());
+    }
+    assert!(n7 >= 9, "{n7} updates with the satellite lost");
+    assert_eq!(f_off.tracked(), f_old.tracked());
+    for (i, sat) in f_off.tracked().iter().enumerate() {
+        let d = (f_off.mp[i] - f_old.mp[2 * i]).abs();
+        assert!(d < 1e-4, "{sat}: multipath estimates differ by {d} m");
+    }
+    eprintln!("model off vs old floor layout: max |Δp| {max_dp:.2e} m, |Δv| {max_dv:.2e} m/s");
+    // Measured: 4.2e-7 m and 1.6e-10 m/s.
+    assert!(max_dp < 1e-4, "position differs by {max_dp} m");
+    assert!(max_dv < 1e-6, "velocity differs by {max_dv} m/s");
+}

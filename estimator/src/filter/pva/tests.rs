@@ -400,7 +400,12 @@ fn pivot_choice_invariance_and_no_jump() {
 /// state.
 #[test]
 fn satellites_come_and_go_without_reset() {
-    let cfg = PvaConfig::default();
+    for model in [CorrectionErrorModel::none(), CorrectionErrorModel::base_monitor()] {
+        satellites_come_and_go(PvaConfig { correction_error: model, ..PvaConfig::default() });
+    }
+}
+
+fn satellites_come_and_go(cfg: PvaConfig) {
     let mut f = PvaFilter::new(cfg).unwrap();
     let mut w = World::new(3, white_noise(), Some(cfg));
     // Satellites rise/set at about +2030, +2640, +2950 and +3590 s.
@@ -427,7 +432,8 @@ fn satellites_come_and_go_without_reset() {
         }
         started = true;
         assert!(kalman::is_positive_definite(f.covariance()), "epoch {k}");
-        assert_eq!(f.state().len(), MP + 2 * f.tracked().len());
+        assert_eq!(f.state().len(), MP + f.states_per_satellite() * f.tracked().len());
+        assert_eq!(f.covariance().shape(), (f.state().len(), f.state().len()));
         seen.extend(f.tracked().iter().copied());
         min_tracked = min_tracked.min(f.tracked().len());
     }
@@ -563,4 +569,158 @@ fn lsq_fault_exclusion_at_initialization() {
         two.meas[4].pseudorange_m -= 11.0;
         assert!(matches!(single_epoch_fix(&two, &opts), Err(LsqError::Inconsistent { .. })));
     }
+}
+
+/// Run `cfg` on the multipath world for `epochs` 1 Hz epochs (corrections `age_s` old).
+fn run_world(
+    cfg: PvaConfig,
+    seed: u64,
+    epochs: usize,
+    age_s: Option<f64>,
+) -> (PvaFilter, Vec<Option<Solution>>) {
+    let mut f = PvaFilter::new(cfg).unwrap();
+    let mut w = World::new(seed, white_noise(), Some(cfg));
+    let mut sols = Vec::new();
+    for k in 0..epochs {
+        let t = k as f64;
+        let mut e = w.epoch(t, 1.0, &cv_truth(t));
+        for m in &mut e.meas {
+            m.correction_age_s = age_s;
+        }
+        sols.push(step(&mut f, &e));
+    }
+    (f, sols)
+}
+
+/// The state dimension is 9 + m with the correction-error model off (the default) and
+/// 9 + 2m with it on.
+#[test]
+fn state_dimension_follows_the_correction_error_model() {
+    for (model, stride) in [(CorrectionErrorModel::none(), 1), (CorrectionErrorModel::base_monitor(), 2)] {
+        let cfg = PvaConfig { correction_error: model, ..PvaConfig::default() };
+        let (f, sols) = run_world(cfg, 11, 30, Some(40.0));
+        assert!(sols.last().unwrap().is_some(), "filter running");
+        let m = f.tracked().len();
+        assert!(m >= 6, "{m} satellites");
+        assert_eq!(f.states_per_satellite(), stride);
+        assert_eq!(f.state().len(), 9 + stride * m);
+        assert_eq!(f.covariance().shape(), (9 + stride * m, 9 + stride * m));
+    }
+    assert_eq!(PvaFilter::new(PvaConfig::default()).unwrap().states_per_satellite(), 1);
+}
+
+/// Removing a satellite deletes its own states only: every other satellite's bias states
+/// keep their values, variances and correlations (with each other and with p, v, a), now at
+/// their shifted indices; a satellite added later goes to the end at 0 with its prior
+/// variance(s), uncorrelated. Both modes (stride 1 and 2).
+#[test]
+fn bias_states_follow_their_satellite_on_removal_and_addition() {
+    for model in [CorrectionErrorModel::none(), CorrectionErrorModel::base_monitor()] {
+        let cfg = PvaConfig { correction_error: model, ..PvaConfig::default() };
+        let (mut f, _) = run_world(cfg, 12, 40, Some(60.0));
+        let s = f.states_per_satellite();
+        let sats = f.tracked().to_vec();
+        assert!(sats.len() >= 6, "{} satellites", sats.len());
+        let (x0, p0) = (f.state().clone(), f.covariance().clone());
+        let old_index: Vec<usize> = sats.iter().map(|&sat| f.mp_index(sat).unwrap()).collect();
+        assert!(old_index.iter().enumerate().all(|(i, &k)| k == MP + s * i));
+        // The estimates are not trivially zero (the test would not see a shift otherwise).
+        assert!(x0.rows(MP, x0.len() - MP).iter().all(|v| *v != 0.0));
+        let gone = 1;
+        f.remove_state(gone);
+        assert_eq!(f.tracked().len(), sats.len() - 1);
+        assert!(!f.tracked().contains(&sats[gone]));
+        assert_eq!(f.state().len(), MP + s * (sats.len() - 1));
+        // Old index of every state still present: p, v, a, then the remaining satellites'.
+        let mut map: Vec<(usize, usize)> = (0..MP).map(|k| (k, k)).collect();
+        for (i, &sat) in sats.iter().enumerate().filter(|&(i, _)| i != gone) {
+            let k = f.mp_index(sat).unwrap();
+            for d in 0..s {
+                map.push((k + d, old_index[i] + d));
+            }
+        }
+        assert_eq!(map.len(), f.state().len());
+        for &(a, oa) in &map {
+            assert_eq!(f.state()[a], x0[oa], "state {a} (was {oa})");
+            for &(b, ob) in &map {
+                assert_eq!(f.covariance()[(a, b)], p0[(oa, ob)], "P[{a},{b}] (was [{oa},{ob}])");
+            }
+        }
+        // Add it back: appended at the end, existing indices unchanged.
+        let before: Vec<usize> = f.tracked().iter().map(|&sat| f.mp_index(sat).unwrap()).collect();
+        let t = f.t.unwrap();
+        f.add_sat(sats[gone], 0.6, Some(60.0), t);
+        let after: Vec<usize> =
+            f.tracked()[..before.len()].iter().map(|&sat| f.mp_index(sat).unwrap()).collect();
+        assert_eq!(before, after);
+        let k = f.mp_index(sats[gone]).unwrap();
+        assert_eq!(k, MP + s * (sats.len() - 1));
+        assert_eq!(f.state().len(), k + s);
+        assert_eq!(f.covariance()[(k, k)], cfg.mp_variance_m2(0.6));
+        if s == 2 {
+            assert_eq!(f.covariance()[(k + 1, k + 1)], model.variance_m2(Some(60.0)));
+        }
+        for d in 0..s {
+            assert_eq!(f.state()[k + d], 0.0);
+            for j in 0..k {
+                assert_eq!(f.covariance()[(k + d, j)], 0.0);
+                assert_eq!(f.covariance()[(j, k + d)], 0.0);
+            }
+        }
+    }
+}
+
+/// With the model off the filter no longer carries the correction-error states; the old
+/// layout kept them at the floor variance 10⁻⁶ m² (σ = 1 mm). A model that is active but
+/// always at the floor (σ₀ = 10⁻⁹ m, q = k = 0) reproduces that old layout exactly, so the
+/// two must give the same solutions up to the floor's effect (2·10⁻⁶ m² on a DD variance of
+/// ≥ 0.2 m²: micrometres), through satellites setting and rising and a loss of lock
+/// (removal, addition). A wrong column or index would show as centimetres to metres.
+#[test]
+fn model_off_matches_the_old_floor_layout() {
+    let floor = CorrectionErrorModel { sigma0_m: 1e-9, ..CorrectionErrorModel::none() };
+    assert!(floor.is_active() && !CorrectionErrorModel::none().is_active());
+    let run = |model: CorrectionErrorModel| {
+        let cfg = PvaConfig { correction_error: model, ..PvaConfig::default() };
+        let mut f = PvaFilter::new(cfg).unwrap();
+        let mut w = World::new(3, white_noise(), Some(cfg));
+        // Satellites set/rise (tracked set 8 → 7 → 8 → 7 at epochs ≈ 868, 1623, 1781).
+        w.t_off_s = 1900.0;
+        let mut out = Vec::new();
+        for k in 0..1800 {
+            let t = k as f64;
+            let mut e = w.epoch(t, 1.0, &cv_truth(t));
+            // A 10 s loss of lock (longer than drop_after_s): removed, then added back.
+            if (300..310).contains(&k) {
+                let lost = e.meas[e.meas.len() / 2].sat;
+                e.meas.retain(|m| m.sat != lost);
+            }
+            let sol = step(&mut f, &e);
+            out.push(sol.map(|s| (s.pos_m, s.vel_m_s, s.counts, f.tracked().to_vec())));
+        }
+        (out, f.states_per_satellite())
+    };
+    let (off, s_off) = run(CorrectionErrorModel::none());
+    let (old, s_old) = run(floor);
+    assert_eq!((s_off, s_old), (1, 2));
+    let (mut max_dp, mut max_dv, mut changes, mut last) = (0.0f64, 0.0f64, 0, Vec::new());
+    for (k, (a, b)) in off.iter().zip(&old).enumerate() {
+        let (Some(a), Some(b)) = (a, b) else {
+            assert_eq!(a.is_some(), b.is_some(), "epoch {k}");
+            continue;
+        };
+        assert_eq!(a.2, b.2, "epoch {k}: measurement counts");
+        assert_eq!(a.3, b.3, "epoch {k}: tracked satellites");
+        if a.3 != last {
+            changes += 1;
+            last = a.3.clone();
+        }
+        max_dp = max_dp.max((a.0 .0 - b.0 .0).norm());
+        max_dv = max_dv.max((a.1 .0 - b.1 .0).norm());
+    }
+    assert!(changes >= 5, "{changes} changes of the tracked set");
+    // Measured: 4.0e-6 m and 1.0e-9 m/s.
+    assert!(max_dp < 1e-4, "position differs by {max_dp} m");
+    assert!(max_dv < 1e-6, "velocity differs by {max_dv} m/s");
+    eprintln!("model off vs old floor layout: max |Δp| {max_dp:.2e} m, |Δv| {max_dv:.2e} m/s, {changes} set changes");
 }
