@@ -73,6 +73,8 @@ struct RunStats {
     filter: String,
     kind: CorrectionKind,
     latency_s: f64,
+    /// The base fitted raw code (the seed's) instead of the default carrier-smoothed code.
+    raw_code: bool,
     /// Statistics of the epochs with a solution in the span.
     h: ErrorStats,
     v: ErrorStats,
@@ -164,6 +166,7 @@ fn stats_of(
     latency_s: f64,
     recs: &[EpochRecord],
     ec_mean_m: f64,
+    raw_code: bool,
 ) -> RunStats {
     let (p, classes) = (&d.p, &d.classes);
     let from_s = warmup_s(p) + latency_s;
@@ -182,6 +185,7 @@ fn stats_of(
         filter: filter.to_string(),
         kind,
         latency_s,
+        raw_code,
         h: s.horizontal,
         v: s.vertical,
         solved: s.epochs,
@@ -197,14 +201,24 @@ fn results() -> &'static [RunStats] {
         let per_seed: Vec<Vec<RunStats>> = (SEED0..SEED0 + SEEDS)
             .into_par_iter()
             .map(|seed| {
-                let p = Variation::default_with(seed, support::MAX_DURATION_S).prepared();
+                let v = Variation::default_with(seed, support::MAX_DURATION_S);
+                let p = v.prepared();
                 let d = SeedData { seed, classes: manoeuvre_classes(&p), p };
+                // The seed's raw-code base on the same world, for the comparison of correction
+                // kinds (PVA only).
+                let mut sc_raw = v.scenario();
+                sc_raw.corrections = sc_raw.corrections.raw_code();
+                let p_raw = dgnss::experiment::prepare(&sc_raw).expect("prepare raw");
+                let d_raw = SeedData { seed, classes: d.classes.clone(), p: p_raw };
                 let runs = LINE_FIT_LATENCIES_S
                     .iter()
-                    .map(|&l| (CorrectionKind::LineFit, l, 2))
-                    .chain(RTCM_LATENCIES_S.iter().map(|&l| (CorrectionKind::Rtcm, l, 1)));
+                    .map(|&l| (&d, CorrectionKind::LineFit, l, 2))
+                    .chain(RTCM_LATENCIES_S.iter().map(|&l| (&d, CorrectionKind::Rtcm, l, 1)))
+                    .chain(RTCM_LATENCIES_S.iter().map(|&l| (&d_raw, CorrectionKind::LineFit, l, 1)))
+                    .chain(RTCM_LATENCIES_S.iter().map(|&l| (&d_raw, CorrectionKind::Rtcm, l, 1)));
                 let mut out = Vec::new();
-                for (kind, latency_s, n_filters) in runs {
+                for (d, kind, latency_s, n_filters) in runs {
+                    let raw_code = d.p.scenario.corrections.smoothing_tau_s == 0.0;
                     let spec = support::run_spec(&d.p.scenario, kind, latency_s);
                     let mut filters = support::filters_for(&d.p);
                     filters.truncate(n_filters);
@@ -213,7 +227,7 @@ fn results() -> &'static [RunStats] {
                     let n: usize = ec.iter().map(|e| e.n).sum();
                     let ec_mean_m = ec.iter().map(|e| e.mean_m * e.n as f64).sum::<f64>() / n.max(1) as f64;
                     for (name, recs) in run.filters.iter().zip(&run.records) {
-                        out.push(stats_of(&d, name, kind, latency_s, recs, ec_mean_m));
+                        out.push(stats_of(d, name, kind, latency_s, recs, ec_mean_m, raw_code));
                     }
                 }
                 out
@@ -223,12 +237,19 @@ fn results() -> &'static [RunStats] {
     })
 }
 
+/// The runs of the default scenario (carrier-smoothed base code).
 fn runs(filter: &str, kind: CorrectionKind, latency_s: f64) -> Vec<&'static RunStats> {
+    runs_of(filter, kind, latency_s, false)
+}
+
+fn runs_of(filter: &str, kind: CorrectionKind, latency_s: f64, raw_code: bool) -> Vec<&'static RunStats> {
     let r: Vec<_> = results()
         .iter()
-        .filter(|r| r.filter == filter && r.kind == kind && r.latency_s == latency_s)
+        .filter(|r| {
+            r.filter == filter && r.kind == kind && r.latency_s == latency_s && r.raw_code == raw_code
+        })
         .collect();
-    assert_eq!(r.len(), SEEDS as usize, "{filter} {kind:?} ℓ={latency_s} s not run");
+    assert_eq!(r.len(), SEEDS as usize, "{filter} {kind:?} ℓ={latency_s} s raw code {raw_code} not run");
     r
 }
 
@@ -324,13 +345,13 @@ fn latency_claim(filter: &str) {
 }
 
 #[test]
-#[ignore = "claim fails on honest data in 2 of 16 seeds: INS l=0 % of epochs within 1 m H min 89.2 / mean 99.1 / max 100 (seed 9003: 97.2, seed 9006: 89.2); within 2 m V 100/100/100 (passes). Reason: slowly varying horizontal errors of 0.8-1.2 m lasting 10-120 s (about 3x the filter's sigma_N of 0.31-0.34 m) from the consumer rover's code errors: with the rover code multipath (tau 30 s, 1.8 m at 10 deg elevation) or its tracking noise switched off (diagnosis only) both seeds reach 100 %, base multipath off gives 99.5/96.5 %, orbit/clock or atmosphere off change it by less than 1 point; no IODE change occurs in the 30 min; the DD rows are code and Doppler only (no carrier smoothing)"]
+#[ignore = "claim fails on honest data in 2 of 16 seeds: INS l=0 % of epochs within 1 m H min 93.5 / mean 99.4 / max 100 (seeds 9003 and 9006 below 98); within 2 m V 100/100/100 (passes). Reason (diagnosed on the previous, rougher ionosphere, same two seeds failing then at 97.2 and 89.2): slowly varying horizontal errors of 0.8-1.2 m lasting 10-120 s (about 3x the filter's sigma_N of 0.31-0.34 m) from the consumer rover's code errors: with the rover code multipath (tau 30 s, 1.8 m at 10 deg elevation) or its tracking noise switched off (diagnosis only) both seeds reach 100 %, base multipath off gives 99.5/96.5 %, orbit/clock or atmosphere off change it by less than 1 point; no IODE change occurs in the 30 min; the rover's DD rows are code and Doppler only (no rover carrier smoothing)"]
 fn ins_consumer_imu_latency_0_at_least_98pct_within_1m_horizontal_and_95pct_within_2m_vertical() {
     percent_claim("INS", 98.0, 95.0);
 }
 
 #[test]
-#[ignore = "claim fails on honest data: PVA l=0 % of epochs within 1 m H min 77.2 / mean 86.6 / max 93.3 over 16 seeds (10 seeds below 90); within 2 m V min 95.8 / mean 99.1 / max 100 (passes). Reason: the Singer acceleration model is violated at the U-turns (lateral 4-7 m/s2, yaw rate 0.5-0.75 rad/s): the NP test (gamma 3) rejects most DD rows (4-9 of 16 used), the filter coasts on the violated model (seed 9006: 17, 20 and 45 m at three U-turns, each episode ~10 s, the length of the 10-epoch rejection guard); 57.6 % of the epochs within 15 s after a turn exceed 1 m, against 10.3 % after braking/starting and 9.2 % in steady driving (the latter rover code multipath: 91-96 % within 1 m with it switched off in seeds 9003/9006)"]
+#[ignore = "claim fails on honest data: PVA l=0 % of epochs within 1 m H min 79.3 / mean 86.7 / max 93.1 over 16 seeds (10 seeds below 90); within 2 m V min 95.8 / mean 99.0 / max 100 (passes). Reason: the Singer acceleration model is violated at the U-turns (lateral 4-7 m/s2, yaw rate 0.5-0.75 rad/s): the NP test (gamma 3) rejects most DD rows (4-9 of 16 used), the filter coasts on the violated model (seed 9006: 17, 20 and 45 m at three U-turns, each episode ~10 s, the length of the 10-epoch rejection guard); 56.5 % of the epochs within 15 s after a turn exceed 1 m, against 10.6 % after braking/starting and 9.1 % in steady driving (the latter rover code multipath: 91-96 % within 1 m with it switched off in seeds 9003/9006, diagnosed on the previous ionosphere)"]
 fn pva_latency_0_at_least_90pct_within_1m_horizontal_and_95pct_within_2m_vertical() {
     percent_claim("PVA", 90.0, 95.0);
 }
@@ -346,13 +367,13 @@ fn ins_meets_sae_j2945_1_68pct_within_1_5m_horizontal_and_3m_vertical() {
 }
 
 #[test]
-#[ignore = "claim fails on honest data at every l: PVA mean+1sigma H min/mean/max over 16 seeds (m) l=0: 1.13/3.30/7.19, 120 s: 1.19/3.46/7.59, 300 s: 0.92/3.06/7.74, 500 s: 0.84/2.25/4.69. Reason: not latency but the U-turn transients of up to tens of metres (see the PVA percentage claim): mean H is 0.48/0.84/1.28 m at l=0 while sigma is 0.58/2.46/5.91 m; the line fit's correction error e_c (eq. 40) is only 0.19/0.51/0.85 m (mean over satellites) at 120/300/500 s"]
+#[ignore = "claim fails on honest data at every l: PVA mean+1sigma H min/mean/max over 16 seeds (m) l=0: 1.10/3.31/7.34, 120 s: 1.15/3.41/7.69, 300 s: 0.94/3.05/7.70, 500 s: 0.64/2.22/4.99. Reason: not latency but the U-turn transients of up to tens of metres (see the PVA percentage claim): mean H is 0.46/0.84/1.39 m at l=0 while sigma is 0.59/2.47/5.95 m; the line fit's correction error e_c (eq. 40) is only 0.13/0.36/0.60 m (mean over satellites) at 120/300/500 s"]
 fn pva_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
     latency_claim("PVA");
 }
 
 #[test]
-#[ignore = "claim fails on honest data at l >= 300 s: INS mean+1sigma H min/mean/max over 16 seeds (m) l=0: 0.37/0.54/0.91, 120 s: 0.38/0.56/0.94, 300 s: 0.35/0.62/1.03 (seed 9006), 500 s: 0.36/0.92/3.70 (seeds 9000, 9002, 9003, 9011). Reasons: (a) correction ageing: the line fit's extrapolation error e_c (eq. 40) grows to a mean 0.85 m (0.72-1.05) per satellite at 500 s; switching sources off (diagnosis only) seed 9000 reaches 100 % within 1 m without the atmosphere (curvature of the residual ionosphere over 500 s), seed 9011 without base multipath (tau 120 s, not averaged by the 500 s fit; its slope error is multiplied by l), seed 9003 goes from 73.8 % to 99.2 % without the atmosphere and to 97.1 % without rover multipath; seed 9006 at 300 s is at 0.91 m already at l=0 (rover code errors, see the INS percentage claim) plus a mean e_c of 0.5 m; (b) seed 9002: no corrections reach the rover before 500 s, the car does not stop between 426 s and 1434 s and the INS levels only at standstill, so it outputs its least-squares fix for 445 epochs of the span (no GNSS update), then a start-up transient to 42 m at 1447-1463 s"]
+#[ignore = "claim fails on honest data in 1 of 64 (seed, l) pairs, seed 9002 at l = 500 s: INS mean+1sigma H min/mean/max over 16 seeds (m) l=0: 0.34/0.52/0.87, 120 s: 0.34/0.52/0.87, 300 s: 0.34/0.54/0.93, 500 s: 0.36/0.80/3.69 (seed 9002); mean e_c (eq. 40) 0.13/0.36/0.60 m at 120/300/500 s. Reason: in seed 9002 no corrections reach the rover before 500 s + l, the car does not stop between 426 s and 1434 s and the INS levels only at standstill, so it outputs its least-squares fix for 445 epochs of the span (no GNSS update), then a start-up transient. Needs in-motion alignment. (With the previous, 5-10x rougher ionosphere and raw base code it also failed in seeds 9000, 9003, 9006 and 9011 from 300 s on.)"]
 fn ins_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
     latency_claim("INS");
 }
@@ -360,7 +381,7 @@ fn ins_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
 /// INS better than PVA on identical data: lower mean and lower 95th-percentile horizontal
 /// error in every seed, at every line-fit latency.
 #[test]
-#[ignore = "claim fails on honest data in 1 of 64 (seed, l) pairs: INS has the lower mean and p95 H error in every seed at l = 0/120/300 s (PVA - INS mean H min 0.20/0.25/0.08 m, p95 0.31/0.37/0.21 m) and in 15 of 16 seeds at 500 s; seed 9002 at l = 500 s: INS 0.40 m worse in mean and 0.39 m in p95 because it only starts at 1447 s (no corrections before 500 s and no stop to level between 426 s and 1434 s, see the INS latency claim)"]
+#[ignore = "claim fails on honest data in 1 of 64 (seed, l) pairs: INS has the lower mean and p95 H error in every seed at l = 0/120/300 s and in 15 of 16 seeds at 500 s; seed 9002 at l = 500 s: INS 0.46 m worse in mean and 0.71 m in p95 because it only starts at 1447 s (no corrections before 500 s and no stop to level between 426 s and 1434 s, see the INS latency claim)"]
 fn ins_better_than_pva_on_identical_data() {
     let mut msgs = Vec::new();
     let mut bad = Vec::new();
@@ -387,21 +408,20 @@ fn ins_better_than_pva_on_identical_data() {
     assert!(bad.is_empty(), "{msgs:#?}; failing (ℓ, seed) {bad:?}");
 }
 
-/// Line fit better than the RTCM-style baseline at ℓ ≥ 120 s (PVA position, same data): the
-/// seed-average mean horizontal error (over the epochs each solved) is lower at every ℓ, and
-/// lower in at least 75% of the seeds individually (a single seed's 800–1300 s span holds
-/// only a few correlation times of the orbit/clock and atmospheric errors).
-#[test]
-fn line_fit_corrections_better_than_rtcm_style_baseline_at_latency_120s_and_more() {
+/// Line fit vs RTCM-style at `RTCM_LATENCIES_S` (PVA position, same world): (all seeds'
+/// mean of the mean horizontal error line fit < RTCM-style at every ℓ and the line fit
+/// better in ≥ 75 % of the seeds, printed per ℓ).
+fn line_fit_beats_rtcm(raw_code: bool) -> (bool, Vec<String>) {
     let mut msgs = Vec::new();
     let mut ok = true;
     for l in RTCM_LATENCIES_S {
-        let lf = runs("PVA", CorrectionKind::LineFit, l);
-        let rt = runs("PVA", CorrectionKind::Rtcm, l);
+        let lf = runs_of("PVA", CorrectionKind::LineFit, l, raw_code);
+        let rt = runs_of("PVA", CorrectionKind::Rtcm, l, raw_code);
         let mean = |rs: &[&RunStats]| rs.iter().map(|r| r.h.mean_m).sum::<f64>() / rs.len() as f64;
         let wins = lf.iter().zip(&rt).filter(|(a, b)| a.h.mean_m < b.h.mean_m).count();
         let m = format!(
-            "ℓ={l} s: mean H line fit {} vs RTCM-style {} (solved: line fit {}, RTCM-style {}), line fit better in {wins}/{SEEDS} seeds",
+            "base {}: ℓ={l} s: mean H line fit {} vs RTCM-style {} (solved: line fit {}, RTCM-style {}), line fit better in {wins}/{SEEDS} seeds",
+            if raw_code { "raw code" } else { "smoothed code" },
             spread(&lf, |r| r.h.mean_m),
             spread(&rt, |r| r.h.mean_m),
             spread(&lf, RunStats::solved_fraction),
@@ -411,5 +431,28 @@ fn line_fit_corrections_better_than_rtcm_style_baseline_at_latency_120s_and_more
         ok &= mean(&lf) < mean(&rt) && wins * 4 >= 3 * SEEDS as usize;
         msgs.push(m);
     }
+    (ok, msgs)
+}
+
+/// The seed's claim on the seed's processing: line fit better than the RTCM-style baseline
+/// at ℓ ≥ 120 s when both are computed from raw base code (same world; a single seed's
+/// 800–1300 s span holds only a few correlation times of the orbit/clock and atmospheric
+/// errors, hence 75 % of the seeds). Measured seed-mean H line fit vs RTCM-style: 0.876 vs
+/// 0.995 m (120 s, 12/16 seeds), 0.815 vs 1.130 (300 s, 16/16), 0.793 vs 1.628 (500 s,
+/// 16/16). With carrier-smoothed base code (the default) the claim does not hold: see
+/// [`line_fit_better_than_rtcm_style_with_smoothed_base_code`].
+#[test]
+fn line_fit_corrections_better_than_rtcm_style_baseline_at_latency_120s_and_more() {
+    let (ok, msgs) = line_fit_beats_rtcm(true);
+    assert!(ok, "{msgs:#?}");
+}
+
+/// The same comparison with the default base (Hatch-smoothed code, τ = 100 s): smoothing
+/// removes the code noise that made the RTCM-style 30 s range-rate fit poor, and in the
+/// position domain the two kinds are then equal within the seed spread up to 500 s.
+#[test]
+#[ignore = "fails on honest data: with carrier-smoothed base code the RTCM-style baseline is as good as the line fit in PVA position: seed-mean H 0.856 vs 0.853 m at 120 s (line fit better in 9/16 seeds), 0.789 vs 0.831 (300 s, 11/16), 0.776 vs 0.769 (500 s, 7/16); in the corrections domain the line fit stays far better, also between satellites (truth RMS of the aged correction about each epoch's satellite mean 0.35 vs 0.96 m at 500 s, tests/corrections_world.rs), yet the PVA position does not show it; not yet diagnosed (candidates: the filter's per-satellite multipath states absorbing slowly drifting correction errors; the claims' world date and geometry)"]
+fn line_fit_better_than_rtcm_style_with_smoothed_base_code() {
+    let (ok, msgs) = line_fit_beats_rtcm(false);
     assert!(ok, "{msgs:#?}");
 }

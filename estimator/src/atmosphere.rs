@@ -169,6 +169,23 @@ impl Meteo {
     }
 }
 
+/// GPS L2 carrier frequency (IS-GPS-200 §3.3.1.1), Hz.
+pub const GPS_L2_HZ: f64 = 1_227.60e6;
+
+/// L1 ionospheric group delay from dual-frequency carrier phase, up to a per-arc constant, m.
+///
+/// Φᵢ = ρ − Iᵢ + λᵢNᵢ (m) with Iᵢ = 40.3·TEC/fᵢ², so Φ₁ − Φ₂ = I₁(γ − 1) + const with
+/// γ = (f₁/f₂)² (the geometry-free combination; Misra & Enge, *GPS*, 2nd ed., 2006, ch. 5). The constant (ambiguities, inter-frequency biases) does not change
+/// within a continuous arc, so differences and time series shapes of the result are the real
+/// ionosphere with the carrier's millimetre noise. Phases in cycles with the RINEX sign
+/// (growing with the range).
+pub fn geometry_free_l1_iono_m(l1_cycles: f64, l2_cycles: f64) -> f64 {
+    let gamma = (crate::frames::GPS_L1_HZ / GPS_L2_HZ).powi(2);
+    let phi1_m = l1_cycles * crate::frames::GPS_L1_WAVELENGTH_M;
+    let phi2_m = l2_cycles * crate::frames::SPEED_OF_LIGHT_M_S / GPS_L2_HZ;
+    (phi1_m - phi2_m) / (gamma - 1.0)
+}
+
 /// Water-vapour partial pressure, hPa, from temperature (K) and relative humidity (0–1):
 /// e = 6.108 RH exp((17.15 T − 4684)/(T − 38.45)) (RTKLIB `tropmodel`).
 pub fn vapour_pressure_hpa(temperature_k: f64, rel_humidity: f64) -> f64 {
@@ -301,6 +318,22 @@ pub fn rtklib_saastamoinen_slant_m(rx: &Geodetic, el_rad: f64, rel_humidity: f64
 
 #[cfg(test)]
 mod tests {
+    /// Two epochs of a synthetic arc: range and ambiguities cancel, the change of the L1 delay
+    /// is recovered exactly (Φ₂ sees γ·I₁).
+    #[test]
+    fn geometry_free_recovers_the_change_of_the_l1_delay() {
+        use crate::frames::{GPS_L1_HZ, GPS_L1_WAVELENGTH_M, SPEED_OF_LIGHT_M_S};
+        let gamma = (GPS_L1_HZ / super::GPS_L2_HZ).powi(2);
+        let l2_m = SPEED_OF_LIGHT_M_S / super::GPS_L2_HZ;
+        let phases = |range_m: f64, i1_m: f64| {
+            ((range_m - i1_m) / GPS_L1_WAVELENGTH_M + 1234567.0, (range_m - gamma * i1_m) / l2_m - 7654321.0)
+        };
+        let (a1, a2) = phases(21_000_000.0, 3.0);
+        let (b1, b2) = phases(21_004_000.0, 3.25);
+        let d = super::geometry_free_l1_iono_m(b1, b2) - super::geometry_free_l1_iono_m(a1, a2);
+        assert!((d - 0.25).abs() < 1e-6, "{d}");
+    }
+
     use super::*;
 
     #[test]

@@ -30,8 +30,8 @@
 //! - `[corrections]`: [`estimator::dgnss::RawCorrectionConfig`] (`window_s` L [500],
 //!   `publish_interval_s` [1], `kind` = "line-fit" | "rtcm" ["line-fit"], `max_age_s` [900],
 //!   `max_gap_s` [10], `min_samples` [10], `iode_switch_span_s` [L], `rtcm_rate_window_s` [30],
-//!   `smoothing_tau_s` Hatch-filter time constant of the carrier-smoothed base code [0 = raw
-//!   code; ≥ 0, 100 = RTCA DO-229], `smoothing_iono_aided` [true], `smoothing_slip_threshold_m` [10, > 0],
+//!   `smoothing_tau_s` Hatch-filter time constant of the carrier-smoothed base code [100 =
+//!   RTCA DO-229; ≥ 0, 0 = raw code as in the seed], `smoothing_iono_aided` [true], `smoothing_slip_threshold_m` [10, > 0],
 //!   `tropo_model` remove the standard troposphere from the line fit, the rover adds it back [false]).
 //! - `[channel]`: [`crate::channel::RawChannelConfig`]: `[channel.latency]` `model` =
 //!   "fixed" (`latency_s`) | "uniform" (`min_s`, `max_s`) | "exponential" (`min_s`,
@@ -814,7 +814,7 @@ mod tests {
         let sc = Scenario::from_toml_str(text, Path::new("x.toml")).unwrap();
         assert_eq!(sc.corrections.window_s, 300.0);
         assert_eq!(sc.corrections.kind, estimator::dgnss::CorrectionKind::Rtcm);
-        assert_eq!(sc.corrections.smoothing_tau_s, 0.0, "raw base code by default");
+        assert_eq!(sc.corrections.smoothing_tau_s, 100.0, "carrier-smoothed base code by default");
         assert_eq!(sc.channel.outages.len(), 1);
         assert_eq!(sc.channel.loss, crate::channel::LossModel::Bernoulli { p: 0.1 });
         let defaults = Scenario::from_toml_str("seed = 1\n", Path::new("x.toml")).unwrap();

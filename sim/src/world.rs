@@ -399,7 +399,6 @@ pub struct World {
     trajectory: Box<dyn Trajectory>,
     orbit: OrbitClockTruth,
     iono: IonoTruth,
-    iono_rng: ChaCha8Rng,
     tropo: TropoTruth,
     tropo_rng: ChaCha8Rng,
     base: Receiver,
@@ -443,7 +442,13 @@ impl World {
         }
         let seed = cfg.seed;
         let orbit = OrbitClockTruth::new(&store, cfg.orbit, seed)?;
-        let iono = IonoTruth::new(cfg.iono, cfg.klobuchar, cfg.base_site, &mut stream(seed, "iono/init"))?;
+        let iono = IonoTruth::new(
+            cfg.iono,
+            cfg.klobuchar,
+            cfg.base_site,
+            cfg.start,
+            &mut stream(seed, "iono/init"),
+        )?;
         let tropo = TropoTruth::new(cfg.tropo, cfg.base_site, &mut stream(seed, "tropo/init"))?;
         let mut base = Receiver::new(ReceiverRole::Base, cfg.base, seed)?;
         let mut rover = Receiver::new(ReceiverRole::Rover, cfg.rover, seed)?;
@@ -455,7 +460,6 @@ impl World {
         let n_epochs = (cfg.duration_s / cfg.epoch_interval_s + 1e-9).floor() as u64 + 1;
         Ok(Self {
             base_ecef: cfg.base_site.to_ecef(),
-            iono_rng: stream(seed, "iono"),
             tropo_rng: stream(seed, "tropo"),
             cfg,
             store,
@@ -522,7 +526,6 @@ impl World {
         if self.k > 0 {
             self.base.step(dt);
             self.rover.step(dt);
-            self.iono.step(dt, &mut self.iono_rng);
             self.tropo.step(dt, &mut self.tropo_rng);
         }
         let mut nav = Vec::new();

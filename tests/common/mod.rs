@@ -27,3 +27,33 @@ pub fn data_file(test: &str, rel: &str) -> Option<PathBuf> {
         None
     }
 }
+
+/// e_c of eq. 40 for one time series instead of a base's messages: for each sample time k,
+/// ĉ(k; t0) is the least-squares line over the samples in [t0 − `window_s`, t0] (at least
+/// `min_samples`), and the result is |ĉ(k; k) − ĉ(k; k − ℓ)| for every k where both lines
+/// exist. `samples` are (t_s, y) in time order of one continuous arc; ℓ must be a multiple of
+/// the sampling interval (times are matched to 1 ms).
+pub fn series_correction_error(
+    samples: &[(f64, f64)],
+    window_s: f64,
+    min_samples: usize,
+    latency_s: f64,
+) -> Vec<f64> {
+    let line_at = |t0: f64| {
+        let w: Vec<(f64, f64)> = samples
+            .iter()
+            .filter(|(t, _)| *t <= t0 + 1e-3 && *t >= t0 - window_s - 1e-3)
+            .map(|(t, y)| (t - t0, *y))
+            .collect();
+        (w.len() >= min_samples).then(|| estimator::dgnss::fit_line(w)).flatten()
+    };
+    let mut out = Vec::new();
+    for &(k, _) in samples {
+        let (Some(now), Some(old)) = (line_at(k), line_at(k - latency_s)) else { continue };
+        if !samples.iter().any(|(t, _)| (t - (k - latency_s)).abs() < 1e-3) {
+            continue;
+        }
+        out.push((now.a - (old.a + old.b * latency_s)).abs());
+    }
+    out
+}

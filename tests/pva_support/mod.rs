@@ -103,6 +103,11 @@ pub fn dataset(world: World) -> Dataset {
     Dataset::simulate(world, CorrectionConfig::default()).expect("dataset")
 }
 
+/// [`dataset`] with the base fitting raw code (the seed's) instead of carrier-smoothed code.
+pub fn dataset_raw_code(world: World) -> Dataset {
+    Dataset::simulate(world, CorrectionConfig::default().raw_code()).expect("dataset")
+}
+
 /// Latency-0 line-fit run with the C/N0 noise law of a u-blox M8T-class receiver
 /// (0.45 m code, 0.02 m/s Doppler at 47 dB-Hz; σ ∝ 10^{−C/N0/20}) and optional outliers.
 pub fn spec(seed: u64, outliers: Option<sim::outliers::OutlierModel>) -> RunSpec {

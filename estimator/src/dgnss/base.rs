@@ -2,7 +2,7 @@
 //!
 //! Per epoch and satellite:
 //!
-//! 0. With `smoothing_tau_s` > 0 (opt-in; 100 s is the DO-229 value), the pseudorange ρ_bˢ is first replaced by
+//! 0. With `smoothing_tau_s` > 0 (the default: 100 s, RTCA DO-229; 0 = the seed's raw code), the pseudorange ρ_bˢ is first replaced by
 //!    its carrier-smoothed value ρ̄_bˢ (Hatch filter, [`super::smoothing`]; ionosphere-aided
 //!    with Î if `smoothing_iono_aided`): one filter per satellite, independent of the IODE
 //!    (smoothing uses no ephemeris), so every window and both message kinds see ρ̄.

@@ -41,8 +41,8 @@ pub struct RawCorrectionConfig {
     /// RTCM-style baseline: window of the short line fit giving the range-rate correction, s.
     pub rtcm_rate_window_s: f64,
     /// Time constant of the Hatch filter smoothing the base pseudoranges with the carrier
-    /// phase before the fit ([`super::smoothing`]), s; 0 = raw code (no smoothing, the default:
-    /// see [`super::smoothing`] for why the 100 s of RTCA DO-229 is opt-in here).
+    /// phase before the fit ([`super::smoothing`]), s; 0 = raw code (the seed's). Default 100 s
+    /// (RTCA DO-229), ionosphere-aided: see [`super::smoothing`] for the measured trade-off.
     pub smoothing_tau_s: f64,
     /// Remove the Klobuchar Î from the code–carrier difference while smoothing (the
     /// single-frequency divergence-reduced filter, [`super::smoothing`]).
@@ -67,7 +67,7 @@ impl Default for RawCorrectionConfig {
             min_samples: 10,
             iode_switch_span_s: None,
             rtcm_rate_window_s: 30.0,
-            smoothing_tau_s: 0.0,
+            smoothing_tau_s: 100.0,
             smoothing_iono_aided: true,
             smoothing_slip_threshold_m: 10.0,
             tropo_model: false,
@@ -193,9 +193,10 @@ mod tests {
         assert_eq!(c.window_s, 500.0);
         assert_eq!(c.iode_switch_span_s, 500.0);
         assert_eq!(c.kind, CorrectionKind::LineFit);
-        assert_eq!(c.smoothing_tau_s, 0.0, "raw code by default (seed)");
-        assert_eq!(c.smoothed(100.0).smoothing_tau_s, 100.0);
-        assert_eq!(c.smoothed(100.0).raw_code(), c);
+        assert_eq!(c.smoothing_tau_s, 100.0, "carrier-smoothed code by default (DO-229)");
+        assert!(c.smoothing_iono_aided);
+        assert_eq!(c.raw_code().smoothing_tau_s, 0.0);
+        assert_eq!(c.raw_code().smoothed(100.0), c);
     }
 
     #[test]

@@ -37,22 +37,24 @@
 //! differential GPS carrier-smoothed code processing using dual-frequency measurements",
 //! Navigation 46(2), 1999); this is the single-frequency approximation.
 //!
-//! # Measured trade-off (why it is opt-in: `smoothing_tau_s` = 0 by default)
+//! # Measured trade-off (why it is the default: `smoothing_tau_s` = 100 s, aided)
 //!
 //! On the default simulated world (tests/corrections_world.rs, 2400 s static base, τ = 100 s,
-//! aided): the smoothed corrections are more self-consistent over latency (worst-satellite e_c
-//! mean + 1σ 1.93 vs 2.02 m at 500 s; RTCM-style 3.56 vs 10.2 m) but *less* accurate against
-//! the truth, because the world's ionosphere residual changes by ≈ 1–2 mm/s at low elevation:
-//! the divergence is 0.34 m RMS (plain) / 0.23 m (aided) with multipath off, and the truth
-//! RMS of ĉ(k; k) between satellites grows from 0.215 m (raw) to 0.334 m. Smoothing both kinds
-//! also removes most of the line fit's advantage over the RTCM-style baseline: over 16 seeds
-//! (tests/claims.rs, PVA) the mean horizontal error is 0.912/0.859/0.898 m line fit vs
-//! 0.891/0.884/0.860 m RTCM-style at ℓ = 120/300/500 s. On one drive (`dgnss sweep-latency
-//! --step 100`) the GNSS/INS line-fit error improved (0.33/0.59/1.09/1.56 → 0.31/0.52/0.90/
-//! 1.14 m at ℓ = 0/300/500/800 s). On the real GEONET base (30 s) the fit residual falls from
-//! 0.23 to 0.095 m. Smoothing pays when the rover smooths the same way or the ionosphere is
-//! quiet; with a raw-code rover and this ionosphere it does not, so the seed's raw code stays
-//! the default.
+//! aided, against raw code): the worst-satellite e_c mean + 1σ at ℓ = 500 s is 0.91 vs 1.07 m
+//! (the seed's Fig. 2a bound of 1 m holds only with smoothing; RTCM-style 3.51 vs 9.86 m), the
+//! truth RMS of ĉ(k; k) is 0.187 vs 0.216 m, and the base multipath variance left in ĉ(t; t)
+//! is 0.58 vs 0.77 of the input. The divergence the rover's raw code does not share is 0.05 m
+//! RMS (aided; 0.16 m plain) with the world's ionosphere, whose variation was checked against
+//! real dual-frequency data (tests/iono_real.rs). On the product chain (tests/claims.rs, 16
+//! seeds) the GNSS/INS mean horizontal error is 0.352 vs 0.362 m at ℓ = 0 and 0.458 vs
+//! 0.499 m at ℓ = 500 s; PVA 0.838 vs 0.837 m and 0.776 vs 0.793 m. τ = 300 s is worse (the
+//! divergence grows to 0.14 m RMS: multipath ratio 0.74, INS 0.373 m at ℓ = 0 on the default
+//! drive). The price: smoothing helps the RTCM-style baseline most, and in the position
+//! domain it then matches the line fit up to 500 s (tests/claims.rs,
+//! `line_fit_better_than_rtcm_style_with_smoothed_base_code`). An earlier world whose
+//! ionosphere residual changed 5–10× faster than the real one made the divergence 0.23 m and
+//! smoothing a loss; that world is gone. On the real GEONET base (30 s) the fit residual falls
+//! from 0.23 to 0.095 m.
 //!
 //! # Restarts
 //!

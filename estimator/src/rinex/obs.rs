@@ -17,13 +17,17 @@
 //!
 //! Limitations: RINEX 2 only (RINEX 3 observation files are not read); GPS only (other
 //! systems in a mixed file are skipped); LLI/SSI flags and the optional receiver clock offset
-//! are not returned; L2/P2 are ignored (single-frequency L1 project).
+//! are not returned. The project is single-frequency L1: L2 carrier phase is kept apart, in
+//! [`ObsFile::l2_carrier_cycles`], only so that real dual-frequency files can measure the
+//! ionosphere the L1 models must cope with (the geometry-free combination,
+//! [`crate::atmosphere::geometry_free_l1_iono_m`]); P2/C2 are ignored.
 
 use super::{col, header_label, int, lines, read_maybe_gzip, real, FieldProblem};
 use crate::frames::Ecef;
 use crate::observation::{Observation, ObservationEpoch, ReceiverRole};
 use crate::sat::SatId;
 use crate::time::GpsTime;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// A parsed observation file.
@@ -41,6 +45,9 @@ pub struct ObsFile {
     pub epochs: Vec<ObservationEpoch>,
     /// Satellite observations dropped: other constellations, or GPS without a pseudorange.
     pub skipped_observations: usize,
+    /// L2 carrier phase (cycles, RINEX sign) per data epoch, in the order of `epochs`, for the
+    /// satellites of that epoch that have one; empty maps for a file without `L2`.
+    pub l2_carrier_cycles: Vec<BTreeMap<SatId, f64>>,
 }
 
 /// Errors reading an observation file; content errors carry the 1-based line.
@@ -183,9 +190,11 @@ impl ObsFile {
         }
         let idx = |name: &str| obs_types.iter().position(|t| t == name);
         let (i_c1, i_p1, i_l1, i_d1, i_s1) = (idx("C1"), idx("P1"), idx("L1"), idx("D1"), idx("S1"));
+        let i_l2 = idx("L2");
         let lines_per_sat = n_types.div_ceil(5);
 
         let mut epochs = Vec::new();
+        let mut l2_carrier_cycles = Vec::new();
         let mut skipped_observations = 0;
         while i < all.len() {
             let (ln, l) = all[i];
@@ -248,6 +257,7 @@ impl ObsFile {
                 sats.push((id.to_string(), sl.0));
             }
             let mut obs = Vec::with_capacity(n);
+            let mut l2 = BTreeMap::new();
             for (id, id_line) in sats {
                 // This satellite's observation lines.
                 let mut vals: Vec<Option<f64>> = vec![None; n_types];
@@ -291,6 +301,9 @@ impl ObsFile {
                     skipped_observations += 1;
                     continue;
                 };
+                if let Some(v) = get(i_l2) {
+                    l2.insert(sat, v);
+                }
                 obs.push(Observation {
                     sat,
                     pseudorange_m,
@@ -304,8 +317,17 @@ impl ObsFile {
             }
             obs.sort_by_key(|o| o.sat);
             epochs.push(ObservationEpoch { receiver, t, obs });
+            l2_carrier_cycles.push(l2);
         }
-        Ok(ObsFile { version, marker_name, approx_position_m, obs_types, epochs, skipped_observations })
+        Ok(ObsFile {
+            version,
+            marker_name,
+            approx_position_m,
+            obs_types,
+            epochs,
+            skipped_observations,
+            l2_carrier_cycles,
+        })
     }
 }
 
@@ -347,6 +369,9 @@ COMMENT LINE                                                COMMENT
         assert_eq!(o.carrier_cycles, Some(55_923_622.160));
         assert_eq!(o.cn0_dbhz, Some(45.0));
         assert_eq!(o.doppler_hz, Some(-1234.567));
+        assert_eq!(f.l2_carrier_cycles.len(), 2);
+        assert_eq!(f.l2_carrier_cycles[0].get(&o.sat), Some(&43_647_388.242));
+        assert!(f.l2_carrier_cycles[1].is_empty());
         let e1 = &f.epochs[1];
         assert_eq!(e1.obs[0].sat, SatId::gps(7).unwrap());
         assert_eq!(e1.obs[0].carrier_cycles, None);

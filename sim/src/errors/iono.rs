@@ -1,36 +1,54 @@
-//! Ionospheric delay truth: Klobuchar × (1 + scale error) + a slowly varying, spatially
-//! smooth residual, mapped by the thin-shell slant factor.
+//! Ionospheric delay truth: Klobuchar × (1 + scale error) + a smooth residual field in space
+//! and time plus travelling ionospheric disturbances, mapped by the thin-shell slant factor.
 //!
 //! The estimator knows only the broadcast Klobuchar model (IS-GPS-200 §20.3.3.5.2.5,
 //! `estimator::atmosphere::klobuchar_terms`), which removes roughly half of the real delay
 //! (Klobuchar, "Ionospheric time-delay algorithm for single-frequency GPS users", IEEE TAES
 //! 23(3), 1987). The truth seen by a receiver for a satellite at azimuth A, elevation E is
 //!
-//! I = (1 + s)·I_K(t, rx, A, E) + M(E)·V(t, IPP),
+//! I = (1 + s)·I_K(t, rx, A, E) + M(E)·[V(t, x) + W(t, x)],
 //!
-//! - s: per-scenario scale error, drawn once, s ~ N(0, σ_s²);
+//! - s: per-scenario scale error, drawn once, s ~ N(0, σ_s²) (day-to-day variability of the
+//!   diurnal amplitude that the broadcast coefficients do not follow);
 //! - M(E) = 1/√(1 − (R_e cos E /(R_e + h_I))²): thin-shell slant factor (h_I = 350 km,
 //!   Hofmann-Wellenhof et al., *GNSS*, eq. 5.89);
-//! - IPP: thin-shell pierce point, ψ = π/2 − E − asin(R_e cos E/(R_e + h_I)),
+//! - x: the thin-shell pierce point's ground offset (km, north/east) from the reference point
+//!   (the base), ψ = π/2 − E − asin(R_e cos E/(R_e + h_I)),
 //!   φ_I = asin(sin φ cos ψ + cos φ sin ψ cos A), λ_I = λ + asin(sin ψ sin A / cos φ_I);
-//! - V: vertical residual field V = v₀(t) + g_N(t)·Δn_I + g_E(t)·Δe_I, with Δn_I, Δe_I the
-//!   pierce point's offsets (km, on the ground) from the reference point's zenith and v₀, g_N,
-//!   g_E second-order (smooth) Gauss–Markov processes in time ([`super::SmoothGaussMarkov`]):
-//!   the residual drifts with a bounded rate, as ionospheric trends do, instead of a random walk.
+//! - V: the large-scale vertical residual, a stationary, homogeneous Gaussian random field
+//!   with covariance σ_V²·exp(−Δt²/(2τ²))·exp(−|Δx|²/(2L²)): at every pierce point the same
+//!   σ_V, smooth in time (the residual of a broadcast diurnal model follows the shape of the
+//!   real diurnal curve, over hours) and in space (correlation length L). It is synthesised
+//!   as a sum of random cosines (spectral representation, Shinozuka & Deodatis, Appl. Mech.
+//!   Rev. 44(4), 1991): wavenumbers k ~ N(0, I/L²), frequencies ω ~ N(0, 1/τ²). All faster
+//!   variation comes from W, whose size is stated, not from the tail of V's spectrum;
+//! - W: medium-scale travelling ionospheric disturbances (MSTIDs), plane waves
+//!   a·cos(k·x − ωt + φ) with wavelengths 100–300 km and periods 15–60 min (mid-latitude
+//!   MSTIDs: Hernández-Pajares, Juan & Sanz, JGR 111, A07S11, 2006), direction uniform.
 //!
+//! Why a field rather than a zenith value plus linear gradients: a gradient multiplied by the
+//! pierce-point offset (up to ~1000 km at 15° elevation) makes the residual of low satellites
+//! several times larger than at zenith and its time variation (the gradient's) several times
+//! faster, which no ionosphere shows. The earlier model did that; on GEONET base 3040
+//! (dual-frequency real data, `tests/iono_real.rs`) the line-fit extrapolation error that the
+//! real ionosphere residual adds at ℓ = 500 s is 0.03–0.09 m per satellite, and the old world
+//! gave 0.2–1.0 m. Local gradients are emergent: σ_V/L per axis from V, ≈ 2πσ_W/(λ√2) from W,
+//! together ≈ 1 mm/km, within the 1–4 mm/km of mid-latitude quiet days (Wanninger 1993).
+//!
+//! Defaults: σ_s = 0.25; σ_V = 0.8 m (L1) with τ = 2 h and L = 1500 km;
+//! σ_W = 0.01 m (0.06 TECU RMS) in 8 waves: a quiet day. With these the world's ionosphere adds
+//! 1.5–2× the line-fit extrapolation error of the real GEONET hour (median over satellites
+//! 0.08–0.10 m vs 0.05 m at ℓ = 510 s); a disturbed day with MSTIDs of 0.25–1 TECU is
+//! `tid_vertical_sigma_m` = 0.04–0.16 (each 0.01 m adds ≈ 0.07 m to that median).
 //! Base and rover pierce points to one satellite are 2.6 km apart: the residual is common but
-//! not identical, and the difference grows with the baseline (the gradient term).
+//! not identical. The total is floored at 0 (no negative electron content).
 //!
-//! Defaults: σ_s = 0.25, σ(v₀) = 0.8 m with τ = 30 min (rate σ ≈ 2.7 cm/min), gradients
-//! σ = 2 mm/km (mid-latitude quiet-day vertical gradients are 1–4 mm/km of L1 delay,
-//! Wanninger 1993) with τ = 1 h.
-//! The total is floored at 0 (no negative electron content).
-//!
-//! Limitations: single-layer model; no scintillation; the carrier sees −I (phase advance) and
-//! the Doppler omits the ionospheric rate (≲ 1 cm/s).
+//! Limitations: single-layer model; no scintillation, storms or large-scale TIDs; the field is
+//! frozen in the Earth-fixed frame apart from its own time variation; the carrier sees −I
+//! (phase advance) and the Doppler omits the ionospheric rate (≲ 1 cm/s).
 
 use super::tropo::horizontal_offset_km;
-use super::{non_negative, positive, ParamError, SmoothGaussMarkov};
+use super::{non_negative, positive, ParamError};
 use estimator::atmosphere::{klobuchar_terms, KlobucharParams};
 use estimator::frames::{wgs84, Geodetic};
 use estimator::time::GpsTime;
@@ -38,20 +56,34 @@ use rand::Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
+/// Number of random cosines of the large-scale residual field (enough for a near-Gaussian
+/// marginal; the evaluation cost is one cosine each).
+const FIELD_COMPONENTS: usize = 32;
+/// Number of travelling-disturbance waves.
+const TID_WAVES: usize = 8;
+
 /// Parameters of the ionosphere truth.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct IonoTruthConfig {
     /// σ of the per-scenario scale error of Klobuchar (dimensionless).
     pub scale_error_sigma: f64,
-    /// Stationary σ of the vertical residual, m (L1).
+    /// Stationary σ of the vertical residual field V at any pierce point, m (L1).
     pub residual_vertical_sigma_m: f64,
-    /// Correlation time of the vertical residual, s.
+    /// Correlation time of the residual field, s.
     pub residual_tau_s: f64,
-    /// Stationary σ of each horizontal gradient of the vertical residual, mm/km.
-    pub gradient_sigma_mm_per_km: f64,
-    /// Correlation time of the gradients, s.
-    pub gradient_tau_s: f64,
+    /// Spatial correlation length L of the residual field, km.
+    pub residual_correlation_km: f64,
+    /// σ of the vertical delay of all travelling disturbances together, m (L1).
+    pub tid_vertical_sigma_m: f64,
+    /// Shortest and longest TID wavelength, km.
+    pub tid_wavelength_min_km: f64,
+    /// Longest TID wavelength, km.
+    pub tid_wavelength_max_km: f64,
+    /// Shortest TID period, s.
+    pub tid_period_min_s: f64,
+    /// Longest TID period, s.
+    pub tid_period_max_s: f64,
     /// Thin-shell height, m.
     pub shell_height_m: f64,
 }
@@ -61,14 +93,22 @@ super::raw_config!(
     IonoTruthRaw for IonoTruthConfig {
         /// σ of the Klobuchar scale error.
         scale_error_sigma: f64,
-        /// σ of the vertical residual, m.
+        /// σ of the vertical residual field, m.
         residual_vertical_sigma_m: f64,
-        /// Correlation time of the vertical residual, s.
+        /// Correlation time of the residual field, s.
         residual_tau_s: f64,
-        /// σ of each horizontal gradient, mm/km.
-        gradient_sigma_mm_per_km: f64,
-        /// Correlation time of the gradients, s.
-        gradient_tau_s: f64,
+        /// Spatial correlation length of the residual field, km.
+        residual_correlation_km: f64,
+        /// σ of the travelling disturbances' vertical delay, m.
+        tid_vertical_sigma_m: f64,
+        /// Shortest TID wavelength, km.
+        tid_wavelength_min_km: f64,
+        /// Longest TID wavelength, km.
+        tid_wavelength_max_km: f64,
+        /// Shortest TID period, s.
+        tid_period_min_s: f64,
+        /// Longest TID period, s.
+        tid_period_max_s: f64,
         /// Thin-shell height, m.
         shell_height_m: f64,
     }
@@ -79,9 +119,13 @@ impl Default for IonoTruthConfig {
         Self {
             scale_error_sigma: 0.25,
             residual_vertical_sigma_m: 0.8,
-            residual_tau_s: 1800.0,
-            gradient_sigma_mm_per_km: 2.0,
-            gradient_tau_s: 3600.0,
+            residual_tau_s: 7200.0,
+            residual_correlation_km: 1500.0,
+            tid_vertical_sigma_m: 0.01,
+            tid_wavelength_min_km: 100.0,
+            tid_wavelength_max_km: 300.0,
+            tid_period_min_s: 900.0,
+            tid_period_max_s: 3600.0,
             shell_height_m: 350e3,
         }
     }
@@ -93,10 +137,45 @@ impl IonoTruthConfig {
         non_negative("scale_error_sigma", self.scale_error_sigma)?;
         non_negative("residual_vertical_sigma_m", self.residual_vertical_sigma_m)?;
         positive("residual_tau_s", self.residual_tau_s)?;
-        non_negative("gradient_sigma_mm_per_km", self.gradient_sigma_mm_per_km)?;
-        positive("gradient_tau_s", self.gradient_tau_s)?;
+        positive("residual_correlation_km", self.residual_correlation_km)?;
+        non_negative("tid_vertical_sigma_m", self.tid_vertical_sigma_m)?;
+        positive("tid_wavelength_min_km", self.tid_wavelength_min_km)?;
+        positive("tid_period_min_s", self.tid_period_min_s)?;
+        if !(self.tid_wavelength_max_km >= self.tid_wavelength_min_km) {
+            return Err(ParamError {
+                field: "tid_wavelength_max_km",
+                value: self.tid_wavelength_max_km,
+                requirement: ">= tid_wavelength_min_km",
+            });
+        }
+        if !(self.tid_period_max_s >= self.tid_period_min_s) {
+            return Err(ParamError {
+                field: "tid_period_max_s",
+                value: self.tid_period_max_s,
+                requirement: ">= tid_period_min_s",
+            });
+        }
         positive("shell_height_m", self.shell_height_m)?;
         Ok(())
+    }
+}
+
+/// One plane wave a·cos(k_n·Δn + k_e·Δe − ω·t + φ) of a vertical-delay field.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Wave {
+    amplitude_m: f64,
+    k_north_rad_per_km: f64,
+    k_east_rad_per_km: f64,
+    omega_rad_per_s: f64,
+    phase_rad: f64,
+}
+
+impl Wave {
+    fn value(&self, t_s: f64, dn_km: f64, de_km: f64) -> f64 {
+        let arg = self.k_north_rad_per_km * dn_km + self.k_east_rad_per_km * de_km
+            - self.omega_rad_per_s * t_s
+            + self.phase_rad;
+        self.amplitude_m * arg.cos()
     }
 }
 
@@ -133,34 +212,54 @@ pub struct IonoTruth {
     cfg: IonoTruthConfig,
     klobuchar: KlobucharParams,
     reference: Geodetic,
+    epoch: GpsTime,
     scale_error: f64,
-    v0: SmoothGaussMarkov,
-    grad_n: SmoothGaussMarkov,
-    grad_e: SmoothGaussMarkov,
+    field: Vec<Wave>,
+    tids: Vec<Wave>,
 }
 
 impl IonoTruth {
-    /// Draw the scale error and start the residual processes (stationary), referenced to the
-    /// zenith of `reference` (the base station); `klobuchar` are the broadcast coefficients
-    /// the truth is a perturbation of.
+    /// Draw the scale error, the residual field and the disturbances, referenced to the
+    /// zenith of `reference` (the base station) and to `epoch` (time origin of the waves'
+    /// phases); `klobuchar` are the broadcast coefficients the truth is a perturbation of.
     pub fn new(
         cfg: IonoTruthConfig,
         klobuchar: KlobucharParams,
         reference: Geodetic,
+        epoch: GpsTime,
         rng: &mut impl Rng,
     ) -> Result<Self, ParamError> {
         cfg.validate()?;
         let scale_error = cfg.scale_error_sigma * rng.sample::<f64, _>(StandardNormal);
-        let g = cfg.gradient_sigma_mm_per_km * 1e-3;
-        Ok(Self {
-            cfg,
-            klobuchar,
-            reference,
-            scale_error,
-            v0: SmoothGaussMarkov::stationary(cfg.residual_tau_s, cfg.residual_vertical_sigma_m, rng)?,
-            grad_n: SmoothGaussMarkov::stationary(cfg.gradient_tau_s, g, rng)?,
-            grad_e: SmoothGaussMarkov::stationary(cfg.gradient_tau_s, g, rng)?,
-        })
+        let two_pi = std::f64::consts::TAU;
+        let a_field = cfg.residual_vertical_sigma_m * (2.0 / FIELD_COMPONENTS as f64).sqrt();
+        let field = (0..FIELD_COMPONENTS)
+            .map(|_| Wave {
+                amplitude_m: a_field,
+                k_north_rad_per_km: rng.sample::<f64, _>(StandardNormal) / cfg.residual_correlation_km,
+                k_east_rad_per_km: rng.sample::<f64, _>(StandardNormal) / cfg.residual_correlation_km,
+                omega_rad_per_s: rng.sample::<f64, _>(StandardNormal) / cfg.residual_tau_s,
+                phase_rad: two_pi * rng.random::<f64>(),
+            })
+            .collect();
+        let a_tid = cfg.tid_vertical_sigma_m * (2.0 / TID_WAVES as f64).sqrt();
+        let uniform = |rng: &mut dyn rand::RngCore, lo: f64, hi: f64| lo + (hi - lo) * rng.random::<f64>();
+        let tids = (0..TID_WAVES)
+            .map(|_| {
+                let wavelength_km = uniform(rng, cfg.tid_wavelength_min_km, cfg.tid_wavelength_max_km);
+                let period_s = uniform(rng, cfg.tid_period_min_s, cfg.tid_period_max_s);
+                let azimuth = uniform(rng, 0.0, two_pi);
+                let k = two_pi / wavelength_km;
+                Wave {
+                    amplitude_m: a_tid,
+                    k_north_rad_per_km: k * azimuth.cos(),
+                    k_east_rad_per_km: k * azimuth.sin(),
+                    omega_rad_per_s: two_pi / period_s,
+                    phase_rad: uniform(rng, 0.0, two_pi),
+                }
+            })
+            .collect();
+        Ok(Self { cfg, klobuchar, reference, epoch, scale_error, field, tids })
     }
 
     /// The drawn scale error s.
@@ -173,11 +272,11 @@ impl IonoTruth {
         &self.cfg
     }
 
-    /// Advance the residual field by `dt_s`.
-    pub fn step(&mut self, dt_s: f64, rng: &mut impl Rng) {
-        self.v0.step(dt_s, rng);
-        self.grad_n.step(dt_s, rng);
-        self.grad_e.step(dt_s, rng);
+    /// The vertical residual V + W at time `t` above the ground point `(dn_km, de_km)` from
+    /// the reference, m.
+    pub fn vertical_residual_m(&self, t: GpsTime, dn_km: f64, de_km: f64) -> f64 {
+        let t_s = t.seconds_since(self.epoch);
+        self.field.iter().chain(&self.tids).map(|w| w.value(t_s, dn_km, de_km)).sum()
     }
 
     /// True L1 slant delay at `t` for a receiver at `rx` seeing a satellite at `az_rad`,
@@ -187,7 +286,7 @@ impl IonoTruth {
         let ipp = pierce_point(rx, az_rad, el_rad, self.cfg.shell_height_m);
         let ground = Geodetic { h_m: 0.0, ..ipp };
         let (dn_km, de_km) = horizontal_offset_km(&Geodetic { h_m: 0.0, ..self.reference }, &ground);
-        let vertical = self.v0.value() + self.grad_n.value() * dn_km + self.grad_e.value() * de_km;
+        let vertical = self.vertical_residual_m(t, dn_km, de_km);
         let m = thin_shell_slant_factor(el_rad, self.cfg.shell_height_m);
         let slant_m = ((1.0 + self.scale_error) * k.slant_delay_m + m * vertical).max(0.0);
         IonoDelay { klobuchar_m: k.slant_delay_m, slant_m, ipp }
@@ -222,7 +321,7 @@ mod tests {
         for k in 0..400 {
             let mut rng = stream(k, "iono");
             let truth =
-                IonoTruth::new(IonoTruthConfig::default(), KlobucharParams::RTKLIB_DEFAULT, rx, &mut rng)
+                IonoTruth::new(IonoTruthConfig::default(), KlobucharParams::RTKLIB_DEFAULT, rx, t, &mut rng)
                     .unwrap();
             for (az, el) in [(0.3, 0.4), (2.0, 1.2), (4.0, 0.25)] {
                 let d = truth.delay(t, &rx, az, el);
