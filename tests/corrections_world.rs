@@ -336,6 +336,8 @@ fn assert_line_beats_rtcm(s: &Sweep, truth_lats: &[u64], ec_lats: &[u64]) {
         let (tr, nr) = s.truth_rms[&(l, false)];
         assert!(nl > 1000 && nr > 1000, "too few samples at ℓ = {l} s");
         assert!(tl < tr, "ℓ = {l} s: line-fit truth RMS {tl:.3} m not below RTCM {tr:.3} m");
+        let (bl, br) = (s.between_sat_rms[&(l, true)], s.between_sat_rms[&(l, false)]);
+        assert!(bl < br, "ℓ = {l} s: line-fit between-satellite RMS {bl:.3} m not below RTCM {br:.3} m");
     }
     for &l in ec_lats {
         let line: BTreeMap<SatId, f64> = s.ec[&(l, true)].iter().copied().collect();

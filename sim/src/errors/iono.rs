@@ -140,15 +140,17 @@ impl IonoTruthConfig {
         positive("residual_correlation_km", self.residual_correlation_km)?;
         non_negative("tid_vertical_sigma_m", self.tid_vertical_sigma_m)?;
         positive("tid_wavelength_min_km", self.tid_wavelength_min_km)?;
+        positive("tid_wavelength_max_km", self.tid_wavelength_max_km)?;
         positive("tid_period_min_s", self.tid_period_min_s)?;
-        if !(self.tid_wavelength_max_km >= self.tid_wavelength_min_km) {
+        positive("tid_period_max_s", self.tid_period_max_s)?;
+        if self.tid_wavelength_max_km < self.tid_wavelength_min_km {
             return Err(ParamError {
                 field: "tid_wavelength_max_km",
                 value: self.tid_wavelength_max_km,
                 requirement: ">= tid_wavelength_min_km",
             });
         }
-        if !(self.tid_period_max_s >= self.tid_period_min_s) {
+        if self.tid_period_max_s < self.tid_period_min_s {
             return Err(ParamError {
                 field: "tid_period_max_s",
                 value: self.tid_period_max_s,
@@ -309,6 +311,45 @@ mod tests {
         assert!((450.0..650.0).contains(&dn) && de.abs() < 1e-6, "{dn} {de}");
         assert!((thin_shell_slant_factor(0.0, 350e3) - 3.1414).abs() < 1e-3);
         assert!((thin_shell_slant_factor(std::f64::consts::FRAC_PI_2, 350e3) - 1.0).abs() < 1e-12);
+    }
+
+    /// The residual field is homogeneous: over many scenario draws its standard deviation is
+    /// √(σ_V² + σ_W²) at the reference zenith and 900 km away (the pierce point of a 16°
+    /// satellite) alike (the old linear-gradient model gave 2.5× more there), and its
+    /// one-hour change is smooth: the RMS of the second difference over 500 s steps is a small
+    /// fraction of σ. 400 draws: relative standard error of a σ estimate ≈ 1/√800 ≈ 3.5 %,
+    /// accept ±15 %.
+    #[test]
+    fn residual_field_is_homogeneous_with_the_configured_sigma() {
+        let rx = Geodetic::from_deg(33.97, -117.33, 250.0);
+        let t0 = GpsTime::from_calendar(2026, 3, 20, 18, 0, 0.0);
+        let cfg = IonoTruthConfig::default();
+        let expected = cfg.residual_vertical_sigma_m.hypot(cfg.tid_vertical_sigma_m);
+        let (mut near, mut far, mut curv) = (0.0, 0.0, 0.0);
+        let n = 400;
+        for k in 0..n {
+            let truth =
+                IonoTruth::new(cfg, KlobucharParams::RTKLIB_DEFAULT, rx, t0, &mut stream(k, "iono")).unwrap();
+            let t = t0.add_seconds(1000.0);
+            near += truth.vertical_residual_m(t, 0.0, 0.0).powi(2);
+            far += truth.vertical_residual_m(t, 640.0, -640.0).powi(2);
+            let v = |dt: f64| truth.vertical_residual_m(t.add_seconds(dt), 0.0, 0.0);
+            curv += (v(500.0) - 2.0 * v(0.0) + v(-500.0)).powi(2);
+        }
+        let (near, far, curv) = ((near / n as f64).sqrt(), (far / n as f64).sqrt(), (curv / n as f64).sqrt());
+        println!("σ at zenith {near:.3} m, 900 km away {far:.3} m (expected {expected:.3}); second difference over 500 s {curv:.3} m");
+        for s in [near, far] {
+            assert!((s / expected - 1.0).abs() < 0.15, "{s} vs {expected}");
+        }
+        assert!(curv < 0.1 * expected, "second difference {curv}");
+    }
+
+    #[test]
+    fn invalid_wave_ranges_are_rejected() {
+        let bad = IonoTruthConfig { tid_period_max_s: 100.0, ..IonoTruthConfig::default() };
+        assert_eq!(bad.validate().unwrap_err().field, "tid_period_max_s");
+        let bad = IonoTruthConfig { tid_wavelength_max_km: f64::NAN, ..IonoTruthConfig::default() };
+        assert_eq!(bad.validate().unwrap_err().field, "tid_wavelength_max_km");
     }
 
     /// Over many scenario draws, the broadcast model removes roughly half of the delay:
