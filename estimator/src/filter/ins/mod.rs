@@ -95,13 +95,13 @@ pub mod replay;
 use super::kalman::{self, LinearMeasurement, RowLabel, UpdateOutcome, Workspace};
 use super::{Divergence, FilterError, MeasurementCounts, RoverFilter, Solution, SolutionStatus};
 use crate::ddiff::{CorrectionErrorModel, DdCovariance, DdKind, DdOptions, DdSet, GnssEpoch};
-use crate::frames::{earth_rate_ecef_rad_s, normal_gravity_m_s2, skew, Body, Ecef};
+use crate::frames::{earth_rate_ecef_rad_s, normal_gravity_m_s2, skew, Body, Ecef, Geodetic, Ned};
 use crate::insmech::{ImuSample, NavState, Strapdown};
 use crate::lsq::{single_epoch_fix, LsqOptions, PointFix};
 use crate::outlier::NpTest;
 use crate::sat::SatId;
 use crate::time::GpsTime;
-use align::StationarityDetector;
+use align::{MotionLeveller, StationarityDetector};
 use model::{ImuErrorModel, Linearization, Mat15, TransitionAccumulator, ATT, BA, BG, MP, N_INS, POS, VEL};
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, UnitQuaternion, Vector3};
 
@@ -166,13 +166,29 @@ pub struct InsConfig {
     /// Re-initialize after this many consecutive epochs with most pseudorange rows
     /// rejected; 0 disables.
     pub max_rejection_epochs: usize,
+    /// Level in motion ([`align::MotionLeveller`]) when no stationary levelling with a
+    /// smaller σ is available; false: wait for a stop.
+    pub motion_level: bool,
+    /// Averaging window of the in-motion levelling (whole GNSS intervals), s.
+    pub motion_level_window_s: f64,
+    /// The in-motion levelling window must not turn faster than this, rad/s.
+    pub motion_level_max_yaw_rate_rad_s: f64,
+    /// σ of the IMU acceleration the in-motion levelling does not model (suspension
+    /// heave/pitch, road roughness), averaged over the window, m/s².
+    pub motion_level_accel_sigma_m_s2: f64,
 }
 
 impl Default for InsConfig {
     /// ADIS16360-class IMU, lever arm zero (set it to the installation's), the PVA filter's
     /// multipath model (τ_M = 30 s, σ_M0 = 0.4 m, a = 1) and measurement options, 2 s
     /// levelling window, heading above 3 m/s with a 1° slip allowance, start on a fix with
-    /// residual RMS ≤ 3 m (consumer code noise plus multipath is ~1–2 m RMS).
+    /// residual RMS ≤ 3 m (consumer code noise plus multipath is ~1–2 m RMS); in-motion
+    /// levelling over 4 s (the GNSS speed differences' error falls as 1/T, the gyro's
+    /// rotation-compensation error grows as T) without turns above 0.1 rad/s (a U-turn is
+    /// 0.5–0.75 rad/s; at 0.1 rad/s and 15 m/s the lateral acceleration is 1.5 m/s², where a
+    /// car's slip is still well under the 1° allowance), 0.05 m/s² of unmodelled acceleration
+    /// (a few mm of suspension motion at 1–2 Hz averages to this order over 4 s: an
+    /// assumption, not a measurement).
     fn default() -> Self {
         Self {
             imu: ImuErrorModel::adis16360(),
@@ -201,6 +217,10 @@ impl Default for InsConfig {
             max_gap_s: 30.0,
             max_imu_lag_s: 0.05,
             max_rejection_epochs: 10,
+            motion_level: true,
+            motion_level_window_s: 4.0,
+            motion_level_max_yaw_rate_rad_s: 0.1,
+            motion_level_accel_sigma_m_s2: 0.05,
         }
     }
 }
@@ -214,7 +234,18 @@ impl InsConfig {
             }
         })?;
         let pos = |v: f64| v > 0.0 && v.is_finite();
-        let checks: [(&'static str, f64, bool); 16] = [
+        let checks: [(&'static str, f64, bool); 19] = [
+            ("motion_level_window_s", self.motion_level_window_s, pos(self.motion_level_window_s)),
+            (
+                "motion_level_max_yaw_rate_rad_s",
+                self.motion_level_max_yaw_rate_rad_s,
+                pos(self.motion_level_max_yaw_rate_rad_s),
+            ),
+            (
+                "motion_level_accel_sigma_m_s2",
+                self.motion_level_accel_sigma_m_s2,
+                self.motion_level_accel_sigma_m_s2 >= 0.0 && self.motion_level_accel_sigma_m_s2.is_finite(),
+            ),
             ("init_consensus_m", self.init_consensus_m, pos(self.init_consensus_m)),
             ("init_max_rms_m", self.init_max_rms_m, pos(self.init_max_rms_m)),
             ("imu_dt_s", self.imu_dt_s, pos(self.imu_dt_s)),
@@ -328,6 +359,7 @@ pub struct InsFilter {
     running: bool,
     provisional: Option<Provisional>,
     detector: StationarityDetector,
+    leveller: MotionLeveller,
     mech: Strapdown,
     acc: TransitionAccumulator,
     w: Mat15,
@@ -371,6 +403,7 @@ impl InsFilter {
             running: false,
             provisional: None,
             detector: detector_for(&cfg),
+            leveller: MotionLeveller::new(cfg.motion_level_window_s + 1.0),
             mech: Strapdown::new(),
             acc: TransitionAccumulator::default(),
             w: model::gqgt(&cfg.imu),
@@ -467,6 +500,7 @@ impl InsFilter {
         if !(f_b.iter().chain(w_b.iter()).all(|v| v.is_finite()) && sample.dt_s.is_finite()) {
             // A corrupt sample is skipped (not integrated); the gap shows in the next epoch.
             self.mech.reset();
+            self.leveller.clear();
             return Ok(());
         }
         self.detector.push(f_b, w_b);
@@ -491,7 +525,11 @@ impl InsFilter {
             let eg = self.cfg.imu.gyro.bias_phi(sample.dt_s);
             self.ba *= ea;
             self.bg *= eg;
-        } else if let Some(pv) = self.provisional.as_mut() {
+        } else {
+            if self.cfg.motion_level {
+                self.leveller.push(sample.dt_s, &f_b, &w_b);
+            }
+            let Some(pv) = self.provisional.as_mut() else { return Ok(()) };
             match self.mech.step(&pv.nav, sample, &Body::zeros(), &Body::zeros()) {
                 Ok(next) => pv.nav = next,
                 Err(_) => self.provisional = None,
@@ -860,6 +898,7 @@ impl InsFilter {
         self.acc.reset();
         self.running = true;
         self.provisional = None;
+        self.leveller.clear();
         self.rejection_run = 0;
         self.imu_fault = None;
         self.fix_history.clear();
@@ -938,15 +977,22 @@ impl InsFilter {
             });
             self.mech.reset();
         }
+        // The in-motion levelling's GNSS interval ends here (its speeds come from clean fixes only).
+        if self.cfg.motion_level {
+            self.close_motion_interval(&fix, &g, &vel_ned);
+        }
         // (2) Heading from the GNSS velocity once moving — from a self-consistent fix only:
         // the vague prior cannot screen outliers, and a start metres off with a tight
         // covariance afterwards never recovers (the residual test then rejects good data).
         let fix_clean = fix.rms_residual_m <= self.cfg.init_max_rms_m && self.consensus(&fix);
-        if let (Some(pv), Some(yaw), true) = (
-            self.provisional,
-            align::heading_from_velocity(&vel_ned, self.cfg.heading_min_speed_m_s),
-            fix_clean,
-        ) {
+        let Some(yaw) = align::heading_from_velocity(&vel_ned, self.cfg.heading_min_speed_m_s) else {
+            return Ok(self.aligning_solution(&fix, vel, reinit));
+        };
+        if !fix_clean {
+            return Ok(self.aligning_solution(&fix, vel, reinit));
+        }
+        // The stationary levelling carried forward by the gyros, if any.
+        let stationary = self.provisional.map(|pv| {
             let (roll, pitch, _) = align::euler_ned(&g, &pv.nav.att_ecef_from_body);
             let att = align::attitude_ecef_from_body(&g, roll, pitch, yaw);
             let sigma_v = fix
@@ -957,12 +1003,89 @@ impl InsFilter {
             // the gyro bias acting over that time on the tilt.
             let dt_level = epoch.t.seconds_since(pv.nav.t).max(0.0);
             let tilt = (pv.tilt_sigma_rad.powi(2) + (self.cfg.imu.gyro.bias_sigma * dt_level).powi(2)).sqrt();
+            AttitudeStart { att, tilt_sigma_rad: tilt, yaw_sigma_rad: yaw_sigma, levelled: pv.levelled }
+        });
+        let motion = if self.cfg.motion_level { self.motion_start(&g, &vel_ned, &fix) } else { None };
+        // Prefer the stationary levelling unless the in-motion one is better (a stop long
+        // ago, or an attitude kept from a restart).
+        let start = match (stationary, motion) {
+            (Some(s), Some(m)) if !s.levelled || m.tilt_sigma_rad < s.tilt_sigma_rad => Some(m),
+            (Some(s), _) => Some(s),
+            (None, m) => m,
+        };
+        if let Some(start) = start {
             self.mech.reset();
-            let start =
-                AttitudeStart { att, tilt_sigma_rad: tilt, yaw_sigma_rad: yaw_sigma, levelled: pv.levelled };
             return self.start_running(epoch, &fix, vel, start, reinit);
         }
         Ok(self.aligning_solution(&fix, vel, reinit))
+    }
+
+    /// Close the in-motion levelling's GNSS interval at this epoch's fix (or forget the
+    /// window if the fix is not clean or has no velocity).
+    fn close_motion_interval(&mut self, fix: &PointFix, g: &Geodetic, vel_ned: &Ned) {
+        self.leveller.set_site(g);
+        let (Some(v), Some(c), true) =
+            (fix.vel_m_s, fix.cov_vel_m2_s2, fix.rms_residual_m <= self.cfg.init_max_rms_m)
+        else {
+            self.leveller.clear();
+            return;
+        };
+        // σ along the velocity (the speed) and the mean horizontal σ (the heading).
+        let u = v.0.try_normalize(1e-6).unwrap_or(Vector3::x());
+        let sigma_along = (u.transpose() * c * u)[(0, 0)].max(0.0).sqrt();
+        let c_ne = g.rot_ned_from_ecef();
+        let c_ned = c_ne * c * c_ne.transpose();
+        let sigma_h = (0.5 * (c_ned[(0, 0)] + c_ned[(1, 1)])).max(0.0).sqrt();
+        let mf = align::motion_fix(vel_ned, sigma_h, &self.last_omega_ib_b, &self.cfg.lever_arm_b_m.0, 0.0);
+        match mf {
+            Some(mf) => self.leveller.close(align::MotionFix { speed_sigma_m_s: sigma_along, ..mf }),
+            None => self.leveller.clear(),
+        }
+    }
+
+    /// Attitude start from levelling in motion ([`align::MotionLeveller`]): roll/pitch from
+    /// the window's kinematically corrected specific force, yaw from the lever-arm corrected
+    /// GNSS velocity; None if the window is not full, turns too hard, or its GNSS heading
+    /// change disagrees with the integrated gyro yaw (a spoiled velocity fix or slip).
+    fn motion_start(&self, g: &Geodetic, vel_ned: &Ned, fix: &PointFix) -> Option<AttitudeStart> {
+        let cfg = &self.cfg;
+        let ml = self.leveller.level(cfg.motion_level_window_s, cfg.motion_level_max_yaw_rate_rad_s)?;
+        let slip = cfg.heading_slip_sigma_rad;
+        let gate = (ml.yaw_mismatch_sigma_rad.powi(2)
+            + (cfg.imu.gyro.bias_sigma * ml.window_s).powi(2)
+            + 2.0 * slip * slip)
+            .sqrt();
+        if ml.yaw_mismatch_rad.abs() > 3.0 * gate {
+            return None;
+        }
+        let budget = align::MotionBudget {
+            accel_white_n: cfg.imu.accel.white_n,
+            gyro_bias_sigma_rad_s: cfg.imu.gyro.bias_sigma,
+            slip_sigma_rad: slip,
+            unmodelled_accel_sigma_m_s2: cfg.motion_level_accel_sigma_m_s2,
+            g_m_s2: normal_gravity_m_s2(g),
+            ..ml.budget
+        };
+        let (s_pitch, s_roll) = align::motion_levelling_sigma_rad(&budget);
+        let sigma_v = fix.cov_vel_m2_s2.map_or(cfg.init_vel_sigma_m_s, |c| {
+            let c_ne = g.rot_ned_from_ecef();
+            let c = c_ne * c * c_ne.transpose();
+            (0.5 * (c[(0, 0)] + c[(1, 1)])).max(0.0).sqrt()
+        });
+        let mf = align::motion_fix(
+            vel_ned,
+            sigma_v,
+            &self.last_omega_ib_b,
+            &cfg.lever_arm_b_m.0,
+            cfg.heading_min_speed_m_s,
+        )?;
+        let att = align::attitude_ecef_from_body(g, ml.roll_rad, ml.pitch_rad, mf.yaw_rad);
+        Some(AttitudeStart {
+            att,
+            tilt_sigma_rad: s_pitch.max(s_roll),
+            yaw_sigma_rad: mf.yaw_sigma_rad.hypot(slip),
+            levelled: true,
+        })
     }
 
     /// Consensus of the recent least-squares fixes (as the PVA filter's initialization): the
@@ -1121,6 +1244,7 @@ impl RoverFilter for InsFilter {
         self.running = false;
         self.provisional = None;
         self.detector.clear();
+        self.leveller.clear();
         self.mech.reset();
         self.acc.reset();
         self.mp.clear();

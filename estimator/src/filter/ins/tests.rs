@@ -111,6 +111,19 @@ fn simulate_with(
     seed: u64,
     imu_errors: Option<ImuErrorModel>,
 ) -> Run {
+    simulate_profile(profile, 0.0, duration_s, lever, (pr_sigma_m, rr_sigma_m_s), seed, imu_errors)
+}
+
+/// [`simulate_with`] for any motion profile, starting at forward speed `u0_m_s`.
+fn simulate_profile(
+    profile: fn(f64) -> (f64, f64, f64),
+    u0_m_s: f64,
+    duration_s: f64,
+    lever: &Vector3<f64>,
+    (pr_sigma_m, rr_sigma_m_s): (f64, f64),
+    seed: u64,
+    imu_errors: Option<ImuErrorModel>,
+) -> Run {
     let site = Geodetic::from_deg(33.97, -117.33, 250.0);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut imu_rng = ChaCha8Rng::seed_from_u64(seed ^ 0x1a2b_3c4d);
@@ -123,8 +136,9 @@ fn simulate_with(
         vel_m_s: Ecef::zeros(),
         att_ecef_from_body: att0,
     };
+    nav.vel_m_s = Ecef(att0 * Vector3::new(u0_m_s, 0.0, 0.0));
     let mut mech = Strapdown::new();
-    let mut u = 0.0;
+    let mut u = u0_m_s;
     let n = (duration_s / DT).round() as usize;
     let mut run = Run { imu: Vec::new(), truth: Vec::new(), gnss: Vec::new() };
     let mut clock_m = 100.0;
@@ -267,6 +281,90 @@ fn attitude_converges_after_the_u_turn_and_holds_through_the_stop() {
             assert!(s.status == SolutionStatus::Updated);
         }
     }
+}
+
+/// A car that is already driving when the GNSS data begin and never stops: gentle speed
+/// changes and curves, then a U-turn.
+fn profile_moving(t: f64) -> (f64, f64, f64) {
+    match t {
+        t if t < 3.0 => (0.0, 0.0, 0.0),
+        t if t < 8.0 => (1.0, 0.03, 0.0), // speeding up 10 → 15 m/s in a gentle curve
+        t if t < 14.0 => (-0.5, -0.04, 0.0), // easing off in the opposite curve
+        t if t < 30.0 => (0.0, 0.0, 0.0),
+        t if t < 30.0 + std::f64::consts::PI / 0.4 => (-0.0, 0.4, 0.0), // U-turn
+        _ => (0.0, 0.0, 0.0),
+    }
+}
+
+/// Levelling in motion: the filter starts within the levelling window (+ consensus) of the
+/// first GNSS epoch although the car never stops, with its attitude error inside 3σ of its
+/// stated σ at the start and its tilt within 0.3° afterwards.
+/// With `motion_level` off the filter never starts on this profile (it waits for a stop).
+#[test]
+fn starts_in_motion_without_a_stop_and_converges() {
+    let lever = Vector3::new(0.8, -0.3, -1.2);
+    let imu = ImuErrorModel::adis16360();
+    let mut started_tilt = Vec::new();
+    for seed in 0..4u64 {
+        let run = simulate_profile(profile_moving, 10.0, 80.0, &lever, (0.3, 0.03), 40 + seed, Some(imu));
+        let cfg = InsConfig { imu, lever_arm_b_m: Body(lever), ..InsConfig::default() };
+        let mut f = InsFilter::new(cfg).unwrap();
+        let mut k = 0;
+        let mut start = None;
+        let mut worst_tilt: f64 = 0.0;
+        for (e, ep) in run.gnss.iter().enumerate() {
+            while k < run.imu.len() && run.imu[k].t <= ep.t {
+                f.process_imu_sample(&run.imu[k]).unwrap();
+                k += 1;
+            }
+            let s = f.process_gnss(ep).unwrap();
+            if let (true, Some(_)) = (f.is_running(), start) {
+                let tr = &run.truth[e];
+                let g = tr.nav.pos_m.to_geodetic();
+                let eps =
+                    attitude_error_ecef_rad(&tr.nav.att_ecef_from_body, &f.nav_state().att_ecef_from_body);
+                let e_ned = g.rot_ned_from_ecef() * eps;
+                if !(30..45).contains(&e) {
+                    worst_tilt = worst_tilt.max(e_ned.x.hypot(e_ned.y));
+                }
+            }
+            if s.status == SolutionStatus::Initialized && start.is_none() {
+                start = Some(e);
+                let tr = &run.truth[e];
+                let g = tr.nav.pos_m.to_geodetic();
+                let eps =
+                    attitude_error_ecef_rad(&tr.nav.att_ecef_from_body, &f.nav_state().att_ecef_from_body);
+                let e_ned = g.rot_ned_from_ecef() * eps;
+                let sig = f.ins_estimate().unwrap().att_sigma_ned_rad;
+                started_tilt.push((e_ned.x / sig.x, e_ned.y / sig.y));
+                for i in 0..3 {
+                    assert!(
+                        e_ned[i].abs() < 3.0 * sig[i],
+                        "seed {seed} axis {i}: {} vs σ {}",
+                        e_ned[i],
+                        sig[i]
+                    );
+                }
+            }
+        }
+        // First epoch at 1 s; 4 s of closed intervals need the epochs 1..5; consensus of 3.
+        let e0 = start.expect("started in motion");
+        assert!(e0 <= 6, "seed {seed}: started at epoch {e0}");
+        // Tilt within 0.3° after the start, outside the U-turn (30–45 s, where this
+        // ADIS16360-class filter's tilt error reaches ~0.3° whatever the start): start σ
+        // ≈ 0.16°, the filter's σ a few epochs later ≈ 0.07°, errors measured 0.1–0.26°
+        // (the filter is somewhat optimistic in tilt here, start or not). The yaw of this
+        // gyro drifts in straight driving at constant speed whatever the start (unobservable
+        // without acceleration; ~0.8° after 40 s in these runs) and is not asserted.
+        assert!(worst_tilt.to_degrees() < 0.3, "seed {seed}: tilt error {}°", worst_tilt.to_degrees());
+    }
+    println!("tilt error / σ at start (N, E): {started_tilt:.2?}");
+    // The old behaviour: no stop, no start.
+    let run = simulate_profile(profile_moving, 10.0, 40.0, &lever, (0.3, 0.03), 40, Some(imu));
+    let cfg = InsConfig { imu, lever_arm_b_m: Body(lever), motion_level: false, ..InsConfig::default() };
+    let mut f = InsFilter::new(cfg).unwrap();
+    run_filter(&mut f, &run);
+    assert!(!f.is_running());
 }
 
 #[test]
