@@ -335,3 +335,111 @@ fn nees_over_monte_carlo_runs() {
         res[0].1
     );
 }
+
+/// The GNSS/INS filter of `inner`, shown no GNSS epoch before `from` (as when the first
+/// corrections reach the rover while the car drives); the IMU samples before `from` reach
+/// the filter at its first epoch, as from a receiver switched on earlier.
+struct LateStart {
+    inner: Box<dyn RoverFilter + Send>,
+    from: GpsTime,
+}
+
+impl RoverFilter for LateStart {
+    fn name(&self) -> &'static str {
+        "INS"
+    }
+    fn process_gnss(&mut self, epoch: &GnssEpoch) -> Result<Solution, FilterError> {
+        if epoch.t < self.from {
+            return Err(FilterError::InitializationPending {
+                t: epoch.t,
+                agreeing: 0,
+                needed: 1,
+                after: None,
+            });
+        }
+        self.inner.process_gnss(epoch)
+    }
+    fn is_initialized(&self) -> bool {
+        self.inner.is_initialized()
+    }
+    fn reset(&mut self) {
+        self.inner.reset()
+    }
+}
+
+/// Levelling in motion on the street route: corrections first reach the rover at t_m while
+/// the car drives (no stop from 10 s before t_m to 20 s after). The INS levels on the move
+/// and starts within a few seconds; 60–120 s after its start its horizontal error and tilt
+/// are comparable to those of the same filter that, with `motion_level` off, waits for the
+/// next stop, levels at rest and starts when the car pulls away (same data, same
+/// corrections, compared at the same age). Wall time ≈ 3 s release.
+#[test]
+fn ins_starts_in_motion_when_corrections_arrive_while_driving() {
+    let duration_s = 280.0;
+    let s = setup(3, duration_s, ErrorSwitches::default(), ImuSpec::adis16360());
+    let start = s.data.start;
+    let speed = |t: f64| s.truth.state_at(start.add_seconds(t)).vel_m_s.0.norm();
+    let moving = |a: f64, b: f64| (a as usize..=b as usize).all(|k| speed(k as f64) > 1.0);
+    // The car is parked until ≈ 62 s, then drives at ~12 m/s until it stops at ≈ 122 s.
+    let t_m = (60..120)
+        .map(|k| k as f64)
+        .find(|&t| speed(t) > 5.0 && moving(t - 10.0, t + 20.0))
+        .expect("20 s of driving in 60-140 s");
+    let t_stop = (t_m as usize..duration_s as usize)
+        .map(|k| k as f64)
+        .find(|&t| speed(t) < 0.5)
+        .expect("a stop after t_m");
+    let from = start.add_seconds(t_m);
+    let cfg = InsConfig { lever_arm_b_m: s.lever_b_m, ..InsConfig::default() };
+    let (at_rest, log_rest) = ins(cfg, s.imu.clone());
+    let (moving_f, log_moving) = ins(cfg, s.imu.clone());
+    let (waiting, log_waiting) = ins(InsConfig { motion_level: false, ..cfg }, s.imu.clone());
+    let mut filters: Vec<Box<dyn RoverFilter + Send>> = vec![
+        at_rest,
+        Box::new(LateStart { inner: moving_f, from }),
+        Box::new(LateStart { inner: waiting, from }),
+    ];
+    let run = run_rover(&s.data, &RunSpec::with_latency(CorrectionKind::LineFit, 0.0, 1), &mut filters)
+        .expect("run");
+    let first = |log: &Log| log.lock().unwrap().first().map(|(n, _)| n.t.seconds_since(start));
+    let t_rest = first(&log_rest).expect("the reference INS started");
+    let t_moving = first(&log_moving).expect("the INS started in motion");
+    let t_waiting = first(&log_waiting).expect("the waiting INS started after the stop");
+    let t_seen = run.records[1].first().expect("records").t_s;
+    // Mean horizontal error and largest tilt error 60–120 s after a filter's start.
+    let after = |k: usize, log: &Log, t0: f64| {
+        let (a, b) = (t0 + 60.0, t0 + 120.0);
+        let e: Vec<f64> =
+            run.records[k].iter().filter(|r| r.t_s >= a && r.t_s <= b).map(|r| r.horizontal_m()).collect();
+        assert!(e.len() > 50, "filter {k}: {} epochs in {a}–{b} s", e.len());
+        let mut tilt: f64 = 0.0;
+        for (nav, _) in log.lock().unwrap().iter() {
+            let t = nav.t.seconds_since(start);
+            if t >= a && t <= b {
+                let tr = s.truth.state_at(nav.t);
+                let e = tr.pos_m.to_geodetic().rot_ned_from_ecef()
+                    * attitude_error_ecef_rad(&tr.att_ecef_from_body, &nav.att_ecef_from_body);
+                tilt = tilt.max(e.x.hypot(e.y).to_degrees());
+            }
+        }
+        (e.iter().sum::<f64>() / e.len() as f64, tilt)
+    };
+    let (h_rest, tilt_rest) = after(0, &log_rest, t_rest);
+    let (h_moving, tilt_moving) = after(1, &log_moving, t_moving);
+    let (h_waiting, tilt_waiting) = after(2, &log_waiting, t_waiting);
+    println!(
+        "corrections from {t_m} s (first epoch seen {t_seen} s, speed {:.1} m/s), stop at {t_stop} s; 60–120 s after each start: levelled at rest from the beginning (start {t_rest:.0} s) mean H {h_rest:.3} m, max tilt error {tilt_rest:.3}°; in motion (start {t_moving:.0} s) {h_moving:.3} m, {tilt_moving:.3}°; motion_level off, levelled at the stop (start {t_waiting:.0} s) {h_waiting:.3} m, {tilt_waiting:.3}°",
+        speed(t_m)
+    );
+    // Levelling window 4 s (5 epochs: the first only opens an interval) and 3 consensual
+    // fixes (a fix outside the 3 m consensus radius delays it by a few epochs).
+    assert!(t_moving - t_seen <= 10.0, "started {} s after the first corrected epoch", t_moving - t_seen);
+    assert!(t_waiting > t_stop, "motion_level off started before the stop at {t_stop} s");
+    // Comparable: the same DD rows; the in-motion start's tilt (σ ≈ 0.2–0.3° at start)
+    // converges with the data; the stationary one is better at start but not after 60 s.
+    assert!(h_moving <= 1.25 * h_waiting + 0.1, "mean H {h_moving} vs {h_waiting} after a stationary start");
+    assert!(
+        tilt_moving <= tilt_waiting + 0.1,
+        "tilt {tilt_moving}° vs {tilt_waiting}° after a stationary start"
+    );
+}

@@ -61,7 +61,15 @@
 //! from the least-squares fix (vague σ, as the PVA filter), tilt σ from the levelling budget,
 //! yaw σ from σ_v/|v| and the slip allowance, biases at their switch-on σ; then the epoch's
 //! measurement update. Until then solutions carry [`SolutionStatus::Aligning`] with the
-//! least-squares position/velocity and their covariance.
+//! least-squares position/velocity and their covariance. (3) If the car has not stopped since
+//! the filter began to align (`motion_level`), roll and pitch come from levelling in motion
+//! ([`align::MotionLeveller`]: the mean specific force of the last `motion_level_window_s`
+//! of GNSS intervals without hard turns, minus the kinematic acceleration of a
+//! non-slipping car from the least-squares speeds and the gyro) and the yaw from the
+//! lever-arm corrected GNSS velocity, with the same clean-fix and consensus gates, the
+//! window's GNSS heading change checked against the integrated gyro yaw, and the tilt σ
+//! of its error budget; the stationary levelling is used instead whenever its
+//! gyro-propagated σ is smaller (it is ~10× better when recent).
 //!
 //! **Stops** (traffic lights): no zero-velocity pseudo-measurement is used. At rest the DD
 //! Doppler already measures the velocity to ~cm/s and the DD pseudoranges the position,
