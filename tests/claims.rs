@@ -373,7 +373,12 @@ fn pva_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
 }
 
 #[test]
-#[ignore = "claim fails on honest data in 1 of 64 (seed, l) pairs, seed 9002 at l = 500 s: INS mean+1sigma H min/mean/max over 16 seeds (m) l=0: 0.34/0.52/0.87, 120 s: 0.34/0.52/0.87, 300 s: 0.34/0.54/0.93, 500 s: 0.36/0.80/3.69 (seed 9002); mean e_c (eq. 40) 0.13/0.36/0.60 m at 120/300/500 s. Reason: in seed 9002 no corrections reach the rover before 500 s + l, the car does not stop between 426 s and 1434 s and the INS levels only at standstill, so it outputs its least-squares fix for 445 epochs of the span (no GNSS update), then a start-up transient. Needs in-motion alignment. (With the previous, 5-10x rougher ionosphere and raw base code it also failed in seeds 9000, 9003, 9006 and 9011 from 300 s on.)"]
+/// Passes (measured, 16 seeds, `--nocapture`): INS mean+1σ H min/mean/max (m) ℓ=0: 0.34/0.52/0.87,
+/// 120 s: 0.34/0.52/0.87, 300 s: 0.35/0.51/0.85, 500 s: 0.37/0.59/0.88; no epoch of any span
+/// without a GNSS update. Seed 9002 (no corrections before 1000 s at ℓ = 500 s, no stop
+/// between 426 s and 1434 s) used to fail (3.69 m: least-squares output for 445 epochs, then a
+/// start-up transient at 1447 s); it now starts with the in-motion levelling of
+/// `estimator::filter::ins::align`.
 fn ins_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
     latency_claim("INS");
 }
@@ -381,7 +386,10 @@ fn ins_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
 /// INS better than PVA on identical data: lower mean and lower 95th-percentile horizontal
 /// error in every seed, at every line-fit latency.
 #[test]
-#[ignore = "claim fails on honest data in 1 of 64 (seed, l) pairs: INS has the lower mean and p95 H error in every seed at l = 0/120/300 s and in 15 of 16 seeds at 500 s; seed 9002 at l = 500 s: INS 0.46 m worse in mean and 0.71 m in p95 because it only starts at 1447 s (no corrections before 500 s and no stop to level between 426 s and 1434 s, see the INS latency claim)"]
+/// Passes (measured, 16 seeds): PVA − INS per seed min 0.198/0.236/0.154/0.054 m in mean H
+/// and 0.32/0.36/0.36/0.12 m in p95 H at ℓ = 0/120/300/500 s; seed 9002 at 500 s, which failed by 0.46 m (mean) and 0.71 m (p95)
+/// while the INS waited for a stop to level, is now 0.25 m (mean) and 0.59 m (p95) better
+/// than PVA with the in-motion levelling.
 fn ins_better_than_pva_on_identical_data() {
     let mut msgs = Vec::new();
     let mut bad = Vec::new();
