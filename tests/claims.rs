@@ -372,24 +372,25 @@ fn pva_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
     latency_claim("PVA");
 }
 
-#[test]
 /// Passes (measured, 16 seeds, `--nocapture`): INS mean+1σ H min/mean/max (m) ℓ=0: 0.34/0.52/0.87,
 /// 120 s: 0.34/0.52/0.87, 300 s: 0.35/0.51/0.85, 500 s: 0.37/0.59/0.88; no epoch of any span
 /// without a GNSS update. Seed 9002 (no corrections before 1000 s at ℓ = 500 s, no stop
 /// between 426 s and 1434 s) used to fail (3.69 m: least-squares output for 445 epochs, then a
 /// start-up transient at 1447 s); it now starts with the in-motion levelling of
 /// `estimator::filter::ins::align`.
+#[test]
 fn ins_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
     latency_claim("INS");
 }
 
 /// INS better than PVA on identical data: lower mean and lower 95th-percentile horizontal
 /// error in every seed, at every line-fit latency.
-#[test]
+///
 /// Passes (measured, 16 seeds): PVA − INS per seed min 0.198/0.236/0.154/0.054 m in mean H
 /// and 0.32/0.36/0.36/0.12 m in p95 H at ℓ = 0/120/300/500 s; seed 9002 at 500 s, which failed by 0.46 m (mean) and 0.71 m (p95)
 /// while the INS waited for a stop to level, is now 0.25 m (mean) and 0.59 m (p95) better
 /// than PVA with the in-motion levelling.
+#[test]
 fn ins_better_than_pva_on_identical_data() {
     let mut msgs = Vec::new();
     let mut bad = Vec::new();
