@@ -48,13 +48,17 @@
 //! **Error budget** per tilt axis ([`motion_levelling_sigma_rad`]) besides the accelerometer
 //! bias (tied to the bias as at rest): white noise N/√T; the GNSS speed errors at the two
 //! ends of the window, √(σ_v0² + σ_v1²)/T (the interior epochs' errors telescope away), and
-//! σ_v·|ω_z| laterally; the gyro bias in v·ω_z (σ_bg v̄) and in the rotation compensation
-//! and the uncompensated horizontal Earth rate ((σ_bg + Ω) T/2, rad); the side slip σ_β
+//! σ_v·|ω_z| laterally; the gyro bias and white noise in v·ω_z (v̄ √(σ_bg² + N_g²/T)) and in
+//! the rotation compensation with the uncompensated horizontal Earth rate ((σ_bg + Ω) T/2
+//! and N_g √(T/3), rad); the side slip σ_β
 //! turning the longitudinal and lateral accelerations into each other (σ_β |ā|); and an
 //! allowance for unmodelled acceleration of the IMU (suspension heave and pitch, road
 //! roughness; a configured σ, not derived from the simulator). The window must be free of
-//! hard turns (slip grows with lateral acceleration) and its GNSS heading change must agree
-//! with the integrated gyro yaw (a self-consistency check of the velocity fixes).
+//! hard turns (slip grows with lateral acceleration), and two self-consistency checks
+//! screen the GNSS velocities: the window's heading change must agree with the integrated
+//! gyro yaw, and the tilt of each GNSS interval alone must agree with the window's within
+//! the single-interval budget (a speed error δ at one epoch tilts its two intervals by
+//! ±δ/(g T_i), while the window average only sees the end epochs' errors).
 //!
 //! Limitations: the in-motion tilt is ~10× less accurate than the stationary one
 //! (velocity-difference noise and slip dominate), so the filter prefers a stationary
@@ -120,6 +124,8 @@ pub struct MotionBudget {
     pub accel_white_n: f64,
     /// Gyro bias σ, rad/s.
     pub gyro_bias_sigma_rad_s: f64,
+    /// Gyro white noise (angle random walk), rad/√s.
+    pub gyro_white_n: f64,
     /// σ of the GNSS speed at the window's first and last epoch, m/s.
     pub speed_sigma_ends_m_s: (f64, f64),
     /// Mean speed over the window, m/s.
@@ -146,10 +152,15 @@ pub fn motion_levelling_sigma_rad(b: &MotionBudget) -> (f64, f64) {
     let (s0, s1) = b.speed_sigma_ends_m_s;
     let vdot = (s0 * s0 + s1 * s1).sqrt() / t;
     let lateral_speed = s0.max(s1) * b.max_yaw_rate_rad_s;
-    let lateral_gyro = b.gyro_bias_sigma_rad_s * b.mean_speed_m_s;
+    let lateral_gyro =
+        (b.gyro_bias_sigma_rad_s.powi(2) + b.gyro_white_n.powi(2) / t).sqrt() * b.mean_speed_m_s;
     let slip = b.slip_sigma_rad * b.mean_accel_m_s2.0.hypot(b.mean_accel_m_s2.1);
     let u = b.unmodelled_accel_sigma_m_s2;
-    let rot = (b.gyro_bias_sigma_rad_s + earth_rate_ecef_rad_s().z) * t / 2.0;
+    // Rotation compensation: bias and Earth rate act over T/2 on average (added linearly: a
+    // bound); the angle random walk's mean over the window is N√(T/3).
+    let rot_bias = (b.gyro_bias_sigma_rad_s + earth_rate_ecef_rad_s().z) * t / 2.0;
+    let rot_arw = b.gyro_white_n * (t / 3.0).sqrt();
+    let rot = rot_bias.hypot(rot_arw);
     let common = noise * noise + slip * slip + u * u;
     let pitch = ((common + vdot * vdot) / b.g_m_s2.powi(2) + rot * rot).sqrt();
     let roll =
@@ -227,8 +238,12 @@ pub struct MotionLevel {
     pub budget: MotionBudget,
     /// GNSS heading change minus the integrated gyro yaw over the window, rad.
     pub yaw_mismatch_rad: f64,
-    /// σ of that mismatch (velocity headings, gyro bias, slip), rad.
+    /// σ of that mismatch from the velocity headings alone, rad.
     pub yaw_mismatch_sigma_rad: f64,
+    /// Largest deviation of a single interval's (pitch, roll) from the window's, rad.
+    pub interval_spread_rad: (f64, f64),
+    /// Length of the window's shortest interval, s.
+    pub shortest_interval_s: f64,
 }
 
 /// Levelling in motion from the IMU samples and the GNSS speeds of the last few GNSS
@@ -324,6 +339,8 @@ impl MotionLeveller {
         let segs: Vec<&Segment> = self.segments.iter().skip(self.segments.len() - n).collect();
         let mut c_first = UnitQuaternion::identity(); // body at a segment's start → first's
         let mut sum = Vector3::zeros();
+        // Each interval's mean of f − a (first interval's start frame) and its length.
+        let mut per: Vec<(Vector3<f64>, f64)> = Vec::with_capacity(n);
         let (mut max_rate, mut yaw_gyro, mut speed_int, mut a_lon, mut a_lat) = (0.0f64, 0.0, 0.0, 0.0, 0.0);
         for s in &segs {
             let iv = &s.imu;
@@ -332,7 +349,9 @@ impl MotionLeveller {
             let m0 = iv.m - m1;
             let vdot = (v1 - v0) / iv.dt_s;
             let kin = iv.x * vdot + m0 * v0 + m1 * v1;
-            sum += c_first * (iv.f - kin);
+            let r = c_first * (iv.f - kin);
+            sum += r;
+            per.push((r / iv.dt_s, iv.dt_s));
             c_first *= iv.rot;
             max_rate = max_rate.max(iv.max_yaw_rate_rad_s);
             yaw_gyro += iv.yaw_change_rad;
@@ -345,6 +364,16 @@ impl MotionLeveller {
         }
         let r_end = c_first.inverse() * (sum / total);
         let (roll, pitch) = level_from_specific_force(&r_end);
+        // Tilt of each interval alone (same end frame): a spoiled GNSS speed at one epoch
+        // shows as opposite tilt errors in its two intervals.
+        let mut spread = (0.0f64, 0.0f64);
+        let mut shortest_s = f64::INFINITY;
+        for (r, dt) in &per {
+            let (ri, pi) = level_from_specific_force(&(c_first.inverse() * r));
+            spread.0 = spread.0.max((pi - pitch).abs());
+            spread.1 = spread.1.max(wrap_pi(ri - roll).abs());
+            shortest_s = shortest_s.min(*dt);
+        }
         let (first, last) = (segs[0].start, segs[n - 1].end);
         let d_yaw = wrap_pi(last.yaw_rad - first.yaw_rad);
         let yaw_mismatch_sigma_rad = first.yaw_sigma_rad.hypot(last.yaw_sigma_rad);
@@ -356,6 +385,7 @@ impl MotionLeveller {
                 window_s: total,
                 accel_white_n: 0.0,
                 gyro_bias_sigma_rad_s: 0.0,
+                gyro_white_n: 0.0,
                 speed_sigma_ends_m_s: (first.speed_sigma_m_s, last.speed_sigma_m_s),
                 mean_speed_m_s: speed_int / total,
                 max_yaw_rate_rad_s: max_rate,
@@ -366,6 +396,8 @@ impl MotionLeveller {
             },
             yaw_mismatch_rad: wrap_pi(d_yaw - yaw_gyro),
             yaw_mismatch_sigma_rad,
+            interval_spread_rad: spread,
+            shortest_interval_s: shortest_s,
         })
     }
 }
@@ -533,6 +565,7 @@ mod tests {
         accel_n: f64,
         gyro_bias: f64,
         sigma_v: f64,
+        spoil: Option<(usize, f64)>,
         rng: &mut ChaCha8Rng,
     ) -> (MotionLevel, f64, f64) {
         let site = Geodetic::from_deg(33.97, -117.33, 250.0);
@@ -577,7 +610,12 @@ mod tests {
             let noise = Vector3::from_fn(|_, _| rng.sample::<f64, _>(StandardNormal)) * accel_n / dt.sqrt();
             lev.push(dt, &(f_b + noise), &(w_ib + bg));
             if k % 200 == 0 {
-                lev.close(gnss(u, &nav, rng));
+                let mut fix = gnss(u, &nav, rng);
+                if let Some((e, dv)) = spoil.filter(|(e, _)| *e == k / 200) {
+                    fix.speed_m_s += dv;
+                    let _ = e;
+                }
+                lev.close(fix);
             }
         }
         let (roll, pitch, _) = euler_ned(&nav.pos_m.to_geodetic(), &nav.att_ecef_from_body);
@@ -588,7 +626,7 @@ mod tests {
     fn levelling_in_motion_recovers_tilt_exactly_without_sensor_errors() {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         // Braking at 1 m/s² in a 0.08 rad/s curve (lateral ≈ 0.5 m/s²) over a crest.
-        let (ml, roll, pitch) = drive(-1.0, 0.08, 0.01, 0.0, 0.0, 0.0, &mut rng);
+        let (ml, roll, pitch) = drive(-1.0, 0.08, 0.01, 0.0, 0.0, 0.0, None, &mut rng);
         let (er, ep) = (ml.roll_rad - roll, ml.pitch_rad - pitch);
         // Uncompensated horizontal Earth rate over the window (~1e-4 rad) and the J2
         // gravity deflection (~1e-6) remain.
@@ -613,7 +651,7 @@ mod tests {
         let mut budget = None;
         for _ in 0..trials {
             let bg = bg_sigma * rng.sample::<f64, _>(StandardNormal);
-            let (ml, roll, pitch) = drive(1.5, 0.05, 0.0, accel_n, bg, sigma_v, &mut rng);
+            let (ml, roll, pitch) = drive(1.5, 0.05, 0.0, accel_n, bg, sigma_v, None, &mut rng);
             se_r += (ml.roll_rad - roll).powi(2);
             se_p += (ml.pitch_rad - pitch).powi(2);
             budget = Some(ml.budget);
@@ -622,6 +660,7 @@ mod tests {
         let b = MotionBudget {
             accel_white_n: accel_n,
             gyro_bias_sigma_rad_s: bg_sigma,
+            gyro_white_n: 0.0, // not simulated here
             slip_sigma_rad: 0.0,
             unmodelled_accel_sigma_m_s2: 0.0,
             g_m_s2: 9.79,
@@ -638,11 +677,47 @@ mod tests {
     }
 
     #[test]
+    fn a_spoiled_speed_shows_in_the_interval_spread() {
+        // Clean data: every single interval's tilt is within 4σ of one interval's budget
+        // (the filter's gate, on the larger axis σ: in a curve the axes mix); a 0.5 m/s
+        // speed error at the last epoch is outside.
+        let (accel_n, bg_sigma, sigma_v) = (0.0037, 1.7e-4, 0.05);
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let gate = |ml: &MotionLevel| {
+            let b = MotionBudget {
+                window_s: ml.shortest_interval_s,
+                accel_white_n: accel_n,
+                gyro_bias_sigma_rad_s: bg_sigma,
+                gyro_white_n: 0.0,
+                slip_sigma_rad: 0.0,
+                unmodelled_accel_sigma_m_s2: 0.0,
+                g_m_s2: 9.79,
+                ..ml.budget
+            };
+            let (sp, sr) = motion_levelling_sigma_rad(&b);
+            ml.interval_spread_rad.0.max(ml.interval_spread_rad.1) / sp.max(sr)
+        };
+        let mut worst_clean: f64 = 0.0;
+        for _ in 0..50 {
+            let (ml, _, _) = drive(1.5, 0.05, 0.0, accel_n, 0.0, sigma_v, None, &mut rng);
+            worst_clean = worst_clean.max(gate(&ml));
+        }
+        let (ml, _, pitch) = drive(1.5, 0.05, 0.0, accel_n, 0.0, sigma_v, Some((5, 0.5)), &mut rng);
+        let spoiled = gate(&ml);
+        println!("interval spread / σ: clean worst {worst_clean:.2}, spoiled {spoiled:.2}; spoiled pitch error {:.2e}", ml.pitch_rad - pitch);
+        assert!(worst_clean < 4.0, "{worst_clean}");
+        assert!(spoiled > 4.0, "{spoiled}");
+        // What the gate prevents: the end epoch's error tilts the window by ≈ δ/(g T).
+        assert!((ml.pitch_rad - pitch).abs() > 0.5 * 0.5 / (9.8 * 4.0));
+    }
+
+    #[test]
     fn motion_levelling_budget_terms() {
         let b = MotionBudget {
             window_s: 4.0,
             accel_white_n: 0.0037,
             gyro_bias_sigma_rad_s: 1.7e-4,
+            gyro_white_n: 5.8e-4,
             speed_sigma_ends_m_s: (0.05, 0.05),
             mean_speed_m_s: 15.0,
             max_yaw_rate_rad_s: 0.1,
@@ -653,14 +728,15 @@ mod tests {
         };
         let (p, r) = motion_levelling_sigma_rad(&b);
         // By hand: noise 1.85e-3, v̇ 1.77e-2, slip 1.95e-2, unmodelled 5e-2 m/s²; lateral
-        // 5e-3 (speed) and 2.55e-3 (gyro bias) m/s²; rotation (1.7e-4 + 7.29e-5)·2 rad.
-        let rot = (1.7e-4 + 7.292e-5) * 2.0;
+        // 5e-3 (speed) and 15·√(1.7e-4² + 5.8e-4²/4) = 5.17e-3 (gyro) m/s²; rotation
+        // (1.7e-4 + 7.29e-5)·2 and 5.8e-4·√(4/3) rad.
+        let rot = ((1.7e-4 + 7.292e-5) * 2.0f64).hypot(5.8e-4 * (4.0f64 / 3.0).sqrt());
         let common = 1.85e-3f64.powi(2) + 1.951e-2f64.powi(2) + 0.05f64.powi(2);
         let p_hand = ((common + 1.768e-2f64.powi(2)) / 9.8f64.powi(2) + rot * rot).sqrt();
-        let r_hand = ((common + 5e-3f64.powi(2) + 2.55e-3f64.powi(2)) / 9.8f64.powi(2) + rot * rot).sqrt();
+        let r_hand = ((common + 5e-3f64.powi(2) + 5.17e-3f64.powi(2)) / 9.8f64.powi(2) + rot * rot).sqrt();
         assert!((p - p_hand).abs() < 1e-3 * p_hand && (r - r_hand).abs() < 1e-3 * r_hand, "{p} {r}");
-        // ~0.34°: an order of magnitude above the stationary levelling's noise term.
-        assert!((p.to_degrees() - 0.34).abs() < 0.02, "{}", p.to_degrees());
+        // ~0.35°: an order of magnitude above the stationary levelling's noise term.
+        assert!((p.to_degrees() - 0.35).abs() < 0.02, "{}", p.to_degrees());
     }
 
     #[test]
@@ -683,7 +759,7 @@ mod tests {
     #[test]
     fn motion_leveller_refuses_hard_turns_and_short_windows() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let (ml, _, _) = drive(0.0, 0.15, 0.0, 0.0, 0.0, 0.0, &mut rng);
+        let (ml, _, _) = drive(0.0, 0.15, 0.0, 0.0, 0.0, 0.0, None, &mut rng);
         assert!(ml.budget.max_yaw_rate_rad_s > 0.14);
         let mut lev = MotionLeveller::new(6.0);
         let fix = MotionFix { speed_m_s: 10.0, speed_sigma_m_s: 0.05, yaw_rad: 0.0, yaw_sigma_rad: 0.005 };

@@ -985,7 +985,7 @@ impl InsFilter {
             });
             self.mech.reset();
         }
-        // The in-motion levelling's GNSS interval ends here (its speeds come from clean fixes only).
+        // The in-motion levelling's GNSS interval ends here.
         if self.cfg.motion_level {
             self.close_motion_interval(&fix, &g, &vel_ned);
         }
@@ -1029,12 +1029,14 @@ impl InsFilter {
     }
 
     /// Close the in-motion levelling's GNSS interval at this epoch's fix (or forget the
-    /// window if the fix is not clean or has no velocity).
+    /// window if the fix has no velocity). The pseudorange residual RMS is not required to be
+    /// clean here: the velocity is the Doppler solution, which pseudorange faults (§IX-A)
+    /// leave unchanged (they move the line-of-sight by metres in 20 000 km); velocity
+    /// faults are screened by the window's heading-change check, the start epoch itself
+    /// by the clean-fix and consensus gates.
     fn close_motion_interval(&mut self, fix: &PointFix, g: &Geodetic, vel_ned: &Ned) {
         self.leveller.set_site(g);
-        let (Some(v), Some(c), true) =
-            (fix.vel_m_s, fix.cov_vel_m2_s2, fix.rms_residual_m <= self.cfg.init_max_rms_m)
-        else {
+        let (Some(v), Some(c)) = (fix.vel_m_s, fix.cov_vel_m2_s2) else {
             self.leveller.clear();
             return;
         };
@@ -1053,8 +1055,9 @@ impl InsFilter {
 
     /// Attitude start from levelling in motion ([`align::MotionLeveller`]): roll/pitch from
     /// the window's kinematically corrected specific force, yaw from the lever-arm corrected
-    /// GNSS velocity; None if the window is not full, turns too hard, or its GNSS heading
-    /// change disagrees with the integrated gyro yaw (a spoiled velocity fix or slip).
+    /// GNSS velocity; None if the window is not full, turns too hard, its GNSS heading
+    /// change disagrees with the integrated gyro yaw (a spoiled velocity fix or slip), or a
+    /// single interval's tilt disagrees with the window's (a spoiled speed).
     fn motion_start(&self, g: &Geodetic, vel_ned: &Ned, fix: &PointFix) -> Option<AttitudeStart> {
         let cfg = &self.cfg;
         let ml = self.leveller.level(cfg.motion_level_window_s, cfg.motion_level_max_yaw_rate_rad_s)?;
@@ -1069,12 +1072,25 @@ impl InsFilter {
         let budget = align::MotionBudget {
             accel_white_n: cfg.imu.accel.white_n,
             gyro_bias_sigma_rad_s: cfg.imu.gyro.bias_sigma,
+            gyro_white_n: cfg.imu.gyro.white_n,
             slip_sigma_rad: slip,
             unmodelled_accel_sigma_m_s2: cfg.motion_level_accel_sigma_m_s2,
             g_m_s2: normal_gravity_m_s2(g),
             ..ml.budget
         };
         let (s_pitch, s_roll) = align::motion_levelling_sigma_rad(&budget);
+        // Each interval's own tilt against the window's: budget of one interval (its speed σ
+        // at both ends; the deviation from the window mean is smaller than from the truth),
+        // on the larger axis σ (in a curve the intervals' pitch and roll axes mix).
+        let one = align::MotionBudget { window_s: ml.shortest_interval_s, ..budget };
+        let (s1_pitch, s1_roll) = align::motion_levelling_sigma_rad(&one);
+        // 4σ: an interior interval's deviation from the 4-interval mean has ≈ 1.03× the
+        // single-interval σ (adjacent intervals share an epoch's speed error); with 8
+        // deviations per window the false alarm rate is ~5e-4 per window.
+        const SPREAD_GATE: f64 = 4.0;
+        if ml.interval_spread_rad.0.max(ml.interval_spread_rad.1) > SPREAD_GATE * s1_pitch.max(s1_roll) {
+            return None;
+        }
         let sigma_v = fix.cov_vel_m2_s2.map_or(cfg.init_vel_sigma_m_s, |c| {
             let c_ne = g.rot_ned_from_ecef();
             let c = c_ne * c * c_ne.transpose();
