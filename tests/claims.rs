@@ -386,7 +386,7 @@ fn ins_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
 /// INS better than PVA on identical data: lower mean and lower 95th-percentile horizontal
 /// error in every seed, at every line-fit latency.
 ///
-/// Passes (measured, 16 seeds): PVA − INS per seed min 0.198/0.236/0.154/0.054 m in mean H
+/// Passes (measured, 16 seeds): PVA − INS per seed min 0.198/0.236/0.154/0.041 m in mean H
 /// and 0.32/0.36/0.36/0.12 m in p95 H at ℓ = 0/120/300/500 s; seed 9002 at 500 s, which failed by 0.46 m (mean) and 0.71 m (p95)
 /// while the INS waited for a stop to level, is now 0.25 m (mean) and 0.59 m (p95) better
 /// than PVA with the in-motion levelling.

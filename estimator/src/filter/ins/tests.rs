@@ -367,6 +367,47 @@ fn starts_in_motion_without_a_stop_and_converges() {
     assert!(!f.is_running());
 }
 
+/// A spoiled GNSS velocity (0.5 m/s along the track on every Doppler of one epoch, the one
+/// at which the clean run starts) must not start the filter on a window containing it:
+/// the interval-spread check holds the start until that epoch has left the window, and the
+/// start is then as good as the clean one (within 3σ).
+#[test]
+fn a_spoiled_velocity_epoch_does_not_spoil_the_motion_start() {
+    let lever = Vector3::new(0.8, -0.3, -1.2);
+    let imu = ImuErrorModel::adis16360();
+    let mut run = simulate_profile(profile_moving, 10.0, 20.0, &lever, (0.3, 0.03), 40, Some(imu));
+    let cfg = InsConfig { imu, lever_arm_b_m: Body(lever), ..InsConfig::default() };
+    let started_at = |run: &Run| {
+        let mut f = InsFilter::new(cfg).unwrap();
+        let sols = run_filter(&mut f, run);
+        sols.iter().position(|s| s.as_ref().unwrap().status == SolutionStatus::Initialized)
+    };
+    let clean = started_at(&run).expect("clean start");
+    let tr = run.truth[clean].nav;
+    let dv = tr.vel_m_s.0.normalize() * 0.5;
+    for m in &mut run.gnss[clean].meas {
+        let los = (tr.pos_m.0 - m.sat_pos_m.0).normalize();
+        m.range_rate_m_s = m.range_rate_m_s.map(|r| r + los.dot(&dv));
+    }
+    let mut f = InsFilter::new(cfg).unwrap();
+    let sols = run_filter(&mut f, &run);
+    let k = sols.iter().position(|s| s.as_ref().unwrap().status == SolutionStatus::Initialized);
+    let k = k.expect("started after the spoiled epoch left the window");
+    println!("clean start at epoch {clean}, with a spoiled velocity at {clean}: epoch {k}");
+    assert!(k > clean, "started on the spoiled window at {k}");
+    // Re-run up to the start to read the filter's σ there.
+    let mut f = InsFilter::new(cfg).unwrap();
+    let part = Run { imu: run.imu.clone(), truth: Vec::new(), gnss: run.gnss[..=k].to_vec() };
+    run_filter(&mut f, &part);
+    let tr = &run.truth[k];
+    let eps = attitude_error_ecef_rad(&tr.nav.att_ecef_from_body, &f.nav_state().att_ecef_from_body);
+    let e_ned = tr.nav.pos_m.to_geodetic().rot_ned_from_ecef() * eps;
+    let sig = f.ins_estimate().unwrap().att_sigma_ned_rad;
+    for i in 0..2 {
+        assert!(e_ned[i].abs() < 3.0 * sig[i], "axis {i}: {} vs σ {}", e_ned[i], sig[i]);
+    }
+}
+
 #[test]
 fn gap_and_corrupt_imu_trigger_typed_reinit_not_nan() {
     let lever = Vector3::zeros();
