@@ -45,7 +45,7 @@ use dgnss::experiments::ec_per_satellite;
 use dgnss::metrics::ErrorStats;
 use dgnss::pipeline::{run_rover, EpochRecord};
 use dgnss::report::summarize;
-use estimator::dgnss::CorrectionKind;
+use estimator::dgnss::{CorrectionConfig, CorrectionKind};
 use rayon::prelude::*;
 use std::sync::OnceLock;
 use support::Variation;
@@ -73,7 +73,8 @@ struct RunStats {
     filter: String,
     kind: CorrectionKind,
     latency_s: f64,
-    /// The base fitted raw code (the seed's) instead of the default carrier-smoothed code.
+    /// The base ran the seed's corrections (raw code, no troposphere model) instead of the
+    /// default (carrier-smoothed code, standard troposphere removed from the line).
     raw_code: bool,
     /// Statistics of the epochs with a solution in the span.
     h: ErrorStats,
@@ -204,10 +205,10 @@ fn results() -> &'static [RunStats] {
                 let v = Variation::default_with(seed, support::MAX_DURATION_S);
                 let p = v.prepared();
                 let d = SeedData { seed, classes: manoeuvre_classes(&p), p };
-                // The seed's raw-code base on the same world, for the comparison of correction
-                // kinds (PVA only).
+                // The seed's base (raw code, only Klobuchar removed before the fit) on the same
+                // world, for the comparison of correction kinds (PVA only).
                 let mut sc_raw = v.scenario();
-                sc_raw.corrections = sc_raw.corrections.raw_code();
+                sc_raw.corrections = CorrectionConfig { tropo_model: false, ..sc_raw.corrections.raw_code() };
                 let p_raw = dgnss::experiment::prepare(&sc_raw).expect("prepare raw");
                 let d_raw = SeedData { seed, classes: d.classes.clone(), p: p_raw };
                 let runs = LINE_FIT_LATENCIES_S
@@ -237,7 +238,7 @@ fn results() -> &'static [RunStats] {
     })
 }
 
-/// The runs of the default scenario (carrier-smoothed base code).
+/// The runs of the default scenario (carrier-smoothed base code, troposphere model).
 fn runs(filter: &str, kind: CorrectionKind, latency_s: f64) -> Vec<&'static RunStats> {
     runs_of(filter, kind, latency_s, false)
 }
@@ -345,13 +346,13 @@ fn latency_claim(filter: &str) {
 }
 
 #[test]
-#[ignore = "claim fails on honest data in 2 of 16 seeds: INS l=0 % of epochs within 1 m H min 93.5 / mean 99.4 / max 100 (seeds 9003 and 9006 below 98); within 2 m V 100/100/100 (passes). Reason (diagnosed on the previous, rougher ionosphere, same two seeds failing then at 97.2 and 89.2): slowly varying horizontal errors of 0.8-1.2 m lasting 10-120 s (about 3x the filter's sigma_N of 0.31-0.34 m) from the consumer rover's code errors: with the rover code multipath (tau 30 s, 1.8 m at 10 deg elevation) or its tracking noise switched off (diagnosis only) both seeds reach 100 %, base multipath off gives 99.5/96.5 %, orbit/clock or atmosphere off change it by less than 1 point; no IODE change occurs in the 30 min; the rover's DD rows are code and Doppler only (no rover carrier smoothing)"]
+#[ignore = "claim fails on honest data in 2 of 16 seeds: INS l=0 % of epochs within 1 m H min 94.2 / mean 99.5 / max 100 (seeds 9003 and 9006 below 98); within 2 m V 100/100/100 (passes). Reason (diagnosed on the previous, rougher ionosphere, same two seeds failing then at 97.2 and 89.2): slowly varying horizontal errors of 0.8-1.2 m lasting 10-120 s (about 3x the filter's sigma_N of 0.31-0.34 m) from the consumer rover's code errors: with the rover code multipath (tau 30 s, 1.8 m at 10 deg elevation) or its tracking noise switched off (diagnosis only) both seeds reach 100 %, base multipath off gives 99.5/96.5 %, orbit/clock or atmosphere off change it by less than 1 point; no IODE change occurs in the 30 min; the rover's DD rows are code and Doppler only (no rover carrier smoothing)"]
 fn ins_consumer_imu_latency_0_at_least_98pct_within_1m_horizontal_and_95pct_within_2m_vertical() {
     percent_claim("INS", 98.0, 95.0);
 }
 
 #[test]
-#[ignore = "claim fails on honest data: PVA l=0 % of epochs within 1 m H min 79.3 / mean 86.7 / max 93.1 over 16 seeds (10 seeds below 90); within 2 m V min 95.8 / mean 99.0 / max 100 (passes). Reason: the Singer acceleration model is violated at the U-turns (lateral 4-7 m/s2, yaw rate 0.5-0.75 rad/s): the NP test (gamma 3) rejects most DD rows (4-9 of 16 used), the filter coasts on the violated model (seed 9006: 17, 20 and 45 m at three U-turns, each episode ~10 s, the length of the 10-epoch rejection guard); 56.5 % of the epochs within 15 s after a turn exceed 1 m, against 10.6 % after braking/starting and 9.1 % in steady driving (the latter rover code multipath: 91-96 % within 1 m with it switched off in seeds 9003/9006, diagnosed on the previous ionosphere)"]
+#[ignore = "claim fails on honest data: PVA l=0 % of epochs within 1 m H min 79.7 / mean 86.8 / max 93.1 over 16 seeds (10 seeds below 90); within 2 m V min 95.8 / mean 99.0 / max 100 (passes). Reason: the Singer acceleration model is violated at the U-turns (lateral 4-7 m/s2, yaw rate 0.5-0.75 rad/s): the NP test (gamma 3) rejects most DD rows (4-9 of 16 used), the filter coasts on the violated model (seed 9006: 17, 20 and 45 m at three U-turns, each episode ~10 s, the length of the 10-epoch rejection guard); 56.4 % of the epochs within 15 s after a turn exceed 1 m, against 10.6 % after braking/starting and 9.1 % in steady driving (the latter rover code multipath: 91-96 % within 1 m with it switched off in seeds 9003/9006, diagnosed on the previous ionosphere)"]
 fn pva_latency_0_at_least_90pct_within_1m_horizontal_and_95pct_within_2m_vertical() {
     percent_claim("PVA", 90.0, 95.0);
 }
@@ -367,7 +368,7 @@ fn ins_meets_sae_j2945_1_68pct_within_1_5m_horizontal_and_3m_vertical() {
 }
 
 #[test]
-#[ignore = "claim fails on honest data at every l: PVA mean+1sigma H min/mean/max over 16 seeds (m) l=0: 1.10/3.31/7.34, 120 s: 1.15/3.41/7.69, 300 s: 0.94/3.05/7.70, 500 s: 0.64/2.22/4.99. Reason: not latency but the U-turn transients of up to tens of metres (see the PVA percentage claim): mean H is 0.46/0.84/1.39 m at l=0 while sigma is 0.59/2.47/5.95 m; the line fit's correction error e_c (eq. 40) is only 0.13/0.36/0.60 m (mean over satellites) at 120/300/500 s"]
+#[ignore = "claim fails on honest data at every l: PVA mean+1sigma H min/mean/max over 16 seeds (m) l=0: 1.10/3.31/7.34, 120 s: 1.14/3.41/7.69, 300 s: 0.95/3.04/7.71, 500 s: 0.61/2.16/4.96. Reason: not latency but the U-turn transients of up to tens of metres (see the PVA percentage claim): mean H is 0.45/0.84/1.39 m at l=0 while sigma is 0.58/2.47/5.95 m; the line fit's correction error e_c (eq. 40) is only 0.13/0.34/0.54 m (mean over satellites) at 120/300/500 s"]
 fn pva_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
     latency_claim("PVA");
 }
@@ -430,7 +431,7 @@ fn line_fit_beats_rtcm(raw_code: bool) -> (bool, Vec<String>) {
         let wins = lf.iter().zip(&rt).filter(|(a, b)| a.h.mean_m < b.h.mean_m).count();
         let m = format!(
             "base {}: ℓ={l} s: mean H line fit {} vs RTCM-style {} (solved: line fit {}, RTCM-style {}), line fit better in {wins}/{SEEDS} seeds",
-            if raw_code { "raw code" } else { "smoothed code" },
+            if raw_code { "seed's (raw code)" } else { "default (smoothed code, troposphere model)" },
             spread(&lf, |r| r.h.mean_m),
             spread(&rt, |r| r.h.mean_m),
             spread(&lf, RunStats::solved_fraction),
@@ -444,11 +445,11 @@ fn line_fit_beats_rtcm(raw_code: bool) -> (bool, Vec<String>) {
 }
 
 /// The seed's claim on the seed's processing: line fit better than the RTCM-style baseline
-/// at ℓ ≥ 120 s when both are computed from raw base code (same world; a single seed's
+/// at ℓ ≥ 120 s when both are computed from raw base code with only Klobuchar removed (same world; a single seed's
 /// 800–1300 s span holds only a few correlation times of the orbit/clock and atmospheric
 /// errors, hence 75 % of the seeds). Measured seed-mean H line fit vs RTCM-style: 0.876 vs
 /// 0.995 m (120 s, 12/16 seeds), 0.815 vs 1.130 (300 s, 16/16), 0.793 vs 1.628 (500 s,
-/// 16/16). With carrier-smoothed base code (the default) the claim does not hold: see
+/// 16/16). With the default base (smoothed code, troposphere model) the claim does not hold: see
 /// [`line_fit_better_than_rtcm_style_with_smoothed_base_code`].
 #[test]
 fn line_fit_corrections_better_than_rtcm_style_baseline_at_latency_120s_and_more() {
@@ -456,11 +457,12 @@ fn line_fit_corrections_better_than_rtcm_style_baseline_at_latency_120s_and_more
     assert!(ok, "{msgs:#?}");
 }
 
-/// The same comparison with the default base (Hatch-smoothed code, τ = 100 s): smoothing
+/// The same comparison with the default base (Hatch-smoothed code, τ = 100 s, troposphere
+/// model in the line fit; the RTCM-style messages carry the troposphere as measured): smoothing
 /// removes the code noise that made the RTCM-style 30 s range-rate fit poor, and in the
 /// position domain the two kinds are then equal within the seed spread up to 500 s.
 #[test]
-#[ignore = "fails on honest data: with carrier-smoothed base code the RTCM-style baseline is as good as the line fit in PVA position: seed-mean H 0.856 vs 0.853 m at 120 s (line fit better in 9/16 seeds), 0.789 vs 0.831 (300 s, 11/16), 0.776 vs 0.769 (500 s, 7/16); in the corrections domain the line fit stays far better, also between satellites (truth RMS of the aged correction about each epoch's satellite mean 0.35 vs 0.96 m at 500 s, tests/corrections_world.rs), yet the PVA position does not show it; not yet diagnosed (candidates: the filter's per-satellite multipath states absorbing slowly drifting correction errors; the claims' world date and geometry)"]
+#[ignore = "fails on honest data: with the default carrier-smoothed base code the RTCM-style baseline is as good as the line fit in PVA position: seed-mean H 0.853 vs 0.853 m at 120 s (line fit better in 9/16 seeds), 0.782 vs 0.831 (300 s, 11/16), 0.759 vs 0.769 (500 s, 10/16); in the corrections domain the line fit stays far better, also between satellites (truth RMS of the aged correction about each epoch's satellite mean 0.35 vs 0.96 m at 500 s, tests/corrections_world.rs), yet the PVA position does not show it; not yet diagnosed (candidates: the filter's per-satellite multipath states absorbing slowly drifting correction errors; the claims' world date and geometry)"]
 fn line_fit_better_than_rtcm_style_with_smoothed_base_code() {
     let (ok, msgs) = line_fit_beats_rtcm(false);
     assert!(ok, "{msgs:#?}");

@@ -42,10 +42,8 @@ fn world(start_offset_s: f64, duration_s: f64) -> World {
 /// As [`world`], with a configuration change (a diagnostic variant, named in each test).
 fn world_with(start_offset_s: f64, duration_s: f64, f: impl FnOnce(&mut WorldConfig)) -> World {
     let sc = scenario();
-    // The scenario's own start (2019-06-13 18:00) makes the built-in constellation fail its
-    // broadcast fit for G14 (`ConstellationError::FitFailed`, rms 0.52 m, reported to the
-    // constellation's owner); the world's own tests use this date.
-    let start = GpsTime::from_calendar(2026, 3, 20, 18, 0, 0.0).add_seconds(start_offset_s);
+    // The scenario's own start (2019-06-13 18:00 GPS): the geometry of `dgnss run`.
+    let start = sc.time.start.add_seconds(start_offset_s);
     let mut cfg = WorldConfig::with_defaults(sc.seed, start, duration_s);
     cfg.base_site = sc.base.position;
     cfg.base.multipath = sc.multipath.base;
@@ -150,33 +148,32 @@ fn run_bases(w: World, cfgs: &[CorrectionConfig]) -> Vec<Run> {
 /// Hatch-filter time constant of the smoothed runs (RTCA DO-229 / DO-245A), s.
 const SMOOTHING_TAU_S: f64 = 100.0;
 
-/// Carrier-smoothed corrections (Hatch, τ = 100 s, ionosphere-aided): the default.
-fn smoothed_cfg() -> CorrectionConfig {
+/// The default corrections: line fit to carrier-smoothed code (Hatch, τ = 100 s,
+/// ionosphere-aided) with the standard troposphere removed from the line (`tropo_model`).
+fn default_cfg() -> CorrectionConfig {
     let d = CorrectionConfig::default();
     assert_eq!(d.smoothing_tau_s, SMOOTHING_TAU_S, "the default is carrier-smoothed code");
-    assert!(d.smoothing_iono_aided);
+    assert!(d.smoothing_iono_aided && d.tropo_model);
     d
 }
 
-/// Raw-code corrections (the seed's).
-fn raw_cfg() -> CorrectionConfig {
-    CorrectionConfig::default().raw_code()
+/// The seed's corrections: raw code, only Klobuchar removed before the fit.
+fn seed_cfg() -> CorrectionConfig {
+    CorrectionConfig { tropo_model: false, ..CorrectionConfig::default().raw_code() }
 }
 
-/// The two configurations every comparison uses: raw code (the seed's) and carrier-smoothed
-/// code (the default).
-fn raw_and_smoothed() -> [CorrectionConfig; 2] {
-    [raw_cfg(), smoothed_cfg()]
+/// The default without the troposphere model (smoothing alone).
+fn smoothed_only_cfg() -> CorrectionConfig {
+    CorrectionConfig { tropo_model: false, ..default_cfg() }
 }
 
-/// Raw code with the standard troposphere removed from the line (`tropo_model`).
-fn tropo_cfg() -> CorrectionConfig {
-    CorrectionConfig { tropo_model: true, ..raw_cfg() }
+/// The two configurations every comparison uses: the seed's and the default.
+fn seed_and_default() -> [CorrectionConfig; 2] {
+    [seed_cfg(), default_cfg()]
 }
 
 /// Runs shared by several tests (each 2400 s world is simulated once per test binary):
-/// [raw, smoothed, raw + tropo model] on the default world and on the smooth-ionosphere
-/// variant.
+/// [seed, default, smoothed only] on the default world and on the smooth-ionosphere variant.
 fn shared_runs(smooth: bool) -> &'static [Run] {
     use std::sync::OnceLock;
     static DEFAULT: OnceLock<Vec<Run>> = OnceLock::new();
@@ -184,8 +181,7 @@ fn shared_runs(smooth: bool) -> &'static [Run] {
     let cell = if smooth { &SMOOTH } else { &DEFAULT };
     cell.get_or_init(|| {
         let w = if smooth { world_with(0.0, 2400.0, smooth_iono) } else { world(0.0, 2400.0) };
-        let [raw, smoothed] = raw_and_smoothed();
-        let runs = run_bases(w, &[raw, smoothed, tropo_cfg()]);
+        let runs = run_bases(w, &[seed_cfg(), default_cfg(), smoothed_only_cfg()]);
         for r in &runs {
             // No IODE change inside 18:00–18:40 (sets are cut every 2 h, switched at odd hours):
             // no fit here is affected by the truth orbit's switchover jump.
@@ -356,39 +352,44 @@ fn assert_line_beats_rtcm(s: &Sweep, truth_lats: &[u64], ec_lats: &[u64]) {
 #[test]
 fn line_fit_beats_rtcm_beyond_60_s() {
     let run = &shared_runs(false)[0];
-    let s = sweep(run, CorrectionConfig::default().window_s, "default/raw");
+    let s = sweep(run, CorrectionConfig::default().window_s, "default/seed");
     assert_line_beats_rtcm(&s, &[120, 300, 500, 800], &[120, 300, 500, 800]);
 }
 
-/// With carrier-smoothed base code (the default) both kinds improve, the RTCM-style one most:
-/// smoothing removes the code noise that made its 30 s range-rate fit poor. Measured truth RMS
-/// of ĉ(k; k − ℓ), line | RTCM: 0.187 | 0.193 m at ℓ = 0, 0.220 | 0.298 at 120 s,
-/// 0.291 | 0.610 at 300 s, 0.367 | 1.014 at 500 s, 0.554 | 1.656 at 800 s (about each epoch's
-/// mean over satellites: 0.204 | 0.281, 0.277 | 0.577, 0.348 | 0.956, 0.500 | 1.546). So the
-/// line fit still wins against the truth from 60 s on, and per satellite in e_c from 300 s
-/// (at 120 s G27 is 0.30 m line vs 0.29 m RTCM).
+/// With the default corrections (carrier-smoothed base code) both kinds improve, the
+/// RTCM-style one most: smoothing removes the code noise that made its 30 s range-rate fit
+/// poor. Measured truth RMS of ĉ(k; k − ℓ), line | RTCM: 0.185 | 0.208 m at ℓ = 0,
+/// 0.228 | 0.310 at 120 s, 0.316 | 0.594 at 300 s, 0.395 | 0.962 at 500 s, 0.539 | 1.539 at
+/// 800 s (about each epoch's mean over satellites: 0.215 | 0.295, 0.297 | 0.574,
+/// 0.366 | 0.925, 0.503 | 1.470). So the line fit still wins against the truth from 60 s on,
+/// and per satellite in e_c from 300 s (at 120 s G27 is 0.23 m line vs 0.24 m RTCM, at 60 s
+/// 0.11 vs 0.10).
 #[test]
 fn smoothed_line_fit_beats_smoothed_rtcm() {
     let run = &shared_runs(false)[1];
-    let s = sweep(run, CorrectionConfig::default().window_s, "default/smoothed");
+    let s = sweep(run, CorrectionConfig::default().window_s, "default/default");
     assert_line_beats_rtcm(&s, &[120, 300, 500, 800], &[300, 500, 800]);
 }
 
 /// Seed Fig. 2a on the default scenario with the default corrections (line fit to
-/// carrier-smoothed base code, τ = 100 s, ionosphere-aided): e_c mean + 1σ below 1 m up to
-/// ℓ = 500 s for every satellite tracked through the window (≥ 300 epochs).
+/// carrier-smoothed base code, τ = 100 s, ionosphere-aided, standard troposphere removed):
+/// e_c mean + 1σ below 1 m up to ℓ = 500 s for every satellite tracked through the window
+/// (≥ 300 epochs).
 ///
-/// Measured worst satellite: 0.32 / 0.71 / 0.91 m at ℓ = 120 / 300 / 500 s (G13, rising from
-/// 12°). What dominates is the base multipath (σ 0.46 m at 12°, correlated over 120 s): by the
-/// Gauss–Markov factors of [`gm_smoothed_line_variance_factors`] the line extrapolated 500 s
-/// carries 2.2 σ_M of it; the ionosphere adds ≲ 0.1 m (tests/iono_real.rs). The seed's raw
-/// code, printed for comparison, just misses: 1.07 m (G27) and 1.03 m (G13) at 500 s.
+/// Measured worst satellite: 0.37 / 0.73 / 0.90 m at ℓ = 120 / 300 / 500 s (G01, rising from
+/// 9° to 24°; G29, its neighbour, 0.80 m at 500 s). What is left is the base multipath (σ 0.5 m
+/// at 10°, correlated over 120 s): without multipath and noise G01 is at 0.07 m
+/// ([`worst_satellite_error_budget`]); by the Gauss–Markov factors of
+/// [`gm_smoothed_line_variance_factors`] the line extrapolated 500 s carries 2.2 σ_M of it.
+/// The seed's corrections (raw code, Klobuchar only), printed for comparison, fail: G01 at
+/// 1.04 / 1.43 m at 300 / 500 s (the low satellites' tropospheric curvature and raw-code
+/// multipath).
 #[test]
 fn fig2a_correction_error_below_1_m_up_to_500_s() {
     let runs = shared_runs(false);
-    sweep(&runs[0], CorrectionConfig::default().window_s, "default/raw");
-    let smoothed = sweep(&runs[1], CorrectionConfig::default().window_s, "default/smoothed");
-    assert_fig2a(&smoothed);
+    sweep(&runs[0], CorrectionConfig::default().window_s, "default/seed");
+    let default = sweep(&runs[1], CorrectionConfig::default().window_s, "default/default");
+    assert_fig2a(&default);
 }
 
 /// Seed Fig. 2a with a smooth ionosphere (diagnostic variant, [`smooth_iono`]), smoothed code.
@@ -398,10 +399,10 @@ fn fig2a_correction_error_below_1_m_up_to_500_s() {
 /// 0.31/1.58/2.19 × σ_M on code smoothed with τ_s = 100 s, so mean + 1σ at 500 s is 3.76 σ_M
 /// raw, 3.06 σ_M smoothed: the 1 m claim needs σ_M < 0.27 m (raw) or 0.33 m (smoothed).
 #[test]
-#[ignore = "met with smoothing but only by 1 mm: worst G03 e_c mean+1σ 0.999 m at l = 500 s (raw code 1.014 m), 0.74 m at 300 s; a margin below any change of the shared world, so not a CI gate"]
+#[ignore = "diagnostic variant of the default test (no ionosphere residual at all): met, worst G01 e_c mean+1σ 0.93 m at l = 500 s, 0.76 m at 300 s; it adds nothing the default-world test does not check"]
 fn fig2a_holds_with_smooth_ionosphere() {
     let runs = shared_runs(true);
-    let s = sweep(&runs[1], CorrectionConfig::default().window_s, "smooth-iono/smoothed");
+    let s = sweep(&runs[1], CorrectionConfig::default().window_s, "smooth-iono/default");
     assert_fig2a(&s);
     assert_line_beats_rtcm(&s, &[300, 500, 800], &[500, 800]);
 }
@@ -413,10 +414,10 @@ fn fig2a_holds_with_smooth_ionosphere() {
 /// the run must meet the claim up to 500 s.
 #[test]
 fn fig2a_holds_where_base_multipath_permits() {
-    let cfg = smoothed_cfg();
+    let cfg = default_cfg();
     let mp = scenario().multipath.base;
     let run = &shared_runs(true)[1];
-    let s = sweep(run, cfg.window_s, "smooth-iono/smoothed");
+    let s = sweep(run, cfg.window_s, "smooth-iono/default");
     let (_, f500) =
         gm_smoothed_line_variance_factors(cfg.window_s, 1.0, mp.tau_s, cfg.smoothing_tau_s, 500.0);
     let half_normal = (2.0 / std::f64::consts::PI).sqrt() + (1.0 - 2.0 / std::f64::consts::PI).sqrt();
@@ -436,12 +437,12 @@ fn fig2a_holds_where_base_multipath_permits() {
     assert!(checked >= 3 * 6, "only {checked} (satellite, latency) pairs eligible");
 }
 
-/// G03's e_c at ℓ = 500 s under error variants (one world each, raw and smoothed code): what
-/// dominates the residual. Diagnostic; prints the table.
+/// The worst satellite's (G01, rising 9 → 24°) e_c at ℓ = 300/500 s under error variants (one
+/// world each, seed's and default corrections): what dominates. Diagnostic; prints the table.
 #[test]
-#[ignore = "diagnostic (6 extra 2400 s worlds, ~40 s): measured G03 e_c mean+1σ at 300/500 s raw | smoothed: default 0.79/0.80 | 0.66/0.79; no multipath+noise 0.36/0.64 | 0.36/0.67; smooth iono 0.87/1.01 | 0.74/1.00; no orbit/clock error 0.78/0.79 | 0.65/0.78; smooth iono and no multipath+noise 0.47/0.88 | 0.47/0.88; the same and no troposphere 0.17/0.25 | 0.17/0.25 m"]
-fn g03_error_budget() {
-    let g03 = SatId::gps(3).unwrap();
+#[ignore = "diagnostic (6 extra 2400 s worlds, ~40 s): measured G01 e_c mean+1σ at 300/500 s seed's | default corrections: default world 1.04/1.43 | 0.72/0.90; no multipath+noise 0.42/0.81 | 0.06/0.07; smooth iono 1.08/1.47 | 0.76/0.93; no orbit/clock error 1.04/1.43 | 0.72/0.90; smooth iono and no multipath+noise 0.39/0.79 | 0.01/0.03; the same and no troposphere 0.02/0.04 | 0.42/0.85 m (the default then removes a troposphere the world does not have)"]
+fn worst_satellite_error_budget() {
+    let g01 = SatId::gps(1).unwrap();
     type Variant = (&'static str, fn(&mut WorldConfig));
     let variants: Vec<Variant> = vec![
         ("default", |_| {}),
@@ -467,54 +468,55 @@ fn g03_error_budget() {
         }),
     ];
     for (name, f) in variants {
-        let runs = run_bases(world_with(0.0, 2400.0, f), &raw_and_smoothed());
+        let runs = run_bases(world_with(0.0, 2400.0, f), &seed_and_default());
         let row: Vec<String> = runs
             .iter()
             .map(|r| {
                 let line = full_windows(&r.line, CorrectionConfig::default().window_s);
                 correction_error(&line, &[300.0, 500.0])
                     .iter()
-                    .filter(|x| x.sat == g03)
+                    .filter(|x| x.sat == g01)
                     .map(|x| format!("{:.2}", x.mean_plus_sigma_m()))
                     .collect::<Vec<_>>()
                     .join("/")
             })
             .collect();
-        println!("G03 e_c mean+1σ at 300/500 s [{name}]: raw {} | smoothed {}", row[0], row[1]);
+        println!("G01 e_c mean+1σ at 300/500 s [{name}]: seed's {} | default {}", row[0], row[1]);
     }
 }
 
 /// Removing the standard troposphere from the line (`tropo_model`, the rover adds it back)
-/// takes the slant-delay curvature of the setting satellite G03 (24 → 10°) out of the fit: its
-/// e_c falls at long latency on both worlds (default: 0.79 → 0.72 m at 300 s, 0.80 → 0.69 m at
-/// 500 s). Over all satellites it does not pay on the default world, so it stays opt-in: the
-/// truth RMS of ĉ(k; k − ℓ) is 0.489 → 0.509 m at 500 s and 0.694 → 0.703 m at 800 s (G13,
-/// rising, gets worse: 1.03 → 1.11 m). Printed, not asserted.
+/// takes most of the slant-delay curvature of low satellites out of the fit. On the default
+/// world the satellites rising through 9–24° in the analysis span, G01 and G29, are the worst
+/// of Fig. 2a, and their e_c must fall at 300 and 500 s (smoothed code with vs without the
+/// model, measured: G01 0.80 → 0.72 and 1.11 → 0.90 m, G29 0.76 → 0.73 and 0.89 → 0.80 m),
+/// while the truth RMS of ĉ(k; k − ℓ) over all satellites does not get worse by more than
+/// 3 % (measured 0.309 → 0.316 m at 300 s, 0.393 → 0.395 m at 500 s: the model's mapping
+/// function differs from the world's, so what is left still curves, and high satellites gain
+/// nothing).
 #[test]
 fn tropo_model_reduces_the_low_satellite_correction_error() {
-    let g03 = SatId::gps(3).unwrap();
     let window_s = CorrectionConfig::default().window_s;
-    for smooth in [false, true] {
-        let runs = shared_runs(smooth);
-        let label = if smooth { "smooth-iono" } else { "default" };
-        let raw = sweep(&runs[0], window_s, &format!("{label}/raw"));
-        let tropo = sweep(&runs[2], window_s, &format!("{label}/raw+tropo-model"));
-        let g = |s: &Sweep, l: u64| s.ec[&(l, true)].iter().find(|x| x.0 == g03).map(|x| x.1).unwrap();
+    let runs = shared_runs(false);
+    let without = sweep(&runs[2], window_s, "default/smoothed-only");
+    let with = sweep(&runs[1], window_s, "default/default");
+    for sat in [SatId::gps(1).unwrap(), SatId::gps(29).unwrap()] {
+        let g = |s: &Sweep, l: u64| s.ec[&(l, true)].iter().find(|x| x.0 == sat).map(|x| x.1).unwrap();
         for l in [300u64, 500] {
             println!(
-                "[{label}] G03 e_c mean+1σ at {l} s: raw {:.3} m, tropo model {:.3} m",
-                g(&raw, l),
-                g(&tropo, l)
+                "{sat} e_c mean+1σ at {l} s: smoothed code {:.3} m, with the troposphere model {:.3} m",
+                g(&without, l),
+                g(&with, l)
             );
-            assert!(g(&tropo, l) < g(&raw, l));
+            assert!(g(&with, l) < g(&without, l), "{sat} at {l} s");
         }
-        for l in [500u64, 800] {
-            println!(
-                "[{label}] truth RMS of the line at {l} s: raw {:.3} m, tropo model {:.3} m",
-                raw.truth_rms[&(l, true)].0,
-                tropo.truth_rms[&(l, true)].0
-            );
-        }
+    }
+    for l in [300u64, 500, 800] {
+        let (a, b) = (without.truth_rms[&(l, true)].0, with.truth_rms[&(l, true)].0);
+        println!(
+            "truth RMS of the line at {l} s: smoothed code {a:.3} m, with the troposphere model {b:.3} m"
+        );
+        assert!(b < 1.03 * a, "truth RMS at {l} s: {b:.3} vs {a:.3} m");
     }
 }
 
@@ -546,16 +548,20 @@ fn multipath_ratio(run: &Run) -> (f64, usize) {
 /// point (the seed's L = 4τ averages the middle of the window, not ĉ(t; t)). Hatch smoothing
 /// with τ_s = 100 s first brings the factor to 0.71, and adds the single-frequency
 /// code–carrier divergence −2τ_s·d(I − Î)/dt (0.05 m RMS here, see
-/// [`smoothing_divergence_matches_the_ionosphere_truth`]). Measured: 0.578 smoothed vs 0.768
-/// raw; τ_s = 300 s does not do better (0.737: its divergence is 0.14 m RMS). Asserted: the
-/// default removes at least a quarter of the base multipath variance (ratio < 0.75) and
-/// clearly more than raw code (ratio below 0.85 × raw).
+/// [`smoothing_divergence_matches_the_ionosphere_truth`]), and the troposphere model leaves
+/// the curvature of T − T̂ at the end point. Measured on the default world: 0.673 with the
+/// default corrections vs 0.843 with the seed's (on the smooth-ionosphere variant 0.565 and
+/// 0.831, against the models' 0.714 and 0.970). τ_s = 300 s does not do better (0.737 on an
+/// earlier date's geometry: its divergence is 0.14 m RMS); no single-frequency processing of
+/// ĉ(t; t) gets far below the Hatch factor without a larger divergence. Asserted: the default
+/// removes at least a quarter of the base multipath variance (ratio < 0.75) and clearly more
+/// than the seed's (below 0.85 × its ratio).
 #[test]
 fn base_multipath_is_attenuated() {
     let (raw, _) = multipath_ratio(&shared_runs(false)[0]);
     let (ratio, n) = multipath_ratio(&shared_runs(false)[1]);
     println!(
-        "default world: var(ĉ(t;t) − truth) / var(M_b) = {ratio:.3} smoothed, {raw:.3} raw, over {n} samples"
+        "default world: var(ĉ(t;t) − truth) / var(M_b) = {ratio:.3} with the default corrections, {raw:.3} with the seed's, over {n} samples"
     );
     assert!(n > 5000);
     assert!(ratio < 0.75, "ratio {ratio:.3}");
@@ -566,19 +572,20 @@ fn base_multipath_is_attenuated() {
 /// variance factor within the sampling uncertainty: ≈ 11 satellites × 1900 epochs /
 /// (2τ = 240 s) ≈ 90 independent values, so the relative standard error of the variance is
 /// √(2/90) ≈ 0.15; the clock estimate, thermal noise and common-mode curvature add a little.
-/// Accept model ± 4 × 0.15. Raw code: model 0.97, measured 0.765. Smoothed (τ_s = 100 s):
-/// model 0.714, measured 0.512 (the divergence of the Klobuchar scale error is small here).
+/// Accept model ± 4 × 0.15. Raw code: model 0.97, measured 0.831. Default (τ_s = 100 s,
+/// troposphere model): model 0.714, measured 0.565.
 #[test]
 fn base_multipath_ratio_matches_the_line_fit_model() {
     let tau_s = scenario().multipath.base.tau_s;
     let runs = shared_runs(true);
-    for (run, cfg) in runs.iter().zip(raw_and_smoothed()) {
+    for (run, cfg) in runs.iter().zip(seed_and_default()) {
         let (ratio, n) = multipath_ratio(run);
         let (model, _) =
             gm_smoothed_line_variance_factors(cfg.window_s, 1.0, tau_s, cfg.smoothing_tau_s, 0.0);
         println!(
-            "smooth iono, τ_s = {} s: var(ĉ(t;t) − truth) / var(M_b) = {ratio:.3} over {n} samples; GM model {model:.3}",
-            cfg.smoothing_tau_s
+            "smooth iono, τ_s = {} s, troposphere model {}: var(ĉ(t;t) − truth) / var(M_b) = {ratio:.3} over {n} samples; GM model {model:.3}",
+            cfg.smoothing_tau_s,
+            cfg.tropo_model
         );
         assert!(n > 5000);
         assert!((ratio - model).abs() < 4.0 * 0.15, "ratio {ratio:.3} vs model {model:.3}");
@@ -594,7 +601,7 @@ fn base_multipath_ratio_matches_the_line_fit_model() {
 /// the RMS divergence of both filters; the aided one must be smaller.
 #[test]
 fn smoothing_divergence_matches_the_ionosphere_truth() {
-    let d = smoothed_cfg();
+    let d = default_cfg();
     let plain = CorrectionConfig { smoothing_iono_aided: false, ..d.clone() };
     let w = world_with(0.0, 1200.0, |c| {
         c.switches.multipath = false;

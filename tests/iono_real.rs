@@ -19,7 +19,6 @@ use estimator::observation::ReceiverRole;
 use estimator::rinex::nav::NavFile;
 use estimator::rinex::obs::ObsFile;
 use estimator::sat::SatId;
-use estimator::time::GpsTime;
 use std::collections::BTreeMap;
 
 /// Surveyed base position (data README), ECEF m.
@@ -100,8 +99,7 @@ fn world_iono_arcs(seed: u64) -> Arcs {
     use sim::world::{World, WorldConfig};
     let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/columbia-ave.toml");
     let sc = Scenario::from_file(&p).unwrap();
-    // The date of tests/corrections_world.rs (the built-in constellation's fit holds there).
-    let start = GpsTime::from_calendar(2026, 3, 20, 18, 0, 0.0);
+    let start = sc.time.start;
     let duration_s = 3600.0;
     let mut cfg = WorldConfig::with_defaults(seed, start, duration_s);
     cfg.base_site = sc.base.position;
@@ -185,7 +183,7 @@ fn real_ionosphere_adds_centimetres_to_the_correction_error() {
 /// real median. One real hour (another site, season and solar activity) cannot pin the
 /// world down closer than that; the bounds reject a toy-smooth ionosphere and the old model
 /// (a zenith residual plus linear gradients times the pierce-point offset: median 0.4 m, 8×).
-/// Measured with the defaults: world 0.080 m vs real 0.058 m (1.38×).
+/// Measured with the defaults: world 0.077 m vs real 0.058 m (1.33×).
 #[test]
 fn world_ionosphere_is_as_rough_as_the_real_one() {
     let Some((iono, _)) = real_base_arcs("world_ionosphere_is_as_rough_as_the_real_one") else { return };

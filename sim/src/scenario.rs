@@ -32,7 +32,7 @@
 //!   `max_gap_s` [10], `min_samples` [10], `iode_switch_span_s` [L], `rtcm_rate_window_s` [30],
 //!   `smoothing_tau_s` Hatch-filter time constant of the carrier-smoothed base code [100 =
 //!   RTCA DO-229; ≥ 0, 0 = raw code as in the seed], `smoothing_iono_aided` [true], `smoothing_slip_threshold_m` [10, > 0],
-//!   `tropo_model` remove the standard troposphere from the line fit, the rover adds it back [false]).
+//!   `tropo_model` remove the standard troposphere from the line fit, the rover adds it back [true]).
 //! - `[channel]`: [`crate::channel::RawChannelConfig`]: `[channel.latency]` `model` =
 //!   "fixed" (`latency_s`) | "uniform" (`min_s`, `max_s`) | "exponential" (`min_s`,
 //!   `mean_extra_s`) | "normal" (`mean_s`, `sigma_s`, `min_s`, `max_s`) [fixed 0 s];

@@ -53,6 +53,8 @@ pub struct RawCorrectionConfig {
     /// Line fit: also remove the standard troposphere T̂ (Saastamoinen + Niell,
     /// [`super::StandardTroposphere`]) from d̃, like Î, so the line carries only the residual
     /// T − T̂; the rover adds T̂ for its own position. Off: T stays in the line (seed eq. 6).
+    /// On by default: the curvature of the slant delay of satellites rising or setting below
+    /// ~25° is what a straight line extrapolates worst (tests/corrections_world.rs).
     pub tropo_model: bool,
 }
 
@@ -70,7 +72,7 @@ impl Default for RawCorrectionConfig {
             smoothing_tau_s: 100.0,
             smoothing_iono_aided: true,
             smoothing_slip_threshold_m: 10.0,
-            tropo_model: false,
+            tropo_model: true,
         }
     }
 }
@@ -195,6 +197,7 @@ mod tests {
         assert_eq!(c.kind, CorrectionKind::LineFit);
         assert_eq!(c.smoothing_tau_s, 100.0, "carrier-smoothed code by default (DO-229)");
         assert!(c.smoothing_iono_aided);
+        assert!(c.tropo_model, "standard troposphere removed from the line by default");
         assert_eq!(c.raw_code().smoothing_tau_s, 0.0);
         assert_eq!(c.raw_code().smoothed(100.0), c);
     }

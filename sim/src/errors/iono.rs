@@ -37,8 +37,8 @@
 //!
 //! Defaults: σ_s = 0.25; σ_V = 0.8 m (L1) with τ = 2 h and L = 1500 km;
 //! σ_W = 0.01 m (0.06 TECU RMS) in 8 waves: a quiet day. With these the world's ionosphere adds
-//! 1.5–2× the line-fit extrapolation error of the real GEONET hour (median over satellites
-//! 0.08–0.10 m vs 0.05 m at ℓ = 510 s); a disturbed day with MSTIDs of 0.25–1 TECU is
+//! 1.3× the line-fit extrapolation error of the real GEONET hour (median over satellites and
+//! 6 seeds 0.077 m vs 0.058 m at ℓ = 510 s; single seeds 0.08–0.10 m); a disturbed day with MSTIDs of 0.25–1 TECU is
 //! `tid_vertical_sigma_m` = 0.04–0.16 (each 0.01 m adds ≈ 0.07 m to that median).
 //! Base and rover pierce points to one satellite are 2.6 km apart: the residual is common but
 //! not identical. The total is floored at 0 (no negative electron content).
