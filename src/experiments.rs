@@ -31,7 +31,7 @@ use crate::plot::{LineChart, PlotError, Series};
 use crate::report::summarize;
 use crate::sweep::{collect, run_jobs, Manifest, RunOptions, SweepError};
 use estimator::ddiff::NoiseModel;
-use estimator::dgnss::{correction_error, CorrectionHistory, CorrectionKind};
+use estimator::dgnss::{correction_error, CorrectionHistory, CorrectionKind, CorrectionMessage};
 use estimator::filter::RoverFilter;
 use estimator::outlier::NpTest;
 use serde::{Deserialize, Serialize};
@@ -255,11 +255,20 @@ fn expected_epochs(data: &Dataset) -> usize {
 }
 
 /// e_c (eq. 40) per satellite over epochs k ≥ warm-up, from the base's messages of `kind`.
+///
+/// Line-fit messages count only when fitted over the full window L (the satellite "tracked
+/// through the window", as the seed's Fig. 2a): the base also publishes shorter fits for a
+/// satellite that rose less than L ago, and such a fit extrapolated far says nothing about
+/// the method (its slope rests on a few tens of seconds). The rover does use them; their
+/// effect is in the position errors.
 pub fn ec_per_satellite(data: &Dataset, kind: CorrectionKind, latency_s: f64) -> Vec<SatEc> {
     let mut hist = CorrectionHistory::new();
     let from = data.start.add_seconds(WARMUP_S - latency_s);
+    let full = |m: &CorrectionMessage| {
+        kind != CorrectionKind::LineFit || m.window_s >= data.corrections.window_s - 1e-6
+    };
     for m in data.messages.get(&kind).into_iter().flatten().flatten() {
-        if m.t0 >= from {
+        if m.t0 >= from && full(m) {
             hist.push(*m);
         }
     }
