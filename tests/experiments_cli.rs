@@ -82,8 +82,14 @@ fn four_shards_merged_equal_the_unsharded_latency_sweep_and_resume_does_nothing(
     let rows: Vec<&str> = lines.collect();
     assert!(rows.len() >= 8 && rows.len() % 8 == 0, "{csv}");
     for r in &rows {
-        assert_eq!(r.split(',').count(), 9, "{r}");
-        assert!(r.split(',').all(|c| !c.is_empty()), "{r}");
+        let cells: Vec<&str> = r.split(',').collect();
+        assert_eq!(cells.len(), 9, "{r}");
+        // e_c counts full-window line fits (L = 500 s) after the 500 s warm-up: in this 700 s
+        // scenario there are none at ℓ = 300 s (they would need k = t0 + ℓ ≥ 800 s), and the
+        // CSV leaves those two cells empty rather than inventing a value.
+        let ec_defined = cells[0] != "300" || cells[1] != "line-fit";
+        assert!(cells[..7].iter().all(|c| !c.is_empty()), "{r}");
+        assert_eq!(cells[7..].iter().all(|c| !c.is_empty()), ec_defined, "{r}");
     }
 
     // Resume: same --out, nothing left to do.
