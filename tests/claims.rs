@@ -368,14 +368,15 @@ fn ins_meets_sae_j2945_1_68pct_within_1_5m_horizontal_and_3m_vertical() {
 }
 
 #[test]
-#[ignore = "claim fails on honest data at every l: PVA mean+1sigma H min/mean/max over 16 seeds (m) l=0: 1.10/3.31/7.34, 120 s: 1.14/3.41/7.69, 300 s: 0.95/3.04/7.71, 500 s: 0.61/2.16/4.96. Reason: not latency but the U-turn transients of up to tens of metres (see the PVA percentage claim): mean H is 0.45/0.84/1.39 m at l=0 while sigma is 0.58/2.47/5.95 m; the line fit's correction error e_c (eq. 40) is only 0.13/0.34/0.54 m (mean over satellites) at 120/300/500 s"]
+#[ignore = "claim fails on honest data at every l: PVA mean+1sigma H min/mean/max over 16 seeds (m) l=0: 1.10/3.31/7.34, 120 s: 1.14/3.41/7.69, 300 s: 0.95/3.04/7.71, 500 s: 0.61/2.16/4.96. Reason: not latency but the U-turn transients of up to tens of metres (see the PVA percentage claim): mean H is 0.45/0.84/1.39 m at l=0 while sigma is 0.58/2.47/5.95 m; the line fit's correction error e_c (eq. 40) is only 0.12/0.29/0.40 m (mean over satellites, full-window fits) at 120/300/500 s"]
 fn pva_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
     latency_claim("PVA");
 }
 
-/// Passes (measured, 16 seeds, `--nocapture`): INS mean+1σ H min/mean/max (m) ℓ=0: 0.34/0.52/0.87,
-/// 120 s: 0.34/0.52/0.87, 300 s: 0.35/0.51/0.85, 500 s: 0.37/0.59/0.88; no epoch of any span
-/// without a GNSS update. Seed 9002 (no corrections before 1000 s at ℓ = 500 s, no stop
+/// Passes (measured, 16 seeds, `--nocapture`, default corrections): INS mean+1σ H
+/// min/mean/max (m) ℓ=0: 0.34/0.51/0.87, 120 s: 0.34/0.51/0.86, 300 s: 0.34/0.50/0.84,
+/// 500 s: 0.32/0.56/0.84 (mean e_c of the full-window line fits 0.12/0.29/0.40 m at
+/// 120/300/500 s); no epoch of any span without a GNSS update. Seed 9002 (no corrections before 1000 s at ℓ = 500 s, no stop
 /// between 426 s and 1434 s) used to fail (3.69 m: least-squares output for 445 epochs, then a
 /// start-up transient at 1447 s); it now starts with the in-motion levelling of
 /// `estimator::filter::ins::align`.
@@ -387,9 +388,10 @@ fn ins_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
 /// INS better than PVA on identical data: lower mean and lower 95th-percentile horizontal
 /// error in every seed, at every line-fit latency.
 ///
-/// Passes (measured, 16 seeds): PVA − INS per seed min 0.198/0.236/0.154/0.041 m in mean H
-/// and 0.32/0.36/0.36/0.12 m in p95 H at ℓ = 0/120/300/500 s; seed 9002 at 500 s, which failed by 0.46 m (mean) and 0.71 m (p95)
-/// while the INS waited for a stop to level, is now 0.25 m (mean) and 0.59 m (p95) better
+/// Passes (measured, 16 seeds, default corrections): PVA − INS per seed min
+/// 0.199/0.240/0.155/0.068 m in mean H and 0.32/0.37/0.37/0.14 m in p95 H at
+/// ℓ = 0/120/300/500 s; seed 9002 at 500 s, which failed by 0.45 m (mean) and 0.68 m (p95)
+/// while the INS waited for a stop to level, is now 0.27 m (mean) and 0.59 m (p95) better
 /// than PVA with the in-motion levelling.
 #[test]
 fn ins_better_than_pva_on_identical_data() {
