@@ -65,7 +65,11 @@ fn setup(seed: u64, duration_s: f64, switches: ErrorSwitches, imu_spec: ImuSpec)
     let mut cfg = WorldConfig::with_defaults(seed, start, duration_s);
     cfg.switches = switches;
     let world = World::new(cfg, store, Box::new(traj)).expect("world");
-    let data = Dataset::simulate(world, CorrectionConfig::default()).expect("dataset");
+    // A world without a troposphere gets corrections without the troposphere model: removing
+    // a modelled delay that is not there would leave its base–rover difference (cm) in the
+    // "exact" ranges of the error-free tests.
+    let corrections = CorrectionConfig { tropo_model: switches.tropo, ..CorrectionConfig::default() };
+    let data = Dataset::simulate(world, corrections).expect("dataset");
     let truth = sc.rover_trajectory().expect("route");
     let mut imu = Vec::with_capacity((duration_s * 200.0) as usize + 10);
     {

@@ -89,11 +89,12 @@ fn pva_near_noise_free_converges_to_centimetres() {
 /// over < 300 samples of a 8 cm base noise, comparable to the 3 cm rover code noise here),
 /// so it is mildly overconfident at individual epochs; the model-matched unit test
 /// `filter::pva::tests::nees_in_chi2_band_with_full_dd_covariance` asserts the per-epoch band.
-/// The base fits raw code here: the line fit of white base noise leaves a correction error
-/// that is nearly white over the filter's time scales, while the default carrier-smoothed
-/// code makes it correlated over the Hatch filter's 100 s, which this filter configuration
-/// does not model (measured with smoothed code: mean NEES 7.23 against the band's upper
-/// bound 7.00).
+/// The base runs the seed's corrections here: the line fit of white base noise leaves a
+/// correction error that is nearly white over the filter's time scales, while the default
+/// carrier-smoothed code makes it correlated over the Hatch filter's 100 s, which this filter
+/// configuration does not model (measured with smoothed code: mean NEES 7.23 against the
+/// band's upper bound 7.00); and this world has no troposphere for the default's model to
+/// remove.
 #[test]
 fn pva_near_noise_free_nees_in_chi2_band() {
     let runs = 50;
@@ -103,9 +104,12 @@ fn pva_near_noise_free_nees_in_chi2_band() {
             near_noise_free(c);
             c.duration_s = 300.0;
         });
-        let recs =
-            pva_support::run(&pva_support::dataset_raw_code(w), &pva_support::spec(r, None), &[nf_config()])
-                .remove(0);
+        let recs = pva_support::run(
+            &pva_support::dataset_seed_corrections(w),
+            &pva_support::spec(r, None),
+            &[nf_config()],
+        )
+        .remove(0);
         for (k, v) in nees6(&recs, 0.0) {
             acc.add(k, v);
         }

@@ -103,9 +103,11 @@ pub fn dataset(world: World) -> Dataset {
     Dataset::simulate(world, CorrectionConfig::default()).expect("dataset")
 }
 
-/// [`dataset`] with the base fitting raw code (the seed's) instead of carrier-smoothed code.
-pub fn dataset_raw_code(world: World) -> Dataset {
-    Dataset::simulate(world, CorrectionConfig::default().raw_code()).expect("dataset")
+/// [`dataset`] with the seed's corrections: raw code instead of carrier-smoothed code, and no
+/// troposphere model in the line fit.
+pub fn dataset_seed_corrections(world: World) -> Dataset {
+    let seed = CorrectionConfig { tropo_model: false, ..CorrectionConfig::default().raw_code() };
+    Dataset::simulate(world, seed).expect("dataset")
 }
 
 /// Latency-0 line-fit run with the C/N0 noise law of a u-blox M8T-class receiver

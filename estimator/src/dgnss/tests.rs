@@ -176,7 +176,8 @@ fn geometry_and_clock_are_removed_exactly() {
     const TOL_M: f64 = 1e-3;
     let mut sy = Synth::new(6, 0.0, 1);
     let ephs = sy.store();
-    let mut base = BaseStation::new(sy.base, CorrectionConfig::default()).unwrap();
+    // The synthetic signal has no troposphere: d̃ is compared without the modelled one.
+    let mut base = BaseStation::new(sy.base, cfg(|c| c.tropo_model = false)).unwrap();
     for k in 0..20 {
         let t = sy.t_ref.add_seconds(k as f64);
         let ep = sy.epoch(t, &[]);
@@ -566,7 +567,7 @@ fn compensated_measurement_adapter() {
 fn tropo_model_round_trips_through_the_rover() {
     let mut sy = Synth::new(5, 0.0, 21);
     let ephs = sy.store();
-    let mut plain = BaseStation::new(sy.base, CorrectionConfig::default()).unwrap();
+    let mut plain = BaseStation::new(sy.base, cfg(|c| c.tropo_model = false)).unwrap();
     let mut with = BaseStation::new(sy.base, cfg(|c| c.tropo_model = true)).unwrap();
     let (mut mp, mut mw) = (Vec::new(), Vec::new());
     for k in 0..60 {
