@@ -316,7 +316,8 @@ pub fn run_rover(
         .get(&spec.kind)
         .ok_or_else(|| PipelineError::Invalid(format!("no {:?} corrections simulated", spec.kind)))?;
     let mut channel = CorrectionChannel::new(spec.channel.clone(), data.start, spec.seed);
-    let mut corrector = RoverCorrector::new(spec.max_age_s);
+    let mut corrector = RoverCorrector::new(spec.max_age_s)
+        .with_max_extrapolation_ratio(data.corrections.max_extrapolation_ratio);
     let mut outlier_rng = sim::rng::stream(spec.seed, "outliers/rover");
     let iono = klobuchar_model(data.klobuchar);
     let mut ephs = EphemerisStore::new();

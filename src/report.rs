@@ -126,13 +126,15 @@ pub fn table(summaries: &[(String, FilterSummary)]) -> String {
         let yn = |b: bool| if b { "PASS" } else { "FAIL" };
         let _ = writeln!(
             s,
-            "  {:<6} SAE J2945/1 (1.5 m H, 3 m V at 68%): {}   sub-metre H at 95%: {}   at 99%: {}   NEES {}   used {:.1}%",
+            "  {:<6} SAE J2945/1 (1.5 m H, 3 m V at 68%): {}   sub-metre H at 95%: {}   at 99%: {}   NEES {}   used {:.1}%   solved {}/{}",
             name,
             yn(f.sae_j2945_pass),
             yn(f.submetre_95_pass),
             yn(f.submetre_99_pass),
             f.nees_mean.map(|n| format!("{n:.2}")).unwrap_or_else(|| "-".into()),
-            f.used_pct
+            f.used_pct,
+            f.epochs,
+            f.epochs + f.missing_epochs
         );
     }
     s

@@ -28,7 +28,7 @@
 //! - `[multipath.base]`, `[multipath.rover]`: [`MultipathConfig`] (all keys) [its `base()` /
 //!   `rover()`].
 //! - `[corrections]`: [`estimator::dgnss::RawCorrectionConfig`] (`window_s` L [500],
-//!   `publish_interval_s` [1], `kind` = "line-fit" | "rtcm" ["line-fit"], `max_age_s` [900],
+//!   `publish_interval_s` [1], `kind` = "line-fit" | "rtcm" ["line-fit"], `max_age_s` [900], `max_extrapolation_ratio` [0 = no limit, ≥ 0],
 //!   `max_gap_s` [10], `min_samples` [10], `iode_switch_span_s` [L], `rtcm_rate_window_s` [30],
 //!   `smoothing_tau_s` Hatch-filter time constant of the carrier-smoothed base code [100 =
 //!   RTCA DO-229; ≥ 0, 0 = raw code as in the seed], `smoothing_iono_aided` [true], `smoothing_slip_threshold_m` [10, > 0],

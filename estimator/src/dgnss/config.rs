@@ -31,6 +31,11 @@ pub struct RawCorrectionConfig {
     pub kind: CorrectionKind,
     /// The rover drops corrections older than this (t − t0), s.
     pub max_age_s: f64,
+    /// The rover drops a line-fit correction whose age exceeds this multiple of the span the
+    /// line was fit over (`window_s` of the message), so a line fit to the first tens of
+    /// seconds of a rising satellite is not extrapolated for minutes; 0 (the default) = no
+    /// such limit. Measured trade-off in [`super::rover`].
+    pub max_extrapolation_ratio: f64,
     /// A satellite unobserved for longer than this restarts its fit, s.
     pub max_gap_s: f64,
     /// Minimum number of samples before a message is published.
@@ -65,6 +70,7 @@ impl Default for RawCorrectionConfig {
             publish_interval_s: 1.0,
             kind: CorrectionKind::LineFit,
             max_age_s: 900.0,
+            max_extrapolation_ratio: 0.0,
             max_gap_s: 10.0,
             min_samples: 10,
             iode_switch_span_s: None,
@@ -88,6 +94,8 @@ pub struct CorrectionConfig {
     pub kind: CorrectionKind,
     /// Rover maximum correction age, s (≥ 0).
     pub max_age_s: f64,
+    /// Rover maximum ratio of a line-fit correction's age to its fit span (≥ 0; 0 = none).
+    pub max_extrapolation_ratio: f64,
     /// Data gap that restarts a fit, s (> 0).
     pub max_gap_s: f64,
     /// Minimum samples per published fit (≥ 2).
@@ -173,6 +181,17 @@ impl TryFrom<RawCorrectionConfig> for CorrectionConfig {
             publish_interval_s: positive("publish_interval_s", r.publish_interval_s)?,
             kind: r.kind,
             max_age_s: r.max_age_s,
+            max_extrapolation_ratio: if r.max_extrapolation_ratio.is_finite()
+                && r.max_extrapolation_ratio >= 0.0
+            {
+                r.max_extrapolation_ratio
+            } else {
+                return Err(CorrectionConfigError {
+                    field: "max_extrapolation_ratio",
+                    value: r.max_extrapolation_ratio,
+                    reason: "must be a finite number >= 0 (0 = no limit)",
+                });
+            },
             max_gap_s: positive("max_gap_s", r.max_gap_s)?,
             min_samples: r.min_samples,
             iode_switch_span_s: switch,

@@ -7,7 +7,17 @@
 //! [`CorrectionStore`] keeps, per satellite, the newest message (largest t0) of each IODE it
 //! has received (at most [`MAX_IODES_PER_SAT`]). At time t the rover uses the newest message
 //! whose t0 ≤ t, whose IODE it has an ephemeris for ([`EphemerisStore::by_iode`]) and whose
-//! age t − t0 is at most `max_age_s`. So during an IODE change it keeps applying old-IODE
+//! age t − t0 is at most `max_age_s` — and, if `max_extrapolation_ratio` r > 0, for a line fit
+//! at most r times the span the line was fit over: the base publishes lines fit to the first
+//! seconds of a rising satellite, and the slope of a 20 s fit extrapolated 500 s (σ_b·ℓ, with
+//! σ_b ≈ σ√12/w^{3/2} for white errors, worse for correlated multipath) is metres wrong.
+//! Measured with r = 2 (full 500 s windows stay usable to ℓ = 1000 s): `dgnss run --latency
+//! 500` on the default drive goes from PVA 1.04 / INS 1.09 m mean H to 0.62 / 0.56 m, but
+//! only because 249 of the 1300 epochs (500–750 s, when every line is still short) get no
+//! solution; over the claims' spans (16 seeds, epochs after 500 s + ℓ) PVA goes 0.759 →
+//! 0.800 m and INS 0.390 → 0.399 m at ℓ = 500 s (worst INS mean + 1σ 0.84 → 0.79 m): fewer
+//! satellites cost more than the short lines' errors, which the residual test and the
+//! multipath states absorb. So the limit is off by default (r = 0). So during an IODE change it keeps applying old-IODE
 //! corrections with the old ephemeris until it has both the new ephemeris and a new-IODE
 //! message; during an outage it keeps the last valid correction until it ages out. When no
 //! message qualifies the satellite is dropped with a [`DropReason`], counted in
@@ -37,6 +47,8 @@ use crate::time::GpsTime;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
+/// Default limit on a line-fit correction's age as a multiple of its fit span: none (0).
+pub const DEFAULT_MAX_EXTRAPOLATION_RATIO: f64 = 0.0;
 /// Number of IODEs whose latest message is kept per satellite.
 pub const MAX_IODES_PER_SAT: usize = 3;
 /// Tolerance on t0 ≤ t (integer-ns times; a correction "from the future" by less is fine).
@@ -59,6 +71,13 @@ pub enum DropReason {
     },
     /// Only messages with t0 after the measurement time.
     NotYetValid,
+    /// The newest usable line fit is older than `max_extrapolation_ratio` × its fit span.
+    BeyondFitSpan {
+        /// Age t − t0, s.
+        age_s: f64,
+        /// Span of the fit, s.
+        window_s: f64,
+    },
 }
 
 /// Cumulative counts of dropped (satellite, epoch) pairs by reason.
@@ -72,6 +91,9 @@ pub struct DropCounts {
     pub unknown_iode: u64,
     /// Only future messages.
     pub not_yet_valid: u64,
+    /// Line fits extrapolated beyond `max_extrapolation_ratio` × their span.
+    #[serde(default)]
+    pub beyond_fit_span: u64,
     /// Corrected measurements produced.
     pub used: u64,
     /// Messages received that were older than one already held (out-of-order delivery).
@@ -85,12 +107,13 @@ impl DropCounts {
             DropReason::Stale { .. } => self.stale += 1,
             DropReason::UnknownIode { .. } => self.unknown_iode += 1,
             DropReason::NotYetValid => self.not_yet_valid += 1,
+            DropReason::BeyondFitSpan { .. } => self.beyond_fit_span += 1,
         }
     }
 
     /// Total dropped.
     pub fn dropped(&self) -> u64 {
-        self.no_message + self.stale + self.unknown_iode + self.not_yet_valid
+        self.no_message + self.stale + self.unknown_iode + self.not_yet_valid + self.beyond_fit_span
     }
 }
 
@@ -129,12 +152,14 @@ impl CorrectionStore {
     }
 
     /// The message to use for `sat` at `t` (see the module docs), or why there is none.
+    /// `max_extrapolation_ratio` (0 = none) applies to line-fit messages only.
     pub fn select(
         &self,
         sat: SatId,
         t: GpsTime,
         ephs: &EphemerisStore,
         max_age_s: f64,
+        max_extrapolation_ratio: f64,
     ) -> Result<&CorrectionMessage, DropReason> {
         let per = self.msgs.get(&sat).filter(|p| !p.is_empty()).ok_or(DropReason::NoMessage)?;
         let past: Vec<&CorrectionMessage> =
@@ -144,8 +169,15 @@ impl CorrectionStore {
         }
         let known = past.iter().filter(|m| ephs.by_iode(sat, m.iode).is_ok()).max_by_key(|m| m.t0);
         match known {
-            Some(m) if m.age_s(t) <= max_age_s => Ok(m),
-            Some(m) => Err(DropReason::Stale { age_s: m.age_s(t) }),
+            Some(m) if m.age_s(t) > max_age_s => Err(DropReason::Stale { age_s: m.age_s(t) }),
+            Some(m)
+                if m.kind == CorrectionKind::LineFit
+                    && max_extrapolation_ratio > 0.0
+                    && m.age_s(t) > max_extrapolation_ratio * m.window_s.max(0.0) + FUTURE_EPS_S =>
+            {
+                Err(DropReason::BeyondFitSpan { age_s: m.age_s(t), window_s: m.window_s })
+            }
+            Some(m) => Ok(m),
             None => {
                 let newest = past.iter().max_by_key(|m| m.t0).map(|m| m.iode).unwrap_or_default();
                 Err(DropReason::UnknownIode { iode: newest })
@@ -265,6 +297,7 @@ impl CompensatedEpoch {
 #[derive(Debug, Clone)]
 pub struct RoverCorrector {
     max_age_s: f64,
+    max_extrapolation_ratio: f64,
     store: CorrectionStore,
     counts: DropCounts,
 }
@@ -280,9 +313,22 @@ pub struct CompensatedEpoch {
 
 impl RoverCorrector {
     /// A rover dropping corrections older than `max_age_s` (see
-    /// [`super::CorrectionConfig::max_age_s`]).
+    /// [`super::CorrectionConfig::max_age_s`]) and line fits older than
+    /// [`DEFAULT_MAX_EXTRAPOLATION_RATIO`] × their span.
     pub fn new(max_age_s: f64) -> Self {
-        Self { max_age_s, store: CorrectionStore::new(), counts: DropCounts::default() }
+        Self {
+            max_age_s,
+            max_extrapolation_ratio: DEFAULT_MAX_EXTRAPOLATION_RATIO,
+            store: CorrectionStore::new(),
+            counts: DropCounts::default(),
+        }
+    }
+
+    /// The same rover with another extrapolation limit (see
+    /// [`super::CorrectionConfig::max_extrapolation_ratio`]; 0 disables it).
+    pub fn with_max_extrapolation_ratio(mut self, ratio: f64) -> Self {
+        self.max_extrapolation_ratio = ratio;
+        self
     }
 
     /// Receive a delivered message.
@@ -320,7 +366,7 @@ impl RoverCorrector {
         for o in &epoch.obs {
             let res = self
                 .store
-                .select(o.sat, epoch.t, ephs, self.max_age_s)
+                .select(o.sat, epoch.t, ephs, self.max_age_s, self.max_extrapolation_ratio)
                 .and_then(|m| reconstruct(m, t_rx, ephs, iono, rx_approx).map(|c| (*m, c)));
             match res {
                 Ok((m, (c, ts, el))) => {

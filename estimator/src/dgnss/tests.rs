@@ -444,6 +444,37 @@ fn rover_drops_stale_unknown_and_missing_with_counts() {
     assert_eq!(c.dropped(), 6);
 }
 
+/// The extrapolation limit: a line fit over w seconds is dropped (counted as
+/// `BeyondFitSpan`) once its age exceeds r·w; r = 0 (the default) sets no limit, and
+/// RTCM-style messages are never affected.
+#[test]
+fn rover_limits_the_extrapolation_of_short_line_fits() {
+    let mut sy = Synth::new(4, 0.3, 7);
+    let ephs = sy.store();
+    let mut base = BaseStation::new(sy.base, CorrectionConfig::default()).unwrap();
+    let mut msgs = Vec::new();
+    for k in 0..21 {
+        let t = sy.t_ref.add_seconds(k as f64);
+        msgs = base.process_epoch(&sy.epoch(t, &[]), &ephs, &iono_model, &NoTroposphere).unwrap().messages;
+    }
+    let m0 = msgs[0];
+    assert!((m0.window_s - 20.0).abs() < 1e-9, "window {}", m0.window_s);
+    let rtcm = CorrectionMessage { kind: CorrectionKind::Rtcm, ..m0 };
+    let mut run = |ratio: f64, age_s: f64, msg: CorrectionMessage| {
+        let mut rover = RoverCorrector::new(900.0).with_max_extrapolation_ratio(ratio);
+        rover.receive(msg);
+        let ep = sy.epoch(m0.t0.add_seconds(age_s), &[]);
+        let out = rover.compensate(&ep, &ephs, &iono_model, &sy.base, rx_clock_s(ep.t));
+        (out.measurements.iter().any(|c| c.sat == m0.sat), rover.counts())
+    };
+    assert!(run(2.0, 40.0, m0).0, "age 2w is still usable");
+    let (used, c) = run(2.0, 41.0, m0);
+    assert!(!used && c.beyond_fit_span == 1 && c.dropped() >= 1, "{c:?}");
+    assert!(run(0.0, 500.0, m0).0, "no limit by default");
+    assert!(run(2.0, 500.0, rtcm).0, "RTCM-style messages are not limited");
+    assert_eq!(RoverCorrector::new(900.0).counts(), DropCounts::default());
+}
+
 /// e_c of eq. 40: zero for an exactly linear correction at any latency; with noise, the
 /// RTCM-style extrapolation of a 30 s rate is much worse than the 500 s line at long latency.
 #[test]
