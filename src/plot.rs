@@ -31,13 +31,21 @@ pub enum PlotError {
 }
 
 const SIZE: (u32, u32) = (1000, 640);
-const COLORS: [RGBColor; 6] = [
+/// Twelve distinguishable colours (Tableau 10 plus black and teal): a Fig. 2a plot has up to
+/// ~11 satellites and the RTCM-style curve, which must not share a colour.
+const COLORS: [RGBColor; 12] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
     RGBColor(148, 103, 189),
     RGBColor(255, 127, 14),
     RGBColor(0, 0, 0),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+    RGBColor(0, 110, 110),
 ];
 
 /// Colour of the i-th series.
