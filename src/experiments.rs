@@ -18,7 +18,8 @@
 //!   added to one recorded data set. Each job also records the outlier-free reference.
 //!
 //! Warm-up: statistics use epochs at t > [`WARMUP_S`] = 500 s (seed §VI-A: the line fit's
-//! window L = 500 s must fill first). The outlier experiment therefore simulates
+//! window L = 500 s must fill first), plus ℓ in the latency sweep (a correction issued at
+//! t₀ ≥ L reaches the rover at t₀ + ℓ). The outlier experiment therefore simulates
 //! 500 s + `--duration` (default 300 s, the seed's N_d) and analyses the last `--duration`.
 //!
 //! Both filters — PVA and GNSS/INS (fed the scenario's IMU record) — run on identical data in
@@ -231,12 +232,16 @@ pub struct LatencyResult {
     pub ec: Vec<SatEc>,
 }
 
-fn filter_rows(run: &crate::pipeline::RunRecords, expected: usize) -> Result<Vec<FilterRow>, String> {
+fn filter_rows(
+    run: &crate::pipeline::RunRecords,
+    from_s: f64,
+    expected: usize,
+) -> Result<Vec<FilterRow>, String> {
     run.filters
         .iter()
         .zip(&run.records)
         .map(|(name, recs)| {
-            let s = summarize(name, recs, WARMUP_S, expected).map_err(|e| e.to_string())?;
+            let s = summarize(name, recs, from_s, expected).map_err(|e| e.to_string())?;
             Ok(FilterRow {
                 filter: name.clone(),
                 mean_h_m: s.horizontal.mean_m,
@@ -250,8 +255,8 @@ fn filter_rows(run: &crate::pipeline::RunRecords, expected: usize) -> Result<Vec
         .collect()
 }
 
-fn expected_epochs(data: &Dataset) -> usize {
-    data.epochs.iter().filter(|e| data.elapsed_s(e.t) > WARMUP_S).count()
+fn expected_epochs(data: &Dataset, from_s: f64) -> usize {
+    data.epochs.iter().filter(|e| data.elapsed_s(e.t) > from_s).count()
 }
 
 /// e_c (eq. 40) per satellite over epochs k ≥ warm-up, from the base's messages of `kind`.
@@ -302,6 +307,13 @@ pub fn sweep_latency(
 ) -> Result<usize, ExperimentError> {
     let sc = &loaded.scenario;
     let kinds: Vec<CorrectionKind> = params.kinds.iter().map(|k| parse_kind(k)).collect::<Result<_, _>>()?;
+    let max_latency_s = sc.time.duration_s - WARMUP_S;
+    if let Some(l) = params.latencies_s.iter().find(|&&l| l >= max_latency_s) {
+        return Err(ExperimentError::Invalid(format!(
+            "latency {l} s leaves no epoch to analyse: a {} s scenario has epochs after {WARMUP_S} s + latency only for latencies below {max_latency_s} s",
+            sc.time.duration_s
+        )));
+    }
     let jobs: Vec<(f64, CorrectionKind)> =
         params.latencies_s.iter().flat_map(|&l| kinds.iter().map(move |&k| (l, k))).collect();
     let manifest = Manifest {
@@ -319,10 +331,13 @@ pub fn sweep_latency(
             let spec = spec_for(sc, kind, latency_s, run_seed(sc.seed, "latency", i));
             let mut filters = filter_set(p, NpTest::default().gamma).map_err(|e| e.to_string())?;
             let run = run_rover(d, &spec, &mut filters).map_err(|e| e.to_string())?;
+            // As the seed's Fig. 2b: the epochs whose correction c(t; t − ℓ) comes from a
+            // full L window, t > L + ℓ.
+            let from_s = WARMUP_S + latency_s;
             Ok(LatencyResult {
                 latency_s,
                 correction: kind_name(kind).into(),
-                filters: filter_rows(&run, expected_epochs(d))?,
+                filters: filter_rows(&run, from_s, expected_epochs(d, from_s))?,
                 ec: ec_per_satellite(d, kind, latency_s),
             })
         })?;
@@ -414,7 +429,7 @@ pub fn outliers(
         let p = data.get()?;
         let d = &p.dataset;
         let seed = run_seed(sc.seed, "outliers/trial", trial);
-        let expected = expected_epochs(d);
+        let expected = expected_epochs(d, WARMUP_S);
         let mut cells = Vec::new();
         for &gamma in &params.gammas {
             let mut rows = Vec::new();
@@ -423,7 +438,7 @@ pub fn outliers(
                 spec.outliers = outliers;
                 let mut filters = filter_set(p, gamma).map_err(|e| e.to_string())?;
                 let run = run_rover(d, &spec, &mut filters).map_err(|e| e.to_string())?;
-                rows.push(filter_rows(&run, expected)?);
+                rows.push(filter_rows(&run, WARMUP_S, expected)?);
             }
             for (with, clean) in rows[0].iter().zip(&rows[1]) {
                 cells.push(OutlierCell {

@@ -63,7 +63,7 @@ const LATENCY_FILES: [&str; 4] =
 
 #[test]
 fn four_shards_merged_equal_the_unsharded_latency_sweep_and_resume_does_nothing() {
-    let sc = short_scenario("shards", 700.0);
+    let sc = short_scenario("shards", 900.0);
     let grid = ["--from", "0", "--to", "300", "--step", "100"];
     let single = tmp("single");
     let mut args = vec!["sweep-latency", s(&sc)];
@@ -82,14 +82,8 @@ fn four_shards_merged_equal_the_unsharded_latency_sweep_and_resume_does_nothing(
     let rows: Vec<&str> = lines.collect();
     assert!(rows.len() >= 8 && rows.len() % 8 == 0, "{csv}");
     for r in &rows {
-        let cells: Vec<&str> = r.split(',').collect();
-        assert_eq!(cells.len(), 9, "{r}");
-        // e_c counts full-window line fits (L = 500 s) after the 500 s warm-up: in this 700 s
-        // scenario there are none at ℓ = 300 s (they would need k = t0 + ℓ ≥ 800 s), and the
-        // CSV leaves those two cells empty rather than inventing a value.
-        let ec_defined = cells[0] != "300" || cells[1] != "line-fit";
-        assert!(cells[..7].iter().all(|c| !c.is_empty()), "{r}");
-        assert_eq!(cells[7..].iter().all(|c| !c.is_empty()), ec_defined, "{r}");
+        assert_eq!(r.split(',').count(), 9, "{r}");
+        assert!(r.split(',').all(|c| !c.is_empty()), "{r}");
     }
 
     // Resume: same --out, nothing left to do.
@@ -162,7 +156,7 @@ fn outlier_monte_carlo_is_identical_on_one_and_two_threads() {
 
 #[test]
 fn latency_sweep_is_identical_on_one_and_two_threads() {
-    let sc = short_scenario("lthreads", 700.0);
+    let sc = short_scenario("lthreads", 900.0);
     let dirs = [tmp("l1"), tmp("l2")];
     for (d, threads) in dirs.iter().zip(["1", "2"]) {
         let args = [
@@ -213,4 +207,30 @@ fn bad_input_exits_2_with_one_line() {
         assert!(e.starts_with("error: "), "{args:?}: {e}");
     }
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// A latency that leaves no epoch after 500 s + ℓ is refused up front, in one line, before
+/// any job runs (exit code 2, nothing written).
+#[test]
+fn latency_beyond_the_scenario_is_a_clear_error() {
+    let sc = short_scenario("toolong", 700.0);
+    let out = tmp("toolong");
+    let o = dgnss(&[
+        "sweep-latency",
+        s(&sc),
+        "--from",
+        "0",
+        "--to",
+        "300",
+        "--step",
+        "100",
+        "--quiet",
+        "--out",
+        s(&out),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("latency 200 s leaves no epoch to analyse"), "{err}");
+    assert!(!out.join("latency.csv").exists());
 }

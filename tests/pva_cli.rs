@@ -18,7 +18,7 @@ fn run_prints_horizontal_and_vertical_statistics() {
     let out = dgnss(&["run", "--quiet", "--out", tmp.to_str().unwrap()]);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
-    assert!(stdout.contains("1300 epochs after the 500 s warm-up"), "{stdout}");
+    assert!(stdout.contains("1300 epochs after 500 s (warm-up L + latency)"), "{stdout}");
     for filter in ["PVA", "INS"] {
         let rows: Vec<&str> = stdout.lines().filter(|l| l.trim_start().starts_with(filter)).collect();
         // Horizontal row, vertical row, verdict line.

@@ -100,14 +100,17 @@ pub fn run(args: Args) -> Result<(), CliError> {
     };
     let opts = FilterOptions { gamma: args.gamma, covariance, correction_error };
     let run = run_filters(&prepared, &spec, opts).map_err(CliError::msg)?;
-    let warmup = warmup_s(&prepared);
+    // The epochs whose correction comes from a full window: after L + ℓ (a correction issued
+    // at t₀ ≥ L reaches the rover at t₀ + ℓ), as the claims and the latency sweep; a random
+    // channel latency keeps L.
+    let warmup = warmup_s(&prepared) + latency_s.unwrap_or(0.0);
     let expected = count_analysed_epochs(&prepared, warmup);
     let mut summaries = Vec::new();
     for (name, recs) in run.filters.iter().zip(&run.records) {
         summaries.push((name.clone(), summarize(name, recs, warmup, expected).map_err(CliError::msg)?));
     }
     println!(
-        "{}: seed {}, latency {}, {} corrections, gamma {}, {} epochs after the {:.0} s warm-up",
+        "{}: seed {}, latency {}, {} corrections, gamma {}, {} epochs after {:.0} s (warm-up L + latency)",
         sc.name,
         sc.seed,
         latency_s.map(|l| format!("{l} s")).unwrap_or_else(|| "random".into()),
