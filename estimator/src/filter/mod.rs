@@ -19,7 +19,7 @@ pub mod ins;
 pub mod kalman;
 pub mod pva;
 
-use crate::ddiff::{DdError, GnssEpoch};
+use crate::ddiff::{CorrectionErrorModel, DdError, GnssEpoch};
 use crate::frames::{Body, Ecef, Geodetic, Ned};
 use crate::lsq::LsqError;
 use crate::sat::SatId;
@@ -268,4 +268,41 @@ pub trait RoverFilter {
 
     /// Forget everything; the next epoch re-initializes.
     fn reset(&mut self);
+}
+
+/// Per-satellite bias states shared by both filters, from state index `first` with `stride`
+/// states per satellite (the multipath state, then the aged-correction error state when the
+/// model is on): writes their transition Φ and process noise Q on the diagonal over `dt_s`
+/// and updates each satellite's correction-error variance `ce_var_m2` to its current age.
+///
+/// Multipath: first-order Gauss–Markov with correlation time `mp_tau_s` and stationary
+/// variance `mp_var_m2(el)` (seed eq. 21). Correction error:
+/// [`CorrectionErrorModel::discretize`] of its age-dependent variance.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn predict_bias_states(
+    dt_s: f64,
+    mp_tau_s: f64,
+    mp_var_m2: impl Fn(f64) -> f64,
+    model: &CorrectionErrorModel,
+    (first, stride): (usize, usize),
+    (el_rad, ce_age_s): (&[f64], &[Option<f64>]),
+    ce_var_m2: &mut [f64],
+    phi: &mut DMatrix<f64>,
+    q: &mut DMatrix<f64>,
+) {
+    let e = (-dt_s / mp_tau_s).exp();
+    for (i, &el) in el_rad.iter().enumerate() {
+        let k = first + stride * i;
+        phi[(k, k)] = e;
+        q[(k, k)] = mp_var_m2(el) * (1.0 - e * e);
+        if stride < 2 {
+            continue;
+        }
+        let c = k + 1;
+        let var_now = model.variance_m2(ce_age_s[i]);
+        let (phi_c, q_c) = model.discretize(dt_s, ce_var_m2[i], var_now);
+        ce_var_m2[i] = var_now;
+        phi[(c, c)] = phi_c;
+        q[(c, c)] = q_c;
+    }
 }

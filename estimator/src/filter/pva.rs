@@ -428,22 +428,18 @@ impl PvaFilter {
                 }
             }
         }
-        let e = (-dt_s / self.cfg.mp_tau_s).exp();
-        let s = self.states_per_satellite();
-        for i in 0..self.mp_sats.len() {
-            let k = MP + s * i;
-            self.phi[(k, k)] = e;
-            self.q[(k, k)] = self.cfg.mp_variance_m2(self.mp_el_rad[i]) * (1.0 - e * e);
-            if s < 2 {
-                continue;
-            }
-            let c = k + 1;
-            let var_now = self.cfg.correction_error.variance_m2(self.ce_age_s[i]);
-            let (phi_c, q_c) = self.cfg.correction_error.discretize(dt_s, self.ce_var_m2[i], var_now);
-            self.ce_var_m2[i] = var_now;
-            self.phi[(c, c)] = phi_c;
-            self.q[(c, c)] = q_c;
-        }
+        let stride = self.states_per_satellite();
+        super::predict_bias_states(
+            dt_s,
+            self.cfg.mp_tau_s,
+            |el| self.cfg.mp_variance_m2(el),
+            &self.cfg.correction_error,
+            (MP, stride),
+            (&self.mp_el_rad, &self.ce_age_s),
+            &mut self.ce_var_m2,
+            &mut self.phi,
+            &mut self.q,
+        );
         let pva = SMatrix::<f64, 9, 9>::from_fn(|i, j| self.phi[(i, j)]) * self.x.fixed_rows::<9>(0);
         self.x.fixed_rows_mut::<9>(0).copy_from(&pva);
         for i in MP..n {

@@ -635,23 +635,21 @@ impl InsFilter {
         // the gap guard decides whether that is acceptable.
         self.phi.view_mut((0, 0), (N_INS, N_INS)).copy_from(&self.acc.phi);
         self.q.view_mut((0, 0), (N_INS, N_INS)).copy_from(&self.acc.q);
-        let e = (-dt_s / self.cfg.mp_tau_s).exp();
-        let s = self.states_per_satellite();
-        for i in 0..self.mp_sats.len() {
-            let k = MP + s * i;
-            self.phi[(k, k)] = e;
-            self.q[(k, k)] = self.cfg.mp_variance_m2(self.mp_el_rad[i]) * (1.0 - e * e);
-            self.mp[s * i] *= e;
-            if s < 2 {
-                continue;
-            }
-            let c = k + 1;
-            let var_now = self.cfg.correction_error.variance_m2(self.ce_age_s[i]);
-            let (phi_c, q_c) = self.cfg.correction_error.discretize(dt_s, self.ce_var_m2[i], var_now);
-            self.ce_var_m2[i] = var_now;
-            self.phi[(c, c)] = phi_c;
-            self.q[(c, c)] = q_c;
-            self.mp[s * i + 1] *= phi_c;
+        let stride = self.states_per_satellite();
+        super::predict_bias_states(
+            dt_s,
+            self.cfg.mp_tau_s,
+            |el| self.cfg.mp_variance_m2(el),
+            &self.cfg.correction_error,
+            (MP, stride),
+            (&self.mp_el_rad, &self.ce_age_s),
+            &mut self.ce_var_m2,
+            &mut self.phi,
+            &mut self.q,
+        );
+        // The bias estimates (laid out as their states, from MP) decay with their Φ.
+        for (j, b) in self.mp.iter_mut().enumerate() {
+            *b *= self.phi[(MP + j, MP + j)];
         }
         self.acc.reset();
         kalman::predict_covariance(&mut self.p, &self.phi, &self.q, &mut self.ws)?;
