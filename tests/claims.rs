@@ -75,7 +75,7 @@ struct RunStats {
     latency_s: f64,
     /// The base ran the seed's corrections (raw code, no troposphere model) instead of the
     /// default (carrier-smoothed code, standard troposphere removed from the line).
-    raw_code: bool,
+    seed_corrections: bool,
     /// Statistics of the epochs with a solution in the span.
     h: ErrorStats,
     v: ErrorStats,
@@ -158,6 +158,8 @@ struct SeedData {
     seed: u64,
     p: Prepared,
     classes: Vec<u8>,
+    /// The base ran the seed's corrections (raw code, no troposphere model).
+    seed_corrections: bool,
 }
 
 fn stats_of(
@@ -167,7 +169,6 @@ fn stats_of(
     latency_s: f64,
     recs: &[EpochRecord],
     ec_mean_m: f64,
-    raw_code: bool,
 ) -> RunStats {
     let (p, classes) = (&d.p, &d.classes);
     let from_s = warmup_s(p) + latency_s;
@@ -186,7 +187,7 @@ fn stats_of(
         filter: filter.to_string(),
         kind,
         latency_s,
-        raw_code,
+        seed_corrections: d.seed_corrections,
         h: s.horizontal,
         v: s.vertical,
         solved: s.epochs,
@@ -204,13 +205,13 @@ fn results() -> &'static [RunStats] {
             .map(|seed| {
                 let v = Variation::default_with(seed, support::MAX_DURATION_S);
                 let p = v.prepared();
-                let d = SeedData { seed, classes: manoeuvre_classes(&p), p };
+                let d = SeedData { seed, classes: manoeuvre_classes(&p), p, seed_corrections: false };
                 // The seed's base (raw code, only Klobuchar removed before the fit) on the same
                 // world, for the comparison of correction kinds (PVA only).
                 let mut sc_raw = v.scenario();
                 sc_raw.corrections = CorrectionConfig { tropo_model: false, ..sc_raw.corrections.raw_code() };
                 let p_raw = dgnss::experiment::prepare(&sc_raw).expect("prepare raw");
-                let d_raw = SeedData { seed, classes: d.classes.clone(), p: p_raw };
+                let d_raw = SeedData { seed, classes: d.classes.clone(), p: p_raw, seed_corrections: true };
                 let runs = LINE_FIT_LATENCIES_S
                     .iter()
                     .map(|&l| (&d, CorrectionKind::LineFit, l, 2))
@@ -219,7 +220,6 @@ fn results() -> &'static [RunStats] {
                     .chain(RTCM_LATENCIES_S.iter().map(|&l| (&d_raw, CorrectionKind::Rtcm, l, 1)));
                 let mut out = Vec::new();
                 for (d, kind, latency_s, n_filters) in runs {
-                    let raw_code = d.p.scenario.corrections.smoothing_tau_s == 0.0;
                     let spec = support::run_spec(&d.p.scenario, kind, latency_s);
                     let mut filters = support::filters_for(&d.p);
                     filters.truncate(n_filters);
@@ -228,7 +228,7 @@ fn results() -> &'static [RunStats] {
                     let n: usize = ec.iter().map(|e| e.n).sum();
                     let ec_mean_m = ec.iter().map(|e| e.mean_m * e.n as f64).sum::<f64>() / n.max(1) as f64;
                     for (name, recs) in run.filters.iter().zip(&run.records) {
-                        out.push(stats_of(d, name, kind, latency_s, recs, ec_mean_m, raw_code));
+                        out.push(stats_of(d, name, kind, latency_s, recs, ec_mean_m));
                     }
                 }
                 out
@@ -243,14 +243,26 @@ fn runs(filter: &str, kind: CorrectionKind, latency_s: f64) -> Vec<&'static RunS
     runs_of(filter, kind, latency_s, false)
 }
 
-fn runs_of(filter: &str, kind: CorrectionKind, latency_s: f64, raw_code: bool) -> Vec<&'static RunStats> {
+fn runs_of(
+    filter: &str,
+    kind: CorrectionKind,
+    latency_s: f64,
+    seed_corrections: bool,
+) -> Vec<&'static RunStats> {
     let r: Vec<_> = results()
         .iter()
         .filter(|r| {
-            r.filter == filter && r.kind == kind && r.latency_s == latency_s && r.raw_code == raw_code
+            r.filter == filter
+                && r.kind == kind
+                && r.latency_s == latency_s
+                && r.seed_corrections == seed_corrections
         })
         .collect();
-    assert_eq!(r.len(), SEEDS as usize, "{filter} {kind:?} ℓ={latency_s} s raw code {raw_code} not run");
+    assert_eq!(
+        r.len(),
+        SEEDS as usize,
+        "{filter} {kind:?} ℓ={latency_s} s seed's corrections {seed_corrections} not run"
+    );
     r
 }
 
@@ -423,17 +435,17 @@ fn ins_better_than_pva_on_identical_data() {
 /// Line fit vs RTCM-style at `RTCM_LATENCIES_S` (PVA position, same world): (all seeds'
 /// mean of the mean horizontal error line fit < RTCM-style at every ℓ and the line fit
 /// better in ≥ 75 % of the seeds, printed per ℓ).
-fn line_fit_beats_rtcm(raw_code: bool) -> (bool, Vec<String>) {
+fn line_fit_beats_rtcm(seed_corrections: bool) -> (bool, Vec<String>) {
     let mut msgs = Vec::new();
     let mut ok = true;
     for l in RTCM_LATENCIES_S {
-        let lf = runs_of("PVA", CorrectionKind::LineFit, l, raw_code);
-        let rt = runs_of("PVA", CorrectionKind::Rtcm, l, raw_code);
+        let lf = runs_of("PVA", CorrectionKind::LineFit, l, seed_corrections);
+        let rt = runs_of("PVA", CorrectionKind::Rtcm, l, seed_corrections);
         let mean = |rs: &[&RunStats]| rs.iter().map(|r| r.h.mean_m).sum::<f64>() / rs.len() as f64;
         let wins = lf.iter().zip(&rt).filter(|(a, b)| a.h.mean_m < b.h.mean_m).count();
         let m = format!(
             "base {}: ℓ={l} s: mean H line fit {} vs RTCM-style {} (solved: line fit {}, RTCM-style {}), line fit better in {wins}/{SEEDS} seeds",
-            if raw_code { "seed's (raw code)" } else { "default (smoothed code, troposphere model)" },
+            if seed_corrections { "seed's (raw code)" } else { "default (smoothed code, troposphere model)" },
             spread(&lf, |r| r.h.mean_m),
             spread(&rt, |r| r.h.mean_m),
             spread(&lf, RunStats::solved_fraction),
