@@ -11,10 +11,25 @@
 //! - pseudorange DD ∇Δρ^s = Δρ^s − Δρ^{s_p} (eq. 13), model
 //!   R(p, p̂^s) − R(p, p̂^{s_p}) + M^s − M^{s_p} + dη (eq. 14);
 //! - single-differenced Doppler with the satellite motion removed,
-//!   λΔD^s = ρ̇^s + 1^s·v̂^s (eq. 15, 1^s the unit vector from satellite to receiver), model
-//!   1^s·v + c·b_r (eq. 16), then the DD λ∇ΔD^s = λΔD^s − λΔD^{s_p} (eq. 17), model
-//!   (1^s − 1^{s_p})·v + dε (eq. 18). The Doppler pivot is the highest-elevation satellite that
-//!   has a Doppler; normally the same satellite.
+//!   λΔD^s = ρ̇^s + κ^s 1^s·v̂^s (eq. 15, 1^s the unit vector from satellite to receiver), model
+//!   κ^s 1^s·v + c·ḃ_r (eq. 16), then the DD λ∇ΔD^s = λΔD^s − λΔD^{s_p} (eq. 17), model
+//!   (κ^s 1^s − κ^{s_p} 1^{s_p})·v + dε (eq. 18). The Doppler pivot is the highest-elevation
+//!   satellite that has a Doppler; normally the same satellite.
+//!
+//! **The light-time factor κ^s** ([`range_rate_factor`]). The seed's eq. 15–16 treat the
+//! range rate as 1^s·(v − v^s), the derivative of the range at a *fixed* flight time τ. But
+//! τ = ρ/c shrinks as the range shrinks, so the transmission time moves with the reception
+//! time: dt_tx/dt_rx = 1 − ρ̇/c. Differentiating ρ = |p_r(t) − p^s_I(t − τ)| in the inertial
+//! frame aligned with ECEF at reception gives ρ̇ = 1^s·(v − v^s) / (1 − 1^s·w^s/c), with
+//! w^s = v^s + ω_e × p^s the satellite's *inertial* velocity (the receiver's ω_e × p_r term
+//! drops out of the numerator because 1^s·(ω_e × (p_r − p^s)) = 0). So κ^s = 1/(1 − 1^s·w^s/c)
+//! ≈ 1 + 1^s·w^s/c. 1^s·w^s reaches ±2 km/s (the Earth-rotation part ω_e × p^s alone is
+//! 1.9 km/s at GPS altitude), so κ − 1 ≈ 6·10⁻⁶, times a satellite's range rate of up to
+//! 800 m/s: up to 5 mm/s per satellite, different for every satellite, so the double
+//! difference does not cancel it. Left out, a Doppler weighted at σ ≈ cm/s turns it into a
+//! velocity bias that the filter integrates into decimetres of position (Kaplan & Hegarty,
+//! *Understanding GPS*, 2nd ed., §2.5.6 and §8.2: the pseudorange rate is the derivative of
+//! the pseudorange with respect to *receive* time; Misra & Enge, *GPS*, 2nd ed., §6.2).
 //!
 //! **Covariance.** With independent undifferenced noise variances σ_s² the DD noise
 //! covariance is D Σ Dᵀ: σ_s² + σ_p² on the diagonal and σ_p² between any two rows of the same
@@ -34,9 +49,10 @@
 //!
 //! Limitations: single constellation/frequency (GPS L1); the satellite-velocity error term of
 //! eq. 16 is neglected as in the seed; line-of-sight vectors are evaluated at the filter's
-//! predicted position (an error of 10 m changes 1^s·v̂^s by ~2 mm/s).
+//! predicted position and the Doppler rows carry no position Jacobian (an error of 10 m in
+//! that position changes 1^s·(v − v^s) by ~2 mm/s; after convergence the error is centimetres).
 
-use crate::frames::Ecef;
+use crate::frames::{earth_rate_ecef_rad_s, Ecef, SPEED_OF_LIGHT_M_S};
 use crate::sat::SatId;
 use crate::time::GpsTime;
 use nalgebra::{DMatrix, Vector3};
@@ -309,6 +325,9 @@ pub struct DdRow {
     pub los_sat: Vector3<f64>,
     /// Unit vector from the pivot to the receiver, 1^{s_p}.
     pub los_pivot: Vector3<f64>,
+    /// Light-time factors (κ^s, κ^{s_p}) of the range-rate model ([`range_rate_factor`]);
+    /// (1, 1) for pseudorange rows.
+    pub rate_factor: (f64, f64),
     /// Satellite position (for the nonlinear pseudorange model), m.
     pub sat_pos_m: Ecef,
     /// Pivot position, m.
@@ -320,14 +339,15 @@ pub struct DdRow {
 }
 
 impl DdRow {
-    /// Geometry row 1^s − 1^{s_p}: the derivative of the model w.r.t. position (pseudorange)
-    /// or velocity (range rate), eq. 36.
+    /// Geometry row: the derivative of the model w.r.t. position, 1^s − 1^{s_p} (pseudorange,
+    /// eq. 36), or w.r.t. velocity, κ^s 1^s − κ^{s_p} 1^{s_p} (range rate, eq. 18 with the
+    /// light-time factors of the module docs).
     pub fn geometry(&self) -> Vector3<f64> {
-        self.los_sat - self.los_pivot
+        self.los_sat * self.rate_factor.0 - self.los_pivot * self.rate_factor.1
     }
 
     /// Model value without multipath: R(p, p̂^s) − R(p, p̂^{s_p}) (eq. 14) or
-    /// (1^s − 1^{s_p})·v (eq. 18).
+    /// (κ^s 1^s − κ^{s_p} 1^{s_p})·v (eq. 18).
     pub fn predicted(&self, pos_m: &Ecef, vel_m_s: &Ecef) -> f64 {
         match self.kind {
             DdKind::Pseudorange => {
@@ -388,6 +408,15 @@ fn valid_doppler(m: &CompensatedMeasurement) -> bool {
     m.range_rate_m_s.is_some_and(f64::is_finite) && m.sigma_rr_m_s.is_finite() && m.sigma_rr_m_s > 0.0
 }
 
+/// Light-time factor κ = 1 / (1 − 1ˢ·wˢ/c) of the range rate ρ̇ = κ 1ˢ·(v − vˢ) (module docs),
+/// with 1ˢ the unit vector from the satellite to the receiver and wˢ = vˢ + ω_e × pˢ the
+/// satellite's inertial velocity; `sat_pos_m` and `sat_vel_m_s` are the satellite's state at
+/// transmission in the ECEF frame of the reception instant (as [`CompensatedMeasurement`]).
+pub fn range_rate_factor(los_sat_to_rx: &Vector3<f64>, sat_pos_m: &Ecef, sat_vel_m_s: &Ecef) -> f64 {
+    let w = sat_vel_m_s.0 + earth_rate_ecef_rad_s().0.cross(&sat_pos_m.0);
+    1.0 / (1.0 - los_sat_to_rx.dot(&w) / SPEED_OF_LIGHT_M_S)
+}
+
 /// Unit vector from `sat_pos` to `rx_pos`.
 fn los(rx_pos_m: &Ecef, sat_pos_m: &Ecef) -> Vector3<f64> {
     (rx_pos_m.0 - sat_pos_m.0).normalize()
@@ -425,6 +454,7 @@ impl DdSet {
                 z: m.pseudorange_m - pivot.pseudorange_m,
                 los_sat: los(rover_pos_m, &m.sat_pos_m),
                 los_pivot: los_p,
+                rate_factor: (1.0, 1.0),
                 sat_pos_m: m.sat_pos_m,
                 pivot_pos_m: pivot.sat_pos_m,
                 var_sat: m.sigma_pr_m * m.sigma_pr_m,
@@ -437,20 +467,23 @@ impl DdSet {
             if with_d.len() >= 2 {
                 let dp = **with_d.iter().copied().max_by(by_el).unwrap_or(with_d[0]);
                 let los_dp = los(rover_pos_m, &dp.sat_pos_m);
-                // Eq. 15: λΔD = ρ̇ + 1^s·v̂^s (satellite motion removed).
-                let sd = |m: &CompensatedMeasurement, l: &Vector3<f64>| {
-                    m.range_rate_m_s.unwrap_or(f64::NAN) + l.dot(&m.sat_vel_m_s.0)
+                let k_dp = range_rate_factor(&los_dp, &dp.sat_pos_m, &dp.sat_vel_m_s);
+                // Eq. 15: λΔD = ρ̇ + κ 1^s·v̂^s (satellite motion removed).
+                let sd = |m: &CompensatedMeasurement, l: &Vector3<f64>, k: f64| {
+                    m.range_rate_m_s.unwrap_or(f64::NAN) + k * l.dot(&m.sat_vel_m_s.0)
                 };
-                let sd_p = sd(&dp, &los_dp);
+                let sd_p = sd(&dp, &los_dp, k_dp);
                 for m in with_d.iter().filter(|m| m.sat != dp.sat) {
                     let l = los(rover_pos_m, &m.sat_pos_m);
+                    let k = range_rate_factor(&l, &m.sat_pos_m, &m.sat_vel_m_s);
                     rows.push(DdRow {
                         kind: DdKind::RangeRate,
                         sat: m.sat,
                         pivot: dp.sat,
-                        z: sd(m, &l) - sd_p,
+                        z: sd(m, &l, k) - sd_p,
                         los_sat: l,
                         los_pivot: los_dp,
+                        rate_factor: (k, k_dp),
                         sat_pos_m: m.sat_pos_m,
                         pivot_pos_m: dp.sat_pos_m,
                         var_sat: m.sigma_rr_m_s * m.sigma_rr_m_s,
@@ -507,11 +540,12 @@ mod tests {
         let pos = Ecef(rx.0 + u.0 * 21_000e3);
         let vel = Ecef::new(1000.0 * prn as f64, -2000.0, 500.0);
         let range = (rx.0 - pos.0).norm();
+        let u = (rx.0 - pos.0).normalize();
         CompensatedMeasurement {
             sat: SatId::gps(prn).unwrap(),
             pseudorange_m: range + 1234.5,
-            // Static receiver: ρ̇ = 1^s·(0 − v^s) + drift.
-            range_rate_m_s: Some(-(rx.0 - pos.0).normalize().dot(&vel.0) + 7.0),
+            // Static receiver: ρ̇ = κ 1^s·(0 − v^s) + drift.
+            range_rate_m_s: Some(-range_rate_factor(&u, &pos, &vel) * u.dot(&vel.0) + 7.0),
             sat_pos_m: pos,
             sat_vel_m_s: vel,
             el_rad: el,
@@ -548,6 +582,47 @@ mod tests {
             let res = r.z - r.predicted(&rx, &Ecef::zeros());
             assert!(res.abs() < 1e-6, "{r:?}: {res}");
         }
+    }
+
+    /// The range-rate model against a central difference of the light-time solved range of
+    /// [`crate::ephemeris::transmit_state`] for a receiver driving at 20 m/s: the analytic
+    /// κ 1ˢ·(v − vˢ) must match to 0.1 mm/s (the difference's own truncation error over
+    /// ±0.5 s is ~1e-6 m/s), and the seed's factor-free 1ˢ·(v − vˢ) must not (it is millimetres
+    /// per second off for a setting or rising satellite).
+    #[test]
+    fn range_rate_model_is_the_derivative_of_the_light_time_range() {
+        use crate::ephemeris::{tests::sample, transmit_state};
+        let eph = sample();
+        // A site 25° south of the satellite's ground point at toe: it rises, culminates and
+        // sets during the ±3.5 h scanned.
+        let sub = eph.state_at(eph.toe).pos_m.to_geodetic();
+        let site = Geodetic::from_deg(sub.lat_rad.to_degrees() - 25.0, sub.lon_rad.to_degrees(), 250.0);
+        let p0 = site.to_ecef();
+        let v_rx = site.ecef_from_ned_vector(&crate::frames::Ned::new(12.0, -16.0, 0.3));
+        let mut worst_seed_model = 0.0f64;
+        let mut visible = 0;
+        for k in 0..48 {
+            let t = eph.toe.add_seconds(-7000.0 + 300.0 * k as f64);
+            let ts = transmit_state(&eph, t, &p0);
+            let (_, el) = crate::frames::azimuth_elevation(&site, &p0, &ts.sat.pos_m);
+            if el < 0.0 {
+                continue;
+            }
+            let h = 0.5;
+            let range_at = |dt: f64| {
+                let p = Ecef(p0.0 + v_rx.0 * dt);
+                transmit_state(&eph, t.add_seconds(dt), &p).range_m
+            };
+            let numeric = (range_at(h) - range_at(-h)) / (2.0 * h);
+            let u = ts.los_sat_to_rx.0;
+            let plain = u.dot(&(v_rx.0 - ts.sat.vel_m_s.0));
+            let model = range_rate_factor(&u, &ts.sat.pos_m, &ts.sat.vel_m_s) * plain;
+            assert!((model - numeric).abs() < 1e-4, "t {t}: model {model} numeric {numeric}");
+            worst_seed_model = worst_seed_model.max((plain - numeric).abs());
+            visible += 1;
+        }
+        assert!(visible > 10, "{visible} visible epochs");
+        assert!(worst_seed_model > 1e-3, "the factor should matter: {worst_seed_model}");
     }
 
     #[test]

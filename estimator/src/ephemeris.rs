@@ -336,7 +336,7 @@ pub fn rot_z(angle_rad: f64) -> Matrix3<f64> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// A near-circular GPS-like set (PRN 1, 2010-07-01 values rounded) for self-consistency.

@@ -265,7 +265,8 @@ fn fix_without(epoch: &GnssEpoch, opts: &LsqOptions, excluded: &[SatId]) -> Resu
     let rms = (res.norm_squared() / n as f64).sqrt();
     let cov_pos = cov.fixed_view::<3, 3>(0, 0).into_owned();
 
-    // Velocity + drift: ρ̇ = 1^s·(v − v^s) + c·b  →  ρ̇ + 1^s·v^s = 1^s·v + c·b.
+    // Velocity + drift: ρ̇ = κ 1^s·(v − v^s) + c·ḃ  →  ρ̇ + κ 1^s·v^s = κ 1^s·v + c·ḃ, with the
+    // light-time factor κ of `ddiff::range_rate_factor`.
     let dop: Vec<_> = use_
         .iter()
         .filter(|m| m.range_rate_m_s.is_some_and(f64::is_finite) && m.sigma_rr_m_s > 0.0)
@@ -280,11 +281,12 @@ fn fix_without(epoch: &GnssEpoch, opts: &LsqOptions, excluded: &[SatId]) -> Resu
         );
         for (i, m) in dop.iter().enumerate() {
             let u = (pos - m.sat_pos_m.0).normalize();
-            h[(i, 0)] = u.x;
-            h[(i, 1)] = u.y;
-            h[(i, 2)] = u.z;
+            let ku = u * crate::ddiff::range_rate_factor(&u, &m.sat_pos_m, &m.sat_vel_m_s);
+            h[(i, 0)] = ku.x;
+            h[(i, 1)] = ku.y;
+            h[(i, 2)] = ku.z;
             h[(i, 3)] = 1.0;
-            y[i] = m.range_rate_m_s.unwrap_or(0.0) + u.dot(&m.sat_vel_m_s.0);
+            y[i] = m.range_rate_m_s.unwrap_or(0.0) + ku.dot(&m.sat_vel_m_s.0);
         }
         match weighted_solve(&h, &wv, &y, t) {
             Ok((v, c)) => (Some(Ecef::new(v[0], v[1], v[2])), Some(c.fixed_view::<3, 3>(0, 0).into_owned())),

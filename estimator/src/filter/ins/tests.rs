@@ -156,7 +156,11 @@ fn simulate_profile(
                     CompensatedMeasurement {
                         sat,
                         pseudorange_m: (pa.0 - sp.0).norm() + clock_m + pr_sigma_m * n1,
-                        range_rate_m_s: Some(los.dot(&va.0) + clock_drift + rr_sigma_m_s * n2),
+                        range_rate_m_s: Some(
+                            crate::ddiff::range_rate_factor(&los, &sp, &Ecef::zeros()) * los.dot(&va.0)
+                                + clock_drift
+                                + rr_sigma_m_s * n2,
+                        ),
                         sat_pos_m: sp,
                         sat_vel_m_s: Ecef::zeros(),
                         el_rad: el,

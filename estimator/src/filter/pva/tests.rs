@@ -121,7 +121,11 @@ impl World {
             meas.push(CompensatedMeasurement {
                 sat: sat_id(k),
                 pseudorange_m: range + self.clock_m + self.mp_state[k] + s_pr * n_pr,
-                range_rate_m_s: Some(los.dot(&(truth.vel.0 - sv.0)) + self.drift_m_s + s_rr * n_rr),
+                range_rate_m_s: Some(
+                    crate::ddiff::range_rate_factor(&los, &sp, &sv) * los.dot(&(truth.vel.0 - sv.0))
+                        + self.drift_m_s
+                        + s_rr * n_rr,
+                ),
                 sat_pos_m: sp,
                 sat_vel_m_s: sv,
                 el_rad: el,
