@@ -133,12 +133,7 @@ pub fn rover_noise() -> NoiseModel {
 }
 
 fn spec_for(sc: &Scenario, kind: CorrectionKind, latency_s: f64, seed: u64) -> RunSpec {
-    let mut spec = RunSpec::with_latency(kind, latency_s, seed);
-    spec.noise = rover_noise();
-    spec.channel.loss = sc.channel.loss;
-    spec.channel.outages = sc.channel.outages.clone();
-    spec.max_age_s = sc.corrections.max_age_s.max(latency_s + 1.0);
-    spec
+    RunSpec::for_scenario(sc, kind, Some(latency_s), seed)
 }
 
 /// Lazily simulated dataset shared by the jobs of one process.

@@ -144,6 +144,12 @@ pub struct RunSpec {
     pub max_age_s: f64,
 }
 
+/// The rover's maximum correction age for a run at latency ℓ: the configured maximum, but at
+/// least ℓ + 1 s (a correction that arrives ℓ late must still be usable for a second).
+pub fn max_age_for_latency_s(configured_max_age_s: f64, latency_s: f64) -> f64 {
+    configured_max_age_s.max(latency_s + 1.0)
+}
+
 impl RunSpec {
     /// A run with a fixed latency ℓ and no loss.
     pub fn with_latency(kind: CorrectionKind, latency_s: f64, seed: u64) -> Self {
@@ -153,7 +159,36 @@ impl RunSpec {
             seed,
             outliers: None,
             noise: NoiseModel::default(),
-            max_age_s: CorrectionConfig::default().max_age_s.max(latency_s + 1.0),
+            max_age_s: max_age_for_latency_s(CorrectionConfig::default().max_age_s, latency_s),
+        }
+    }
+
+    /// The run of `sc` that `dgnss run` makes: the scenario's channel (loss, outages, latency
+    /// model) with the latency replaced by a fixed ℓ when `latency_s` is given, the run
+    /// stream `seed`, the rover noise model the product gives the filters
+    /// ([`crate::experiments::rover_noise`]), no outliers, and the scenario's maximum
+    /// correction age ([`max_age_for_latency_s`]).
+    pub fn for_scenario(
+        sc: &sim::scenario::Scenario,
+        kind: CorrectionKind,
+        latency_s: Option<f64>,
+        seed: u64,
+    ) -> Self {
+        let mut channel = sc.channel.clone();
+        if let Some(l) = latency_s {
+            channel.latency = LatencyModel::Fixed { latency_s: l };
+        }
+        let fixed = match channel.latency {
+            LatencyModel::Fixed { latency_s } => latency_s,
+            _ => 0.0,
+        };
+        Self {
+            kind,
+            channel,
+            seed,
+            outliers: None,
+            noise: crate::experiments::rover_noise(),
+            max_age_s: max_age_for_latency_s(sc.corrections.max_age_s, fixed),
         }
     }
 }
@@ -397,6 +432,7 @@ fn epoch_skippable(e: &FilterError) -> bool {
         e,
         FilterError::Initialization { .. }
             | FilterError::InitializationPending { .. }
+            | FilterError::Aligning { .. }
             | FilterError::Diverged { .. }
             | FilterError::InitializationDiverged { .. }
             | FilterError::DoubleDifference(_)

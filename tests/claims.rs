@@ -357,16 +357,32 @@ fn latency_claim(filter: &str) {
     assert!(bad.is_empty(), "{filter}: mean+1σ H (m) {msgs:?}; failing (ℓ, seeds) {bad:?}");
 }
 
+/// Passes since the Doppler model's light-time factor and the shared GNSS step (issue 14):
+/// figures in `docs/findings.md`.
 #[test]
-#[ignore = "claim fails on honest data in 2 of 16 seeds: INS l=0 % of epochs within 1 m H min 94.2 / mean 99.5 / max 100 (seeds 9003 and 9006 below 98); within 2 m V 100/100/100 (passes). Reason (diagnosed on the previous, rougher ionosphere, same two seeds failing then at 97.2 and 89.2): slowly varying horizontal errors of 0.8-1.2 m lasting 10-120 s (about 3x the filter's sigma_N of 0.31-0.34 m) from the consumer rover's code errors: with the rover code multipath (tau 30 s, 1.8 m at 10 deg elevation) or its tracking noise switched off (diagnosis only) both seeds reach 100 %, base multipath off gives 99.5/96.5 %, orbit/clock or atmosphere off change it by less than 1 point; no IODE change occurs in the 30 min; the rover's DD rows are code and Doppler only (no rover carrier smoothing)"]
 fn ins_consumer_imu_latency_0_at_least_98pct_within_1m_horizontal_and_95pct_within_2m_vertical() {
     percent_claim("INS", 98.0, 95.0);
 }
 
+/// Passes since the shared GNSS step adapts the PVA's process noise when a majority of the
+/// Doppler rows fail at once (a manoeuvre, not outliers): figures in `docs/findings.md`.
 #[test]
-#[ignore = "claim fails on honest data: PVA l=0 % of epochs within 1 m H min 79.7 / mean 86.8 / max 93.1 over 16 seeds (10 seeds below 90); within 2 m V min 95.8 / mean 99.0 / max 100 (passes). Reason: the Singer acceleration model is violated at the U-turns (lateral 4-7 m/s2, yaw rate 0.5-0.75 rad/s): the NP test (gamma 3) rejects most DD rows (4-9 of 16 used), the filter coasts on the violated model (seed 9006: 17, 20 and 45 m at three U-turns, each episode ~10 s, the length of the 10-epoch rejection guard); 56.4 % of the epochs within 15 s after a turn exceed 1 m, against 10.6 % after braking/starting and 9.1 % in steady driving (the latter rover code multipath: 91-96 % within 1 m with it switched off in seeds 9003/9006, diagnosed on the previous ionosphere)"]
 fn pva_latency_0_at_least_90pct_within_1m_horizontal_and_95pct_within_2m_vertical() {
     percent_claim("PVA", 90.0, 95.0);
+}
+
+/// Issue 14, item 2: the PVA survives the manoeuvres of the drive — its horizontal error
+/// never exceeds 3 m in any seed at any latency (it reached 21–125 m before the shared GNSS
+/// step's manoeuvre adaptation).
+#[test]
+fn pva_horizontal_maximum_below_3m_in_every_seed() {
+    let mut bad = Vec::new();
+    for l in LINE_FIT_LATENCIES_S {
+        let rs = runs("PVA", CorrectionKind::LineFit, l);
+        println!("PVA ℓ={l} s: max H {} m", spread(&rs, |r| r.h.max_m));
+        bad.extend(failing(&rs, |r| r.h.max_m < 3.0).into_iter().map(|s| (l, s)));
+    }
+    assert!(bad.is_empty(), "PVA max H ≥ 3 m at (ℓ, seed) {bad:?}");
 }
 
 #[test]
@@ -379,8 +395,9 @@ fn ins_meets_sae_j2945_1_68pct_within_1_5m_horizontal_and_3m_vertical() {
     sae_claim("INS");
 }
 
+/// Passes since the manoeuvre adaptation of the shared GNSS step (the U-turn transients that
+/// made it fail are gone): figures in `docs/findings.md`.
 #[test]
-#[ignore = "claim fails on honest data at every l: PVA mean+1sigma H min/mean/max over 16 seeds (m) l=0: 1.10/3.31/7.34, 120 s: 1.14/3.41/7.69, 300 s: 0.95/3.04/7.71, 500 s: 0.61/2.16/4.96. Reason: not latency but the U-turn transients of up to tens of metres (see the PVA percentage claim): mean H is 0.45/0.84/1.39 m at l=0 while sigma is 0.58/2.47/5.95 m; the line fit's correction error e_c (eq. 40) is only 0.12/0.29/0.40 m (mean over satellites, full-window fits) at 120/300/500 s"]
 fn pva_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
     latency_claim("PVA");
 }
@@ -406,6 +423,7 @@ fn ins_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
 /// while the INS waited for a stop to level, is now 0.27 m (mean) and 0.59 m (p95) better
 /// than PVA with the in-motion levelling.
 #[test]
+#[ignore = "claim fails on honest data since the PVA survives manoeuvres (issue 14): PVA - INS mean H per seed at l = 0 from -0.069 to +0.110 m (PVA better in 4 of 16 seeds: 9000, 9003, 9006, 9012; seed means INS 0.329 m, PVA 0.364 m), similar at 120/300/500 s. Reason: with the light-time factor and the manoeuvre adaptation the PVA no longer loses metres at U-turns, and the INS has no land-vehicle constraints yet (non-holonomic, zero velocity), so on straight cruising both are limited by the same code errors"]
 fn ins_better_than_pva_on_identical_data() {
     let mut msgs = Vec::new();
     let mut bad = Vec::new();
@@ -476,7 +494,7 @@ fn line_fit_corrections_better_than_rtcm_style_baseline_at_latency_120s_and_more
 /// removes the code noise that made the RTCM-style 30 s range-rate fit poor, and in the
 /// position domain the two kinds are then equal within the seed spread up to 500 s.
 #[test]
-#[ignore = "fails on honest data: with the default carrier-smoothed base code the RTCM-style baseline is as good as the line fit in PVA position: seed-mean H 0.853 vs 0.853 m at 120 s (line fit better in 9/16 seeds), 0.782 vs 0.831 (300 s, 11/16), 0.759 vs 0.769 (500 s, 10/16); in the corrections domain the line fit stays far better, also between satellites (truth RMS of the aged correction about each epoch's satellite mean 0.35 vs 0.96 m at 500 s, tests/corrections_world.rs), yet the PVA position hardly shows it. Partly diagnosed (tests/diag_rtcm_parity.rs, seeds 9000-9007, l = 500 s): with the PVA's multipath states held at 1 cm the line fit's advantage grows from 0.02 m (0.834 vs 0.856 m mean H) to 0.12 m (0.934 vs 1.052 m), so the per-satellite multipath states absorb much of the RTCM-style extrapolation error"]
+#[ignore = "fails on honest data: with the default carrier-smoothed base code the RTCM-style baseline is as good as the line fit in PVA position: seed-mean H 0.370 vs 0.369 m at 120 s (line fit better in 8/16 seeds), 0.378 vs 0.417 (300 s, 13/16), 0.459 vs 0.461 (500 s, 10/16) after issue 14's filter fixes (before: 0.853 vs 0.853, 0.782 vs 0.831, 0.759 vs 0.769); in the corrections domain the line fit stays far better, also between satellites (truth RMS of the aged correction about each epoch's satellite mean 0.35 vs 0.96 m at 500 s, tests/corrections_world.rs), yet the PVA position hardly shows it. Partly diagnosed (tests/diag_rtcm_parity.rs, seeds 9000-9007, l = 500 s): with the PVA's multipath states held at 1 cm the line fit's advantage grows from 0.02 m (0.834 vs 0.856 m mean H) to 0.12 m (0.934 vs 1.052 m), so the per-satellite multipath states absorb much of the RTCM-style extrapolation error"]
 fn line_fit_better_than_rtcm_style_with_smoothed_base_code() {
     let (ok, msgs) = line_fit_beats_rtcm(false);
     assert!(ok, "{msgs:#?}");

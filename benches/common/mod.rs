@@ -12,7 +12,6 @@ use estimator::ddiff::{DdCovariance, GnssEpoch};
 use estimator::filter::ins::model::ImuErrorModel;
 use estimator::filter::ins::{InsConfig, InsFilter};
 use estimator::filter::{FilterError, RoverFilter, Solution};
-use sim::channel::LatencyModel;
 use sim::imu::ImuSpec;
 use sim::scenario::Scenario;
 use std::sync::{Arc, Mutex};
@@ -37,18 +36,7 @@ pub fn prepared(seed: u64, duration_s: f64) -> Prepared {
 
 /// The rover run settings of `dgnss run` (scenario channel, run seed 0, C/N0 noise model).
 pub fn run_spec(sc: &Scenario) -> RunSpec {
-    let latency_s = match sc.channel.latency {
-        LatencyModel::Fixed { latency_s } => latency_s,
-        _ => 0.0,
-    };
-    RunSpec {
-        kind: sc.corrections.kind,
-        channel: sc.channel.clone(),
-        seed: sim::rng::run_seed(sc.seed, 0),
-        outliers: None,
-        noise: dgnss::experiments::rover_noise(),
-        max_age_s: sc.corrections.max_age_s.max(latency_s + 1.0),
-    }
+    RunSpec::for_scenario(sc, sc.corrections.kind, None, sim::rng::run_seed(sc.seed, 0))
 }
 
 /// Pass-through filter that keeps a copy of every GNSS epoch it is given.

@@ -76,21 +76,10 @@ pub fn run(args: Args) -> Result<(), CliError> {
     if talk {
         eprintln!("simulated in {:.1} s; running PVA and GNSS/INS filters...", t0.elapsed().as_secs_f64());
     }
-    let mut channel = sc.channel.clone();
-    if let Some(l) = args.latency {
-        channel.latency = LatencyModel::Fixed { latency_s: l };
-    }
-    let latency_s = match channel.latency {
+    let spec = RunSpec::for_scenario(&sc, args.corrections, args.latency, sim::rng::run_seed(sc.seed, 0));
+    let latency_s = match spec.channel.latency {
         LatencyModel::Fixed { latency_s } => Some(latency_s),
         _ => None,
-    };
-    let spec = RunSpec {
-        kind: args.corrections,
-        channel,
-        seed: sim::rng::run_seed(sc.seed, 0),
-        outliers: None,
-        noise: dgnss::experiments::rover_noise(),
-        max_age_s: sc.corrections.max_age_s.max(latency_s.unwrap_or(0.0) + 1.0),
     };
     let covariance = if args.diagonal { DdCovariance::Diagonal } else { DdCovariance::Full };
     let correction_error = if args.age_model {

@@ -20,7 +20,6 @@ use estimator::ephemeris::EphemerisStore;
 use estimator::filter::pva::{PvaConfig, PvaFilter};
 use estimator::filter::RoverFilter;
 use estimator::time::GpsTime;
-use sim::channel::LatencyModel;
 use sim::constellation::nominal_ephemerides;
 use sim::imu::{ImuSimulator, ImuSpec};
 use sim::scenario::Scenario;
@@ -173,16 +172,7 @@ fn world_of(sc: &Scenario, rover_mask_deg: f64) -> World {
 /// rover noise model the product gives the filters, no outliers and the scenario's maximum
 /// correction age (at least ℓ + 1 s).
 pub fn run_spec(sc: &Scenario, kind: CorrectionKind, latency_s: f64) -> RunSpec {
-    let mut channel = sc.channel.clone();
-    channel.latency = LatencyModel::Fixed { latency_s };
-    RunSpec {
-        kind,
-        channel,
-        seed: sim::rng::run_seed(sc.seed, 0),
-        outliers: None,
-        noise: dgnss::experiments::rover_noise(),
-        max_age_s: sc.corrections.max_age_s.max(latency_s + 1.0),
-    }
+    RunSpec::for_scenario(sc, kind, Some(latency_s), sim::rng::run_seed(sc.seed, 0))
 }
 
 /// The filters `dgnss run` compares on `p` — PVA and GNSS/INS (IMU record replayed), in that

@@ -15,11 +15,12 @@
 //!
 //! Frames: ECEF for the state; NED views are computed at the solution's own position.
 
+pub mod gnss_step;
 pub mod ins;
 pub mod kalman;
 pub mod pva;
 
-use crate::ddiff::{CorrectionErrorModel, DdError, GnssEpoch};
+use crate::ddiff::{DdError, GnssEpoch};
 use crate::frames::{Body, Ecef, Geodetic, Ned};
 use crate::lsq::LsqError;
 use crate::sat::SatId;
@@ -37,9 +38,6 @@ pub enum SolutionStatus {
     Updated,
     /// Prediction only: no measurement could be used (too few satellites or all rejected).
     Predicted,
-    /// GNSS/INS alignment in progress (levelling or waiting for a heading): the solution is
-    /// the single-epoch least-squares fix, no inertial state yet.
-    Aligning,
 }
 
 /// What went wrong when a filter had to re-initialize.
@@ -110,6 +108,16 @@ pub enum FilterError {
         /// Fixes needed.
         needed: usize,
         /// The divergence that caused the re-initialization, if any.
+        after: Option<Divergence>,
+    },
+    /// The GNSS/INS filter is still aligning (levelling, or waiting for a heading from motion
+    /// or the gyrocompass): it has no inertial solution, and reports none rather than the
+    /// least-squares fix of another estimator.
+    #[error("aligning at {t}: no inertial solution yet")]
+    Aligning {
+        /// Epoch.
+        t: GpsTime,
+        /// The divergence that sent the filter back to alignment, if any.
         after: Option<Divergence>,
     },
     /// Re-initialization produced an unhealthy filter (state or covariance).
@@ -268,41 +276,4 @@ pub trait RoverFilter {
 
     /// Forget everything; the next epoch re-initializes.
     fn reset(&mut self);
-}
-
-/// Per-satellite bias states shared by both filters, from state index `first` with `stride`
-/// states per satellite (the multipath state, then the aged-correction error state when the
-/// model is on): writes their transition Φ and process noise Q on the diagonal over `dt_s`
-/// and updates each satellite's correction-error variance `ce_var_m2` to its current age.
-///
-/// Multipath: first-order Gauss–Markov with correlation time `mp_tau_s` and stationary
-/// variance `mp_var_m2(el)` (seed eq. 21). Correction error:
-/// [`CorrectionErrorModel::discretize`] of its age-dependent variance.
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn predict_bias_states(
-    dt_s: f64,
-    mp_tau_s: f64,
-    mp_var_m2: impl Fn(f64) -> f64,
-    model: &CorrectionErrorModel,
-    (first, stride): (usize, usize),
-    (el_rad, ce_age_s): (&[f64], &[Option<f64>]),
-    ce_var_m2: &mut [f64],
-    phi: &mut DMatrix<f64>,
-    q: &mut DMatrix<f64>,
-) {
-    let e = (-dt_s / mp_tau_s).exp();
-    for (i, &el) in el_rad.iter().enumerate() {
-        let k = first + stride * i;
-        phi[(k, k)] = e;
-        q[(k, k)] = mp_var_m2(el) * (1.0 - e * e);
-        if stride < 2 {
-            continue;
-        }
-        let c = k + 1;
-        let var_now = model.variance_m2(ce_age_s[i]);
-        let (phi_c, q_c) = model.discretize(dt_s, ce_var_m2[i], var_now);
-        ce_var_m2[i] = var_now;
-        phi[(c, c)] = phi_c;
-        q[(c, c)] = q_c;
-    }
 }

@@ -65,9 +65,13 @@
 //! §V-A1): U-turns and hard braking exceed it, steady cruising is more benign than it
 //! assumes. No carrier phase.
 
-use super::kalman::{self, LinearMeasurement, RowLabel, Workspace};
-use super::{Divergence, FilterError, MeasurementCounts, RoverFilter, Solution, SolutionStatus};
-use crate::ddiff::{CorrectionErrorModel, DdCovariance, DdKind, DdOptions, DdSet, GnssEpoch};
+use super::gnss_step::{
+    self, AntennaPrior, BiasStates, GnssStepOptions, GnssUpdate, MultipathModel, RejectionGuard,
+    StartConsensus,
+};
+use super::kalman::{self, Workspace};
+use super::{Divergence, FilterError, RoverFilter, Solution, SolutionStatus};
+use crate::ddiff::{CorrectionErrorModel, DdCovariance, DdOptions, GnssEpoch};
 use crate::frames::Ecef;
 use crate::lsq::{single_epoch_fix, LsqOptions};
 use crate::outlier::NpTest;
@@ -85,6 +89,11 @@ pub const ACC: usize = 6;
 /// the correction-error model on, its correction error at `MP + s·i + 1`, with the stride
 /// s = [`CorrectionErrorModel::states_per_satellite`] (1 with the model off, 2 with it on).
 pub const MP: usize = 9;
+
+/// Default [`PvaConfig::max_inflation`]: up to 1000 × the Singer process noise, i.e. a jerk
+/// PSD ~30× larger in σ — enough for a U-turn entered at a car's ~7 m/s² lateral
+/// acceleration limit from a model tuned for σ_a = 1 m/s².
+pub const DEFAULT_MAX_INFLATION: f64 = 1000.0;
 
 /// Configuration of the PVA filter.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -110,6 +119,10 @@ pub struct PvaConfig {
     pub covariance: DdCovariance,
     /// Residual test.
     pub np: NpTest,
+    /// Largest factor by which the shared GNSS step may inflate the interval's process noise
+    /// when the Doppler rows show the motion model does not fit (a manoeuvre;
+    /// [`gnss_step`] module docs); ≤ 1 disables the adaptation.
+    pub max_inflation: f64,
     /// Least-squares options for (re-)initialization (by default fault exclusion on and an
     /// inconsistent fix refused: the filter then waits for the next epoch).
     pub lsq: LsqOptions,
@@ -152,6 +165,7 @@ impl Default for PvaConfig {
             dd: DdOptions::default(),
             covariance: DdCovariance::Full,
             np: NpTest::default(),
+            max_inflation: DEFAULT_MAX_INFLATION,
             lsq: LsqOptions { require_consistent: true, ..LsqOptions::default() },
             init_pos_sigma_m: 30.0,
             init_vel_sigma_m_s: 5.0,
@@ -201,6 +215,7 @@ impl PvaConfig {
                 return Err(FilterError::Config { field, value, reason });
             }
         }
+        self.step_options().validate()?;
         self.correction_error.validate().map_err(|(field, value)| FilterError::Config {
             field,
             value,
@@ -210,8 +225,22 @@ impl PvaConfig {
 
     /// Stationary multipath variance at elevation `el_rad`, m².
     pub fn mp_variance_m2(&self, el_rad: f64) -> f64 {
-        let s = el_rad.max(5f64.to_radians()).sin();
-        self.mp_sigma0_m.powi(2) * (1.0 + self.mp_elevation_a / (s * s))
+        self.multipath().variance_m2(el_rad)
+    }
+
+    /// The rover multipath model of the bias states.
+    pub fn multipath(&self) -> MultipathModel {
+        MultipathModel { tau_s: self.mp_tau_s, sigma0_m: self.mp_sigma0_m, elevation_a: self.mp_elevation_a }
+    }
+
+    /// The options of the shared GNSS step.
+    pub fn step_options(&self) -> GnssStepOptions {
+        GnssStepOptions {
+            dd: self.dd,
+            covariance: self.covariance,
+            np: self.np,
+            max_inflation: self.max_inflation,
+        }
     }
 }
 
@@ -253,28 +282,38 @@ pub fn singer_phi_closed_form(dt_s: f64, tau_s: f64) -> Matrix3<f64> {
 #[derive(Debug, Clone)]
 pub struct PvaFilter {
     cfg: PvaConfig,
+    /// [p, v, a] (the bias estimates are in `biases`).
     x: DVector<f64>,
     p: DMatrix<f64>,
-    /// Satellite of each multipath state (state index MP + i).
-    mp_sats: Vec<SatId>,
-    /// Last time each multipath state's satellite was measured.
-    mp_last_seen: Vec<GpsTime>,
-    /// Last elevation of each, rad.
-    mp_el_rad: Vec<f64>,
-    /// Age of each satellite's correction at the latest epoch, s.
-    ce_age_s: Vec<Option<f64>>,
-    /// Variance target of each correction-error state at the last prediction, m².
-    ce_var_m2: Vec<f64>,
+    biases: BiasStates,
     t: Option<GpsTime>,
     ws: Workspace,
     phi: DMatrix<f64>,
     q: DMatrix<f64>,
     /// Cached single-axis discretization for the last dt.
     disc: Option<(f64, Matrix3<f64>, Matrix3<f64>)>,
-    /// Consecutive epochs with most pseudorange rows rejected.
-    rejection_run: usize,
-    /// Recent least-squares fixes while waiting to initialize: (t, position, velocity).
-    fix_history: Vec<(GpsTime, Ecef, Option<Ecef>)>,
+    guard: RejectionGuard,
+    consensus: StartConsensus,
+}
+
+/// The PVA's answer to a dynamics mismatch ([`gnss_step::Inflation`]): (λ − 1) times the
+/// interval's [p, v, a] process noise, i.e. the Singer model with a λ times larger jerk PSD.
+struct SingerInflation<'a> {
+    q: &'a DMatrix<f64>,
+}
+
+impl gnss_step::Inflation for SingerInflation<'_> {
+    fn inflate(&mut self, p: &mut DMatrix<f64>, lambda: f64) -> bool {
+        if self.q.nrows() < MP {
+            return false;
+        }
+        for i in 0..MP {
+            for j in 0..MP {
+                p[(i, j)] += (lambda - 1.0) * self.q[(i, j)];
+            }
+        }
+        true
+    }
 }
 
 impl PvaFilter {
@@ -282,21 +321,21 @@ impl PvaFilter {
     pub fn new(cfg: PvaConfig) -> Result<Self, FilterError> {
         cfg.validate()?;
         Ok(Self {
-            cfg,
             x: DVector::zeros(MP),
             p: DMatrix::zeros(MP, MP),
-            mp_sats: Vec::new(),
-            mp_last_seen: Vec::new(),
-            mp_el_rad: Vec::new(),
-            ce_age_s: Vec::new(),
-            ce_var_m2: Vec::new(),
+            biases: BiasStates::new(MP, cfg.multipath(), cfg.correction_error),
             t: None,
             ws: Workspace::default(),
             phi: DMatrix::zeros(0, 0),
             q: DMatrix::zeros(0, 0),
             disc: None,
-            rejection_run: 0,
-            fix_history: Vec::new(),
+            guard: RejectionGuard::new(cfg.max_rejection_epochs),
+            consensus: StartConsensus::new(
+                cfg.init_consensus_epochs,
+                cfg.init_consensus_m,
+                cfg.max_gap_s.min(10.0),
+            ),
+            cfg,
         })
     }
 
@@ -307,8 +346,9 @@ impl PvaFilter {
 
     /// The state vector [p, v, a, then per satellite M (and E with the correction-error model
     /// on)]; see [`PvaFilter::states_per_satellite`].
-    pub fn state(&self) -> &DVector<f64> {
-        &self.x
+    pub fn state(&self) -> DVector<f64> {
+        let b = self.biases.estimates();
+        DVector::from_iterator(MP + b.len(), self.x.iter().chain(b.iter()).copied())
     }
 
     /// The state covariance.
@@ -317,8 +357,8 @@ impl PvaFilter {
     }
 
     /// Satellites with a multipath state, in state order.
-    pub fn tracked(&self) -> &[SatId] {
-        &self.mp_sats
+    pub fn tracked(&self) -> Vec<SatId> {
+        self.biases.sats().collect()
     }
 
     /// Current position estimate.
@@ -333,56 +373,12 @@ impl PvaFilter {
 
     /// Bias states per tracked satellite: 1 (multipath), 2 with the correction-error model on.
     pub fn states_per_satellite(&self) -> usize {
-        self.cfg.correction_error.states_per_satellite()
+        self.biases.stride()
     }
 
     /// Number of states, 9 + s·m.
     fn n(&self) -> usize {
-        MP + self.states_per_satellite() * self.mp_sats.len()
-    }
-
-    /// Position of `sat` in `tracked()`.
-    fn slot(&self, sat: SatId) -> Option<usize> {
-        self.mp_sats.iter().position(|&s| s == sat)
-    }
-
-    /// Index of `sat`'s multipath state (its correction-error state, if any, follows it).
-    fn mp_index(&self, sat: SatId) -> Option<usize> {
-        self.slot(sat).map(|i| MP + self.states_per_satellite() * i)
-    }
-
-    /// Add the multipath (and, with the model on, correction-error) states of `sat` at 0 with
-    /// their stationary variances.
-    fn add_sat(&mut self, sat: SatId, el_rad: f64, age_s: Option<f64>, t: GpsTime) {
-        let n = self.n();
-        let s = self.states_per_satellite();
-        self.x = std::mem::replace(&mut self.x, DVector::zeros(0)).insert_rows(n, s, 0.0);
-        let p = std::mem::replace(&mut self.p, DMatrix::zeros(0, 0));
-        self.p = p.insert_rows(n, s, 0.0).insert_columns(n, s, 0.0);
-        self.p[(n, n)] = self.cfg.mp_variance_m2(el_rad);
-        let ce = self.cfg.correction_error.variance_m2(age_s);
-        if s == 2 {
-            self.p[(n + 1, n + 1)] = ce;
-        }
-        self.mp_sats.push(sat);
-        self.mp_last_seen.push(t);
-        self.mp_el_rad.push(el_rad);
-        self.ce_age_s.push(age_s);
-        self.ce_var_m2.push(ce);
-    }
-
-    /// Remove the bias states of the `i`-th tracked satellite (rows and columns deleted).
-    fn remove_state(&mut self, i: usize) {
-        let s = self.states_per_satellite();
-        let k = MP + s * i;
-        self.x = std::mem::replace(&mut self.x, DVector::zeros(0)).remove_rows(k, s);
-        let p = std::mem::replace(&mut self.p, DMatrix::zeros(0, 0));
-        self.p = p.remove_rows(k, s).remove_columns(k, s);
-        self.mp_sats.remove(i);
-        self.mp_last_seen.remove(i);
-        self.mp_el_rad.remove(i);
-        self.ce_age_s.remove(i);
-        self.ce_var_m2.remove(i);
+        MP + self.biases.n_states()
     }
 
     /// ECEF jerk PSD matrix Q_c at the current position.
@@ -410,7 +406,7 @@ impl PvaFilter {
             }
         };
         let qc = self.jerk_psd_ecef();
-        if self.phi.shape() != (n, n) {
+        if self.phi.shape() != (n, n) || self.q.shape() != (n, n) {
             self.phi = DMatrix::zeros(n, n);
             self.q = DMatrix::zeros(n, n);
         } else {
@@ -428,23 +424,9 @@ impl PvaFilter {
                 }
             }
         }
-        let stride = self.states_per_satellite();
-        super::predict_bias_states(
-            dt_s,
-            self.cfg.mp_tau_s,
-            |el| self.cfg.mp_variance_m2(el),
-            &self.cfg.correction_error,
-            (MP, stride),
-            (&self.mp_el_rad, &self.ce_age_s),
-            &mut self.ce_var_m2,
-            &mut self.phi,
-            &mut self.q,
-        );
+        self.biases.predict(dt_s, &mut self.phi, &mut self.q);
         let pva = SMatrix::<f64, 9, 9>::from_fn(|i, j| self.phi[(i, j)]) * self.x.fixed_rows::<9>(0);
         self.x.fixed_rows_mut::<9>(0).copy_from(&pva);
-        for i in MP..n {
-            self.x[i] *= self.phi[(i, i)];
-        }
         kalman::predict_covariance(&mut self.p, &self.phi, &self.q, &mut self.ws)?;
         Ok(())
     }
@@ -459,40 +441,17 @@ impl PvaFilter {
             Some(d) => FilterError::Diverged { t: epoch.t, divergence: d.clone(), source },
             None => FilterError::Initialization { t: epoch.t, source },
         })?;
-        // Consensus: the last `init_consensus_epochs` fixes, each propagated with its own
-        // velocity to this epoch, must agree within `init_consensus_m`. §IX-A outliers hit
-        // random satellites at every epoch, so fixes spoiled by undetected faults scatter by
-        // metres, while good fixes agree to the noise level.
-        let n_req = self.cfg.init_consensus_epochs.max(1);
-        let max_span_s = n_req as f64 * self.cfg.max_gap_s.min(10.0);
-        self.fix_history.retain(|(t, _, _)| epoch.t.seconds_since(*t) <= max_span_s && *t < epoch.t);
-        self.fix_history.push((epoch.t, fix.pos_m, fix.vel_m_s));
-        if self.fix_history.len() > n_req {
-            self.fix_history.remove(0);
-        }
-        let agreeing = self
-            .fix_history
-            .iter()
-            .filter(|(t, p, v)| {
-                let dt = epoch.t.seconds_since(*t);
-                let pred = p.0 + v.map_or(Vector3::zeros(), |v| v.0 * dt);
-                (pred - fix.pos_m.0).norm() <= self.cfg.init_consensus_m
-            })
-            .count();
-        if agreeing < n_req {
+        let agreeing = self.consensus.push(&fix);
+        if agreeing < self.consensus.needed() {
             return Err(FilterError::InitializationPending {
                 t: epoch.t,
                 agreeing,
-                needed: n_req,
+                needed: self.consensus.needed(),
                 after: reason.clone(),
             });
         }
-        self.fix_history.clear();
-        self.mp_sats.clear();
-        self.mp_last_seen.clear();
-        self.mp_el_rad.clear();
-        self.ce_age_s.clear();
-        self.ce_var_m2.clear();
+        self.consensus.clear();
+        self.biases.clear();
         self.x = DVector::zeros(MP);
         self.p = DMatrix::zeros(MP, MP);
         self.x.fixed_rows_mut::<3>(POS).copy_from(&fix.pos_m.0);
@@ -509,107 +468,51 @@ impl PvaFilter {
             self.p[(ACC + k, ACC + k)] = acc_var_h.max(1e-6);
         }
         self.disc = None;
+        self.q = DMatrix::zeros(0, 0);
         self.t = Some(epoch.t);
-        self.rejection_run = 0;
+        self.guard.reset();
         Ok(fix.excluded)
     }
 
-    /// Remove stale multipath states and refresh the elevations of the satellites seen.
-    fn manage_satellites(&mut self, epoch: &GnssEpoch) {
-        for m in &epoch.meas {
-            if let Some(i) = self.slot(m.sat) {
-                self.mp_last_seen[i] = epoch.t;
-                self.mp_el_rad[i] = m.el_rad;
-                self.ce_age_s[i] = m.correction_age_s;
-            }
+    /// The antenna is the state's own position and velocity: identity blocks.
+    fn antenna_prior(&self) -> AntennaPrior {
+        let mut jacobian = DMatrix::zeros(6, MP);
+        for k in 0..3 {
+            jacobian[(k, POS + k)] = 1.0;
+            jacobian[(3 + k, VEL + k)] = 1.0;
         }
-        let mut i = 0;
-        while i < self.mp_sats.len() {
-            if epoch.t.seconds_since(self.mp_last_seen[i]) > self.cfg.drop_after_s {
-                self.remove_state(i);
-            } else {
-                i += 1;
-            }
-        }
+        AntennaPrior { pos_m: self.pos_m(), vel_m_s: self.vel_m_s(), jacobian }
     }
 
-    /// Measurement update with `epoch`; returns (pivot, counts, outcome).
-    fn measurement_update(
-        &mut self,
-        epoch: &GnssEpoch,
-    ) -> Result<(Option<SatId>, MeasurementCounts, Option<kalman::UpdateOutcome>), FilterError> {
-        let mut counts = MeasurementCounts { sats_input: epoch.meas.len(), ..Default::default() };
-        let dd = match DdSet::form(epoch, &self.pos_m(), &self.cfg.dd) {
-            Ok(dd) => dd,
-            Err(crate::ddiff::DdError::TooFewSatellites { available, .. }) => {
-                counts.sats_usable = available;
-                return Ok((None, counts, None));
-            }
-            Err(e) => return Err(e.into()),
-        };
-        counts.sats_usable = dd.sats_used.len();
-        for &sat in &dd.sats_used {
-            if self.mp_index(sat).is_none() {
-                let m = epoch.meas.iter().find(|m| m.sat == sat);
-                let (el, age) = m.map_or((0.5, None), |m| (m.el_rad, m.correction_age_s));
-                self.add_sat(sat, el, age, epoch.t);
-            }
+    /// The shared GNSS step, then x += δx.
+    fn measurement_update(&mut self, epoch: &GnssEpoch, adapt: bool) -> Result<GnssUpdate, FilterError> {
+        let antenna = self.antenna_prior();
+        let opts = self.cfg.step_options();
+        let mut singer = SingerInflation { q: &self.q };
+        let mut none = gnss_step::NoInflation;
+        let inflation: &mut dyn gnss_step::Inflation = if adapt { &mut singer } else { &mut none };
+        let upd = gnss_step::update(
+            epoch,
+            &antenna,
+            &mut self.biases,
+            &mut self.p,
+            &opts,
+            inflation,
+            &mut self.ws,
+        )?;
+        if let Some(out) = &upd.outcome {
+            self.x += out.dx.rows(0, MP);
+            self.biases.apply(&out.dx);
         }
-        let n = self.n();
-        let s = self.states_per_satellite();
-        let m = dd.rows.len();
-        let pos = self.pos_m();
-        let vel = self.vel_m_s();
-        let mut h = DMatrix::zeros(m, n);
-        let mut dz = DVector::zeros(m);
-        let mut labels = Vec::with_capacity(m);
-        for (j, row) in dd.rows.iter().enumerate() {
-            let g = row.geometry();
-            let mut pred = row.predicted(&pos, &vel);
-            match row.kind {
-                DdKind::Pseudorange => {
-                    for k in 0..3 {
-                        h[(j, POS + k)] = g[k];
-                    }
-                    // Both indices exist: every satellite in the set was just ensured a state.
-                    // Multipath (and correction error) of the satellite, minus the pivot's.
-                    if let (Some(is), Some(ip)) = (self.mp_index(row.sat), self.mp_index(row.pivot)) {
-                        for d in 0..s {
-                            h[(j, is + d)] += 1.0;
-                            h[(j, ip + d)] -= 1.0;
-                            pred += self.x[is + d] - self.x[ip + d];
-                        }
-                    }
-                    counts.pr_available += 1;
-                }
-                DdKind::RangeRate => {
-                    for k in 0..3 {
-                        h[(j, VEL + k)] = g[k];
-                    }
-                    counts.rr_available += 1;
-                }
-            }
-            dz[j] = row.z - pred;
-            labels.push(RowLabel { kind: row.kind, sat: row.sat, pivot: row.pivot });
-        }
-        let meas = LinearMeasurement { dz, h, r: dd.covariance(self.cfg.covariance), labels };
-        let out = kalman::update(&mut self.p, &meas, &self.cfg.np, &mut self.ws)?;
-        self.x += &out.dx;
-        for (i, l) in meas.labels.iter().enumerate() {
-            let acc = out.screening.accepted[i];
-            match (l.kind, acc) {
-                (DdKind::Pseudorange, true) => counts.pr_used += 1,
-                (DdKind::Pseudorange, false) => counts.pr_rejected += 1,
-                (DdKind::RangeRate, true) => counts.rr_used += 1,
-                (DdKind::RangeRate, false) => counts.rr_rejected += 1,
-            }
-        }
-        Ok((Some(dd.pivot), counts, Some(out)))
+        Ok(upd)
     }
 
     fn check_health(&self) -> Result<(), Divergence> {
         if let Some(index) = self.x.iter().position(|v| !v.is_finite()) {
             return Err(Divergence::NonFiniteState { index });
+        }
+        if !self.biases.is_finite() {
+            return Err(Divergence::NonFiniteState { index: MP });
         }
         if !kalman::is_positive_definite(&self.p) {
             return Err(Divergence::CovarianceNotPositiveDefinite);
@@ -622,12 +525,11 @@ impl PvaFilter {
         t: GpsTime,
         status: SolutionStatus,
         reinit: Option<Divergence>,
-        pivot: Option<SatId>,
-        counts: MeasurementCounts,
-        out: Option<kalman::UpdateOutcome>,
+        upd: GnssUpdate,
     ) -> Solution {
         let cov = Matrix6::from_fn(|i, j| self.p[(POS + i, POS + j)]);
-        let (innovations, innovation_cov, innovation_labels, nis) = match out {
+        let GnssUpdate { pivot, counts, outcome, .. } = upd;
+        let (innovations, innovation_cov, innovation_labels, nis) = match outcome {
             Some(o) if !o.labels.is_empty() => (o.innovations, o.s, o.labels, Some(o.nis)),
             _ => (DVector::zeros(0), DMatrix::zeros(0, 0), Vec::new(), None),
         };
@@ -673,12 +575,10 @@ impl PvaFilter {
             };
             &clean
         };
-        let upd = self.measurement_update(epoch_used);
+        let upd = self.measurement_update(epoch_used, false);
         let health = self.check_health();
         match (upd, health) {
-            (Ok((pivot, counts, out)), Ok(())) => {
-                Ok(self.solution(epoch.t, SolutionStatus::Initialized, reason, pivot, counts, out))
-            }
+            (Ok(upd), Ok(())) => Ok(self.solution(epoch.t, SolutionStatus::Initialized, reason, upd)),
             (Err(e), _) => {
                 self.clear_state();
                 Err(e)
@@ -707,8 +607,8 @@ impl RoverFilter for PvaFilter {
         if dt > self.cfg.max_gap_s {
             return self.start(epoch, Some(Divergence::Gap { gap_s: dt }));
         }
-        self.manage_satellites(epoch);
-        let step = self.predict(dt).and_then(|_| self.measurement_update(epoch));
+        self.biases.refresh(epoch, self.cfg.drop_after_s, &mut self.p);
+        let step = self.predict(dt).and_then(|_| self.measurement_update(epoch, true));
         self.t = Some(epoch.t);
         let result = match step {
             Ok(r) => self.check_health().map(|_| r),
@@ -716,17 +616,11 @@ impl RoverFilter for PvaFilter {
             Err(e) => return Err(e),
         };
         match result {
-            Ok((pivot, counts, out)) => {
-                if counts.pr_available > 0 && 2 * counts.pr_rejected > counts.pr_available {
-                    self.rejection_run += 1;
-                } else {
-                    self.rejection_run = 0;
+            Ok(upd) => {
+                if let Some(d) = self.guard.observe(&upd.counts) {
+                    return self.start(epoch, Some(d));
                 }
-                if self.cfg.max_rejection_epochs > 0 && self.rejection_run >= self.cfg.max_rejection_epochs {
-                    let epochs = self.rejection_run;
-                    return self.start(epoch, Some(Divergence::PersistentRejection { epochs }));
-                }
-                Ok(self.solution(epoch.t, SolutionStatus::Updated, None, pivot, counts, out))
+                Ok(self.solution(epoch.t, SolutionStatus::Updated, None, upd))
             }
             Err(d) => self.start(epoch, Some(d)),
         }
@@ -737,7 +631,7 @@ impl RoverFilter for PvaFilter {
     }
 
     fn reset(&mut self) {
-        self.fix_history.clear();
+        self.consensus.clear();
         self.clear_state();
     }
 }
@@ -746,15 +640,11 @@ impl PvaFilter {
     /// Forget the state but keep the initialization fix history.
     fn clear_state(&mut self) {
         self.t = None;
-        self.mp_sats.clear();
-        self.mp_last_seen.clear();
-        self.mp_el_rad.clear();
-        self.ce_age_s.clear();
-        self.ce_var_m2.clear();
+        self.biases.clear();
         self.x = DVector::zeros(MP);
         self.p = DMatrix::zeros(MP, MP);
         self.disc = None;
-        self.rejection_run = 0;
+        self.guard.reset();
     }
 }
 

@@ -104,6 +104,36 @@ pub fn euler_ned(site: &Geodetic, att_ecef_from_body: &UnitQuaternion<f64>) -> (
     Rotation3::from_matrix_unchecked(c_nb).euler_angles()
 }
 
+/// Gyrocompassing (Groves, *Principles of GNSS, Inertial, and Multisensor Integrated
+/// Navigation Systems*, 2nd ed., §5.6.3, eq. 5.105; Titterton & Weston §10.2.2): at rest the
+/// gyros sense only the Earth rate, whose horizontal part Ω_e cos L points north. With the
+/// mean angular rate `omega_mean_b_rad_s` resolved into the levelled frame
+/// (ω_l = R_y(θ) R_x(φ) ω_b = R_z(ψ)ᵀ ω_ie^n), ψ = atan2(−ω_l,y, ω_l,x). Returns the yaw, rad.
+pub fn gyrocompass_yaw_rad(omega_mean_b_rad_s: &Vector3<f64>, roll_rad: f64, pitch_rad: f64) -> f64 {
+    let w_l = Rotation3::from_euler_angles(roll_rad, pitch_rad, 0.0) * omega_mean_b_rad_s;
+    (-w_l.y).atan2(w_l.x)
+}
+
+/// Yaw σ of gyrocompassing over `window_s` at latitude `lat_rad`: the horizontal gyro error
+/// (bias σ and white noise N/√T) over the horizontal Earth rate Ω_e cos L, plus the vertical
+/// Earth rate Ω_e sin L leaking through the tilt error `tilt_sigma_rad`. Useful only where the
+/// result is well below a radian: a consumer MEMS gyro (bias ~0.007°/s, 30× the Earth rate)
+/// cannot gyrocompass.
+pub fn gyrocompass_sigma_rad(
+    gyro_bias_sigma_rad_s: f64,
+    gyro_white_n: f64,
+    window_s: f64,
+    lat_rad: f64,
+    tilt_sigma_rad: f64,
+) -> f64 {
+    let omega = crate::frames::wgs84::OMEGA_E_RAD_S;
+    let noise = gyro_white_n / window_s.max(1e-3).sqrt();
+    let leak = omega * lat_rad.sin().abs() * tilt_sigma_rad;
+    let h = omega * lat_rad.cos().abs();
+    ((gyro_bias_sigma_rad_s.powi(2) + noise * noise + leak * leak).sqrt() / h.max(1e-12))
+        .min(std::f64::consts::PI)
+}
+
 /// Tilt σ (rad) of accelerometer levelling: bias σ_b/g and white noise N/(g√T) combined.
 pub fn levelling_sigma_rad(
     accel_bias_sigma_m_s2: f64,
@@ -445,8 +475,9 @@ pub struct StationarityDetector {
     capacity: usize,
     gyro_threshold_rad_s: f64,
     accel_std_threshold_m_s2: f64,
-    /// Running sums over the window for the mean specific force.
+    /// Running sums over the window for the mean specific force and angular rate.
     sum_f: Vector3<f64>,
+    sum_w: Vector3<f64>,
 }
 
 impl StationarityDetector {
@@ -459,17 +490,20 @@ impl StationarityDetector {
             gyro_threshold_rad_s,
             accel_std_threshold_m_s2,
             sum_f: Vector3::zeros(),
+            sum_w: Vector3::zeros(),
         }
     }
 
     /// Add one sample (average rates of the interval, body axes).
     pub fn push(&mut self, f_b_m_s2: Vector3<f64>, omega_b_rad_s: Vector3<f64>) {
         if self.window.len() == self.capacity {
-            if let Some((f, _)) = self.window.pop_front() {
+            if let Some((f, w)) = self.window.pop_front() {
                 self.sum_f -= f;
+                self.sum_w -= w;
             }
         }
         self.sum_f += f_b_m_s2;
+        self.sum_w += omega_b_rad_s;
         self.window.push_back((f_b_m_s2, omega_b_rad_s));
     }
 
@@ -477,6 +511,7 @@ impl StationarityDetector {
     pub fn clear(&mut self) {
         self.window.clear();
         self.sum_f = Vector3::zeros();
+        self.sum_w = Vector3::zeros();
     }
 
     /// Whether the window is full.
@@ -487,6 +522,11 @@ impl StationarityDetector {
     /// Mean specific force over the window.
     pub fn mean_f(&self) -> Vector3<f64> {
         self.sum_f / (self.window.len().max(1) as f64)
+    }
+
+    /// Mean angular rate over the window (body axes, w.r.t. inertial space).
+    pub fn mean_omega(&self) -> Vector3<f64> {
+        self.sum_w / (self.window.len().max(1) as f64)
     }
 
     /// Whether the (full) window looks stationary.
@@ -510,6 +550,25 @@ impl StationarityDetector {
 mod tests {
     use super::*;
     use crate::frames::gravity_ecef_m_s2;
+
+    /// The gyros of a level or tilted car at rest sense exactly the Earth rate: the compass
+    /// returns its yaw; a navigation-grade gyro gives a σ well under a degree over 2 s, the
+    /// ADIS16360 class none at all.
+    #[test]
+    fn gyrocompass_recovers_yaw_at_rest() {
+        let site = Geodetic::from_deg(33.97, -117.33, 250.0);
+        for &(r, p, y) in &[(0.02, -0.01, 1.3), (-0.1, 0.15, -2.0), (0.0, 0.0, 0.0), (0.03, 0.02, 3.0)] {
+            let q = attitude_ecef_from_body(&site, r, p, y);
+            let w_b = q.inverse() * earth_rate_ecef_rad_s().0;
+            let yaw = gyrocompass_yaw_rad(&w_b, r, p);
+            assert!(wrap_pi(yaw - y).abs() < 1e-9, "{yaw} vs {y}");
+        }
+        let deg = std::f64::consts::PI / 180.0;
+        let nav = gyrocompass_sigma_rad(0.01 * deg / 3600.0, 0.002 * deg / 60.0, 2.0, site.lat_rad, 1e-4);
+        assert!(nav < 0.5 * deg, "{}", nav / deg);
+        let adis = gyrocompass_sigma_rad(0.007 * deg, 0.0367 * deg, 2.0, site.lat_rad, 1e-3);
+        assert!(adis > 10.0 * deg, "{}", adis / deg);
+    }
 
     #[test]
     fn levelling_recovers_roll_and_pitch() {

@@ -60,8 +60,12 @@
 //! the residual test reject the good data) — and the filter starts with position/velocity
 //! from the least-squares fix (vague σ, as the PVA filter), tilt σ from the levelling budget,
 //! yaw σ from σ_v/|v| and the slip allowance, biases at their switch-on σ; then the epoch's
-//! measurement update. Until then solutions carry [`SolutionStatus::Aligning`] with the
-//! least-squares position/velocity and their covariance. (3) If the car has not stopped since
+//! measurement update. Until then the filter returns [`FilterError::Aligning`]: no solution,
+//! rather than another estimator's (the least-squares fix). (2′) At rest, where the IMU
+//! model's gyro can sense the Earth rate well enough ([`align::gyrocompass_sigma_rad`] ≤
+//! `gyrocompass_max_sigma_rad`: navigation grade, not the ADIS16360), the yaw comes from
+//! gyrocompassing the same stationary window, and the filter starts without waiting for
+//! motion (same clean-fix and consensus gates). (3) If the car has not stopped since
 //! the filter began to align (`motion_level`), roll and pitch come from levelling in motion
 //! ([`align::MotionLeveller`]: the mean specific force of the last `motion_level_window_s`
 //! of GNSS intervals without hard turns, minus the kinematic acceleration of a
@@ -100,9 +104,13 @@ pub mod align;
 pub mod model;
 pub mod replay;
 
-use super::kalman::{self, LinearMeasurement, RowLabel, UpdateOutcome, Workspace};
-use super::{Divergence, FilterError, MeasurementCounts, RoverFilter, Solution, SolutionStatus};
-use crate::ddiff::{CorrectionErrorModel, DdCovariance, DdKind, DdOptions, DdSet, GnssEpoch};
+use super::gnss_step::{
+    self, AntennaPrior, BiasStates, GnssStepOptions, GnssUpdate, MultipathModel, RejectionGuard,
+    StartConsensus,
+};
+use super::kalman::{self, Workspace};
+use super::{Divergence, FilterError, RoverFilter, Solution, SolutionStatus};
+use crate::ddiff::{CorrectionErrorModel, DdCovariance, DdOptions, GnssEpoch};
 use crate::frames::{earth_rate_ecef_rad_s, normal_gravity_m_s2, skew, Body, Ecef, Geodetic, Ned};
 use crate::insmech::{ImuSample, NavState, Strapdown};
 use crate::lsq::{single_epoch_fix, LsqOptions, PointFix};
@@ -140,6 +148,13 @@ pub struct InsConfig {
     pub covariance: DdCovariance,
     /// Residual test.
     pub np: NpTest,
+    /// Largest factor by which the shared GNSS step may inflate the interval's inertial
+    /// process noise when the Doppler rows show the propagation does not fit
+    /// ([`gnss_step`] module docs); ≤ 1 disables the adaptation, the default: the IMU measures
+    /// the manoeuvre, so a majority of failing Doppler rows means a wrong attitude or lever
+    /// arm rather than too little process noise, and inflating the IMU noise made the
+    /// error-free drive worse (`docs/findings.md`).
+    pub max_inflation: f64,
     /// Least-squares options for (re-)initialization.
     pub lsq: LsqOptions,
     /// Initial position σ around the LS fix, m.
@@ -158,6 +173,9 @@ pub struct InsConfig {
     pub heading_min_speed_m_s: f64,
     /// Side-slip allowance in the initial yaw σ, rad.
     pub heading_slip_sigma_rad: f64,
+    /// Gyrocompass at rest when its yaw σ ([`align::gyrocompass_sigma_rad`] for the IMU model)
+    /// is at most this, rad; 0 disables.
+    pub gyrocompass_max_sigma_rad: f64,
     /// Start (and restart) only on a least-squares fix whose pseudorange residual RMS is at
     /// most this, m (after its fault exclusion).
     pub init_max_rms_m: f64,
@@ -209,6 +227,7 @@ impl Default for InsConfig {
             dd: DdOptions::default(),
             covariance: DdCovariance::Full,
             np: NpTest::default(),
+            max_inflation: 0.0,
             lsq: LsqOptions::default(),
             init_pos_sigma_m: 30.0,
             init_vel_sigma_m_s: 1.0,
@@ -218,6 +237,7 @@ impl Default for InsConfig {
             level_max_speed_m_s: 0.5,
             heading_min_speed_m_s: 3.0,
             heading_slip_sigma_rad: 1f64.to_radians(),
+            gyrocompass_max_sigma_rad: 2f64.to_radians(),
             init_max_rms_m: 3.0,
             init_consensus_epochs: 3,
             init_consensus_m: 3.0,
@@ -242,7 +262,7 @@ impl InsConfig {
             }
         })?;
         let pos = |v: f64| v > 0.0 && v.is_finite();
-        let checks: [(&'static str, f64, bool); 19] = [
+        let checks: [(&'static str, f64, bool); 20] = [
             ("motion_level_window_s", self.motion_level_window_s, pos(self.motion_level_window_s)),
             (
                 "motion_level_max_yaw_rate_rad_s",
@@ -271,6 +291,11 @@ impl InsConfig {
             ),
             ("heading_min_speed_m_s", self.heading_min_speed_m_s, pos(self.heading_min_speed_m_s)),
             ("heading_slip_sigma_rad", self.heading_slip_sigma_rad, self.heading_slip_sigma_rad >= 0.0),
+            (
+                "gyrocompass_max_sigma_rad",
+                self.gyrocompass_max_sigma_rad,
+                self.gyrocompass_max_sigma_rad >= 0.0 && self.gyrocompass_max_sigma_rad.is_finite(),
+            ),
             ("max_gap_s", self.max_gap_s, pos(self.max_gap_s)),
             ("max_imu_lag_s", self.max_imu_lag_s, self.max_imu_lag_s >= 0.0),
             ("np.gamma", self.np.gamma, self.np.gamma > 0.0),
@@ -287,6 +312,7 @@ impl InsConfig {
                 reason: "must be finite",
             });
         }
+        self.step_options().validate()?;
         self.correction_error.validate().map_err(|(field, value)| FilterError::Config {
             field,
             value,
@@ -296,8 +322,22 @@ impl InsConfig {
 
     /// Stationary multipath variance at elevation `el_rad`, m².
     pub fn mp_variance_m2(&self, el_rad: f64) -> f64 {
-        let s = el_rad.max(5f64.to_radians()).sin();
-        self.mp_sigma0_m.powi(2) * (1.0 + self.mp_elevation_a / (s * s))
+        self.multipath().variance_m2(el_rad)
+    }
+
+    /// The rover multipath model of the bias states.
+    pub fn multipath(&self) -> MultipathModel {
+        MultipathModel { tau_s: self.mp_tau_s, sigma0_m: self.mp_sigma0_m, elevation_a: self.mp_elevation_a }
+    }
+
+    /// The options of the shared GNSS step.
+    pub fn step_options(&self) -> GnssStepOptions {
+        GnssStepOptions {
+            dd: self.dd,
+            covariance: self.covariance,
+            np: self.np,
+            max_inflation: self.max_inflation,
+        }
     }
 }
 
@@ -352,17 +392,8 @@ pub struct InsFilter {
     nav: NavState,
     ba: Vector3<f64>,
     bg: Vector3<f64>,
-    /// Bias estimates per `mp_sats` entry: M̂, followed by Ê with the correction-error model
-    /// on (`states_per_satellite` values each).
-    mp: Vec<f64>,
-    mp_sats: Vec<SatId>,
-    mp_last_seen: Vec<GpsTime>,
-    mp_el_rad: Vec<f64>,
-    /// Age of each satellite's correction at the latest epoch, s.
-    ce_age_s: Vec<Option<f64>>,
-    /// Variance target of each correction-error state at the last prediction, m².
-    ce_var_m2: Vec<f64>,
-    /// Error covariance (15 + s·m, s = `states_per_satellite`).
+    /// The per-satellite bias block (multipath, correction error) and its estimates.
+    biases: BiasStates,
     p: DMatrix<f64>,
     running: bool,
     provisional: Option<Provisional>,
@@ -378,9 +409,28 @@ pub struct InsFilter {
     ws: Workspace,
     phi: DMatrix<f64>,
     q: DMatrix<f64>,
-    rejection_run: usize,
-    /// Recent least-squares fixes (time, position, velocity) for the start consensus.
-    fix_history: Vec<(GpsTime, Ecef, Option<Ecef>)>,
+    guard: RejectionGuard,
+    consensus: StartConsensus,
+}
+
+/// The INS's answer to a dynamics mismatch ([`gnss_step::Inflation`]): (λ − 1) times the
+/// interval's inertial process noise (a larger IMU noise than modelled).
+struct ImuNoiseInflation<'a> {
+    q: &'a DMatrix<f64>,
+}
+
+impl gnss_step::Inflation for ImuNoiseInflation<'_> {
+    fn inflate(&mut self, p: &mut DMatrix<f64>, lambda: f64) -> bool {
+        if self.q.nrows() < N_INS {
+            return false;
+        }
+        for i in 0..N_INS {
+            for j in 0..N_INS {
+                p[(i, j)] += (lambda - 1.0) * self.q[(i, j)];
+            }
+        }
+        true
+    }
 }
 
 fn detector_for(cfg: &InsConfig) -> StationarityDetector {
@@ -401,12 +451,7 @@ impl InsFilter {
             },
             ba: Vector3::zeros(),
             bg: Vector3::zeros(),
-            mp: Vec::new(),
-            mp_sats: Vec::new(),
-            mp_last_seen: Vec::new(),
-            mp_el_rad: Vec::new(),
-            ce_age_s: Vec::new(),
-            ce_var_m2: Vec::new(),
+            biases: BiasStates::new(MP, cfg.multipath(), cfg.correction_error),
             p: DMatrix::zeros(N_INS, N_INS),
             running: false,
             provisional: None,
@@ -422,8 +467,8 @@ impl InsFilter {
             ws: Workspace::default(),
             phi: DMatrix::zeros(0, 0),
             q: DMatrix::zeros(0, 0),
-            rejection_run: 0,
-            fix_history: Vec::new(),
+            guard: RejectionGuard::new(cfg.max_rejection_epochs),
+            consensus: StartConsensus::new(cfg.init_consensus_epochs, cfg.init_consensus_m, 10.0),
             cfg,
         })
     }
@@ -454,8 +499,8 @@ impl InsFilter {
     }
 
     /// Satellites with a multipath state, in state order.
-    pub fn tracked(&self) -> &[SatId] {
-        &self.mp_sats
+    pub fn tracked(&self) -> Vec<SatId> {
+        self.biases.sats().collect()
     }
 
     /// Attitude and bias estimates with σ (None before alignment completes).
@@ -483,16 +528,12 @@ impl InsFilter {
 
     /// Bias states per tracked satellite: 1 (multipath), 2 with the correction-error model on.
     pub fn states_per_satellite(&self) -> usize {
-        self.cfg.correction_error.states_per_satellite()
+        self.biases.stride()
     }
 
     /// Number of error states, 15 + s·m.
     fn n(&self) -> usize {
-        MP + self.states_per_satellite() * self.mp_sats.len()
-    }
-
-    fn mp_index(&self, sat: SatId) -> Option<usize> {
-        self.mp_sats.iter().position(|&s| s == sat)
+        MP + self.biases.n_states()
     }
 
     /// Process one IMU sample (increments over `[t − dt, t]`).
@@ -554,7 +595,7 @@ impl InsFilter {
 
     /// Jacobian (6 × n) of the antenna [position; velocity] w.r.t. the error state.
     fn antenna_jacobian(&self) -> DMatrix<f64> {
-        let n = self.n();
+        let n = N_INS;
         let c = self.nav.att_ecef_from_body.to_rotation_matrix().into_inner();
         let l = self.cfg.lever_arm_b_m.0;
         let omega_eb = self.last_omega_ib_b - c.transpose() * earth_rate_ecef_rad_s().0;
@@ -567,58 +608,6 @@ impl InsFilter {
         j.view_mut((3, ATT), (3, 3)).copy_from(&(-skew(&(c * omega_eb.cross(&l)))));
         j.view_mut((3, BG), (3, 3)).copy_from(&(c * skew(&l)));
         j
-    }
-
-    /// Add the multipath (and, with the model on, correction-error) states of `sat` at 0 with
-    /// their stationary variances.
-    fn add_sat(&mut self, sat: SatId, el_rad: f64, age_s: Option<f64>, t: GpsTime) {
-        let n = self.n();
-        let s = self.states_per_satellite();
-        let p = std::mem::replace(&mut self.p, DMatrix::zeros(0, 0));
-        self.p = p.insert_rows(n, s, 0.0).insert_columns(n, s, 0.0);
-        self.p[(n, n)] = self.cfg.mp_variance_m2(el_rad);
-        let ce = self.cfg.correction_error.variance_m2(age_s);
-        if s == 2 {
-            self.p[(n + 1, n + 1)] = ce;
-        }
-        self.mp.resize(self.mp.len() + s, 0.0);
-        self.mp_sats.push(sat);
-        self.mp_last_seen.push(t);
-        self.mp_el_rad.push(el_rad);
-        self.ce_age_s.push(age_s);
-        self.ce_var_m2.push(ce);
-    }
-
-    /// Remove the bias states of the `i`-th tracked satellite (rows and columns deleted).
-    fn remove_sat(&mut self, i: usize) {
-        let s = self.states_per_satellite();
-        let k = MP + s * i;
-        let p = std::mem::replace(&mut self.p, DMatrix::zeros(0, 0));
-        self.p = p.remove_rows(k, s).remove_columns(k, s);
-        self.mp.drain(s * i..s * i + s);
-        self.mp_sats.remove(i);
-        self.mp_last_seen.remove(i);
-        self.mp_el_rad.remove(i);
-        self.ce_age_s.remove(i);
-        self.ce_var_m2.remove(i);
-    }
-
-    fn manage_satellites(&mut self, epoch: &GnssEpoch) {
-        for m in &epoch.meas {
-            if let Some(i) = self.mp_index(m.sat) {
-                self.mp_last_seen[i] = epoch.t;
-                self.mp_el_rad[i] = m.el_rad;
-                self.ce_age_s[i] = m.correction_age_s;
-            }
-        }
-        let mut i = 0;
-        while i < self.mp_sats.len() {
-            if epoch.t.seconds_since(self.mp_last_seen[i]) > self.cfg.drop_after_s {
-                self.remove_sat(i);
-            } else {
-                i += 1;
-            }
-        }
     }
 
     /// Covariance propagation over the GNSS interval (eq. 31) with the accumulated Φ, Q.
@@ -635,88 +624,16 @@ impl InsFilter {
         // the gap guard decides whether that is acceptable.
         self.phi.view_mut((0, 0), (N_INS, N_INS)).copy_from(&self.acc.phi);
         self.q.view_mut((0, 0), (N_INS, N_INS)).copy_from(&self.acc.q);
-        let stride = self.states_per_satellite();
-        super::predict_bias_states(
-            dt_s,
-            self.cfg.mp_tau_s,
-            |el| self.cfg.mp_variance_m2(el),
-            &self.cfg.correction_error,
-            (MP, stride),
-            (&self.mp_el_rad, &self.ce_age_s),
-            &mut self.ce_var_m2,
-            &mut self.phi,
-            &mut self.q,
-        );
-        // The bias estimates (laid out as their states, from MP) decay with their Φ.
-        for (j, b) in self.mp.iter_mut().enumerate() {
-            *b *= self.phi[(MP + j, MP + j)];
-        }
+        self.biases.predict(dt_s, &mut self.phi, &mut self.q);
         self.acc.reset();
         kalman::predict_covariance(&mut self.p, &self.phi, &self.q, &mut self.ws)?;
         Ok(())
     }
 
-    /// Build the linearized DD measurement at the nominal state, extrapolated by `lag_s`.
-    fn measurement(
-        &mut self,
-        epoch: &GnssEpoch,
-        lag_s: f64,
-        counts: &mut MeasurementCounts,
-    ) -> Result<Option<(SatId, LinearMeasurement)>, FilterError> {
+    /// The antenna at the nominal state, extrapolated by `lag_s`, and its Jacobian.
+    fn antenna_prior(&self, lag_s: f64) -> AntennaPrior {
         let (pa, va) = self.antenna();
-        let pa = Ecef(pa.0 + va.0 * lag_s);
-        let dd = match DdSet::form(epoch, &pa, &self.cfg.dd) {
-            Ok(dd) => dd,
-            Err(crate::ddiff::DdError::TooFewSatellites { available, .. }) => {
-                counts.sats_usable = available;
-                return Ok(None);
-            }
-            Err(e) => return Err(e.into()),
-        };
-        counts.sats_usable = dd.sats_used.len();
-        for &sat in &dd.sats_used {
-            if self.mp_index(sat).is_none() {
-                let m = epoch.meas.iter().find(|m| m.sat == sat);
-                let (el, age) = m.map_or((0.5, None), |m| (m.el_rad, m.correction_age_s));
-                self.add_sat(sat, el, age, epoch.t);
-            }
-        }
-        let n = self.n();
-        let s = self.states_per_satellite();
-        let m = dd.rows.len();
-        let jac = self.antenna_jacobian();
-        let mut h = DMatrix::zeros(m, n);
-        let mut dz = DVector::zeros(m);
-        let mut labels = Vec::with_capacity(m);
-        for (r, row) in dd.rows.iter().enumerate() {
-            let g = row.geometry();
-            let mut pred = row.predicted(&pa, &va);
-            let base = match row.kind {
-                DdKind::Pseudorange => {
-                    counts.pr_available += 1;
-                    if let (Some(is), Some(ip)) = (self.mp_index(row.sat), self.mp_index(row.pivot)) {
-                        // Multipath (and correction error) of the satellite, minus the pivot's.
-                        for d in 0..s {
-                            h[(r, MP + s * is + d)] += 1.0;
-                            h[(r, MP + s * ip + d)] -= 1.0;
-                            pred += self.mp[s * is + d] - self.mp[s * ip + d];
-                        }
-                    }
-                    0
-                }
-                DdKind::RangeRate => {
-                    counts.rr_available += 1;
-                    3
-                }
-            };
-            for c in 0..N_INS {
-                h[(r, c)] = g[0] * jac[(base, c)] + g[1] * jac[(base + 1, c)] + g[2] * jac[(base + 2, c)];
-            }
-            dz[r] = row.z - pred;
-            labels.push(RowLabel { kind: row.kind, sat: row.sat, pivot: row.pivot });
-        }
-        let r = dd.covariance(self.cfg.covariance);
-        Ok(Some((dd.pivot, LinearMeasurement { dz, h, r, labels })))
+        AntennaPrior { pos_m: Ecef(pa.0 + va.0 * lag_s), vel_m_s: va, jacobian: self.antenna_jacobian() }
     }
 
     /// Inject δx into the nominal state (closed loop) — the error state is then zero.
@@ -727,31 +644,30 @@ impl InsFilter {
         self.nav.att_ecef_from_body = UnitQuaternion::from_scaled_axis(eps) * self.nav.att_ecef_from_body;
         self.ba += dx.fixed_rows::<3>(BA);
         self.bg += dx.fixed_rows::<3>(BG);
-        for i in 0..self.mp.len() {
-            self.mp[i] += dx[MP + i];
-        }
+        self.biases.apply(dx);
     }
 
-    fn update(
-        &mut self,
-        epoch: &GnssEpoch,
-        lag_s: f64,
-    ) -> Result<(Option<SatId>, MeasurementCounts, Option<UpdateOutcome>), FilterError> {
-        let mut counts = MeasurementCounts { sats_input: epoch.meas.len(), ..Default::default() };
-        let Some((pivot, meas)) = self.measurement(epoch, lag_s, &mut counts)? else {
-            return Ok((None, counts, None));
-        };
-        let out = kalman::update(&mut self.p, &meas, &self.cfg.np, &mut self.ws)?;
-        self.inject(&out.dx);
-        for (i, l) in meas.labels.iter().enumerate() {
-            match (l.kind, out.screening.accepted[i]) {
-                (DdKind::Pseudorange, true) => counts.pr_used += 1,
-                (DdKind::Pseudorange, false) => counts.pr_rejected += 1,
-                (DdKind::RangeRate, true) => counts.rr_used += 1,
-                (DdKind::RangeRate, false) => counts.rr_rejected += 1,
-            }
+    /// The shared GNSS step, then the closed-loop injection.
+    fn update(&mut self, epoch: &GnssEpoch, lag_s: f64, adapt: bool) -> Result<GnssUpdate, FilterError> {
+        let antenna = self.antenna_prior(lag_s);
+        let opts = self.cfg.step_options();
+        let mut imu = ImuNoiseInflation { q: &self.q };
+        let mut none = gnss_step::NoInflation;
+        let inflation: &mut dyn gnss_step::Inflation = if adapt { &mut imu } else { &mut none };
+        let upd = gnss_step::update(
+            epoch,
+            &antenna,
+            &mut self.biases,
+            &mut self.p,
+            &opts,
+            inflation,
+            &mut self.ws,
+        )?;
+        if let Some(out) = &upd.outcome {
+            let dx = out.dx.clone();
+            self.inject(&dx);
         }
-        Ok((Some(pivot), counts, Some(out)))
+        Ok(upd)
     }
 
     fn check_health(&self) -> Result<(), Divergence> {
@@ -763,7 +679,7 @@ impl InsFilter {
             .chain(self.nav.att_ecef_from_body.coords.iter())
             .chain(self.ba.iter())
             .chain(self.bg.iter())
-            .chain(self.mp.iter());
+            .chain(self.biases.estimates().iter());
         if let Some(index) = nav_vals.enumerate().find(|(_, v)| !v.is_finite()).map(|(i, _)| i) {
             return Err(Divergence::NonFiniteState { index });
         }
@@ -778,13 +694,12 @@ impl InsFilter {
         t: GpsTime,
         status: SolutionStatus,
         reinit: Option<Divergence>,
-        pivot: Option<SatId>,
-        counts: MeasurementCounts,
-        out: Option<UpdateOutcome>,
+        upd: GnssUpdate,
     ) -> Solution {
+        let GnssUpdate { pivot, counts, outcome: out, .. } = upd;
         let (pa, va) = self.antenna();
         let j = self.antenna_jacobian();
-        let c = &j * &self.p * j.transpose();
+        let c = &j * self.p.view((0, 0), (N_INS, N_INS)) * j.transpose();
         let cov = Matrix6::from_fn(|a, b| 0.5 * (c[(a, b)] + c[(b, a)]));
         let (innovations, innovation_cov, innovation_labels, nis) = match out {
             Some(o) if !o.labels.is_empty() => (o.innovations, o.s, o.labels, Some(o.nis)),
@@ -811,31 +726,6 @@ impl InsFilter {
         }
     }
 
-    fn aligning_solution(&self, fix: &PointFix, vel: Ecef, reinit: Option<Divergence>) -> Solution {
-        let mut cov = Matrix6::zeros();
-        cov.fixed_view_mut::<3, 3>(0, 0).copy_from(&fix.cov_pos_m2);
-        let cv = fix.cov_vel_m2_s2.unwrap_or(Matrix3::identity() * 1e2);
-        cov.fixed_view_mut::<3, 3>(3, 3).copy_from(&cv);
-        Solution {
-            t: fix.t,
-            pos_m: fix.pos_m,
-            vel_m_s: vel,
-            cov_pos_vel: cov,
-            status: SolutionStatus::Aligning,
-            reinit,
-            pivot: None,
-            counts: MeasurementCounts {
-                sats_input: fix.sats_used + fix.excluded.len(),
-                sats_usable: fix.sats_used,
-                ..Default::default()
-            },
-            innovations: DVector::zeros(0),
-            innovation_cov: DMatrix::zeros(0, 0),
-            innovation_labels: Vec::new(),
-            nis: None,
-        }
-    }
-
     /// Start the EKF at `epoch` from the LS `fix` with the attitude of `start`.
     fn start_running(
         &mut self,
@@ -854,12 +744,7 @@ impl InsFilter {
             vel_m_s: Ecef(vel.0 - att * w_eb.cross(&l)),
             att_ecef_from_body: att,
         };
-        self.mp.clear();
-        self.mp_sats.clear();
-        self.mp_last_seen.clear();
-        self.mp_el_rad.clear();
-        self.ce_age_s.clear();
-        self.ce_var_m2.clear();
+        self.biases.clear();
         self.p = DMatrix::zeros(N_INS, N_INS);
         let g = fix.pos_m.to_geodetic();
         let c_en = g.rot_ned_from_ecef().transpose();
@@ -905,9 +790,9 @@ impl InsFilter {
         self.running = true;
         self.provisional = None;
         self.leveller.clear();
-        self.rejection_run = 0;
+        self.guard.reset();
         self.imu_fault = None;
-        self.fix_history.clear();
+        self.consensus.clear();
         self.last_gnss_t = Some(epoch.t);
         // Leave out the satellites the LS fault exclusion flagged (the vague prior cannot
         // screen outliers), as the PVA filter does.
@@ -922,12 +807,10 @@ impl InsFilter {
             &clean
         };
         let lag = self.imu_lag_s(epoch.t);
-        let upd = self.update(used, lag);
+        let upd = self.update(used, lag, false);
         let health = self.check_health();
         match (upd, health) {
-            (Ok((pivot, counts, out)), Ok(())) => {
-                Ok(self.solution(epoch.t, SolutionStatus::Initialized, reinit, pivot, counts, out))
-            }
+            (Ok(upd), Ok(())) => Ok(self.solution(epoch.t, SolutionStatus::Initialized, reinit, upd)),
             (Err(e), _) => {
                 self.reset();
                 Err(e)
@@ -982,6 +865,25 @@ impl InsFilter {
                 levelled: true,
             });
             self.mech.reset();
+            // (2′) Gyrocompass where the gyro can sense the Earth rate.
+            let gyro = &self.cfg.imu.gyro;
+            let yaw_sigma = align::gyrocompass_sigma_rad(
+                gyro.bias_sigma,
+                gyro.white_n,
+                self.cfg.level_window_s,
+                g.lat_rad,
+                tilt,
+            );
+            if yaw_sigma <= self.cfg.gyrocompass_max_sigma_rad
+                && fix.rms_residual_m <= self.cfg.init_max_rms_m
+                && self.consensus.agrees(&fix)
+            {
+                let yaw = align::gyrocompass_yaw_rad(&self.detector.mean_omega(), roll, pitch);
+                let att = align::attitude_ecef_from_body(&g, roll, pitch, yaw);
+                let start =
+                    AttitudeStart { att, tilt_sigma_rad: tilt, yaw_sigma_rad: yaw_sigma, levelled: true };
+                return self.start_running(epoch, &fix, vel, start, reinit);
+            }
         }
         // The in-motion levelling's GNSS interval ends here.
         if self.cfg.motion_level {
@@ -990,12 +892,12 @@ impl InsFilter {
         // (2) Heading from the GNSS velocity once moving — from a self-consistent fix only:
         // the vague prior cannot screen outliers, and a start metres off with a tight
         // covariance afterwards never recovers (the residual test then rejects good data).
-        let fix_clean = fix.rms_residual_m <= self.cfg.init_max_rms_m && self.consensus(&fix);
+        let fix_clean = fix.rms_residual_m <= self.cfg.init_max_rms_m && self.consensus.agrees(&fix);
         let Some(yaw) = align::heading_from_velocity(&vel_ned, self.cfg.heading_min_speed_m_s) else {
-            return Ok(self.aligning_solution(&fix, vel, reinit));
+            return Err(FilterError::Aligning { t: epoch.t, after: reinit });
         };
         if !fix_clean {
-            return Ok(self.aligning_solution(&fix, vel, reinit));
+            return Err(FilterError::Aligning { t: epoch.t, after: reinit });
         }
         // The stationary levelling carried forward by the gyros, if any.
         let stationary = self.provisional.map(|pv| {
@@ -1023,7 +925,7 @@ impl InsFilter {
             self.mech.reset();
             return self.start_running(epoch, &fix, vel, start, reinit);
         }
-        Ok(self.aligning_solution(&fix, vel, reinit))
+        Err(FilterError::Aligning { t: epoch.t, after: reinit })
     }
 
     /// Close the in-motion levelling's GNSS interval at this epoch's fix (or forget the
@@ -1110,38 +1012,6 @@ impl InsFilter {
         })
     }
 
-    /// Consensus of the recent least-squares fixes (as the PVA filter's initialization): the
-    /// last `init_consensus_epochs` fixes, each propagated to this epoch with the mean of its
-    /// and this epoch's velocity, agree with this epoch's within `init_consensus_m`. §IX-A outliers hit random
-    /// satellites every epoch, so fixes spoiled by undetected faults scatter by metres.
-    fn consensus(&mut self, fix: &PointFix) -> bool {
-        let n_req = self.cfg.init_consensus_epochs.max(1);
-        let t = fix.t;
-        self.fix_history.retain(|(tf, _, _)| t.seconds_since(*tf) <= 10.0 * n_req as f64 && *tf < t);
-        self.fix_history.push((t, fix.pos_m, fix.vel_m_s));
-        while self.fix_history.len() > n_req {
-            self.fix_history.remove(0);
-        }
-        let agreeing = self
-            .fix_history
-            .iter()
-            .filter(|(tf, p, v)| {
-                // Trapezoid with this epoch's velocity: exact for constant acceleration (a
-                // car pulling away at 2 m/s² moves 4 m more in 2 s than v·Δt predicts).
-                let dt = t.seconds_since(*tf);
-                let v_mean = match (v, fix.vel_m_s) {
-                    (Some(a), Some(b)) => 0.5 * (a.0 + b.0),
-                    (Some(a), None) => a.0,
-                    (None, Some(b)) => b.0,
-                    (None, None) => Vector3::zeros(),
-                };
-                let pred = p.0 + v_mean * dt;
-                (pred - fix.pos_m.0).norm() <= self.cfg.init_consensus_m
-            })
-            .count();
-        agreeing >= n_req
-    }
-
     /// Re-initialize in motion after `reason`, keeping the last finite roll/pitch.
     fn restart(&mut self, epoch: &GnssEpoch, reason: Divergence) -> Result<Solution, FilterError> {
         let att_ok = self.nav.att_ecef_from_body.coords.iter().all(|v| v.is_finite());
@@ -1156,18 +1026,17 @@ impl InsFilter {
             self.reset();
             return self.align_epoch(epoch, Some(reason));
         }
-        if !(fix.rms_residual_m <= self.cfg.init_max_rms_m && self.consensus(&fix)) {
+        if !(fix.rms_residual_m <= self.cfg.init_max_rms_m && self.consensus.agrees(&fix)) {
             // Not a fix to restart from: keep the attitude as a provisional one (tilt σ 2°)
             // and start at the first clean, consensual fix in motion (alignment path).
             self.running = false;
             self.acc.reset();
             self.imu_fault = None;
-            self.rejection_run = 0;
+            self.guard.reset();
             self.provisional =
                 Some(Provisional { nav: self.nav, tilt_sigma_rad: 2f64.to_radians(), levelled: false });
             self.last_gnss_t = Some(epoch.t);
-            let vel = fix.vel_m_s.unwrap_or(Ecef::zeros());
-            return Ok(self.aligning_solution(&fix, vel, Some(reason)));
+            return Err(FilterError::Aligning { t: epoch.t, after: Some(reason) });
         }
         let vel = fix.vel_m_s.unwrap_or(Ecef::zeros());
         let g = fix.pos_m.to_geodetic();
@@ -1217,25 +1086,19 @@ impl RoverFilter for InsFilter {
             return self.restart(epoch, d);
         }
         self.last_gnss_t = Some(epoch.t);
-        self.manage_satellites(epoch);
-        let step = self.predict_covariance(dt).and_then(|_| self.update(epoch, lag));
+        self.biases.refresh(epoch, self.cfg.drop_after_s, &mut self.p);
+        let step = self.predict_covariance(dt).and_then(|_| self.update(epoch, lag, true));
         let result = match step {
             Ok(r) => self.check_health().map(|_| r),
             Err(FilterError::Kalman(k)) => Err(Divergence::Kalman(k)),
             Err(e) => return Err(e),
         };
         match result {
-            Ok((pivot, counts, out)) => {
-                if counts.pr_available > 0 && 2 * counts.pr_rejected > counts.pr_available {
-                    self.rejection_run += 1;
-                } else {
-                    self.rejection_run = 0;
+            Ok(upd) => {
+                if let Some(d) = self.guard.observe(&upd.counts) {
+                    return self.restart(epoch, d);
                 }
-                if self.cfg.max_rejection_epochs > 0 && self.rejection_run >= self.cfg.max_rejection_epochs {
-                    let epochs = self.rejection_run;
-                    return self.restart(epoch, Divergence::PersistentRejection { epochs });
-                }
-                Ok(self.solution(epoch.t, SolutionStatus::Updated, None, pivot, counts, out))
+                Ok(self.solution(epoch.t, SolutionStatus::Updated, None, upd))
             }
             Err(d) => self.restart(epoch, d),
         }
@@ -1269,18 +1132,13 @@ impl RoverFilter for InsFilter {
         self.leveller.clear();
         self.mech.reset();
         self.acc.reset();
-        self.mp.clear();
-        self.mp_sats.clear();
-        self.mp_last_seen.clear();
-        self.mp_el_rad.clear();
-        self.ce_age_s.clear();
-        self.ce_var_m2.clear();
+        self.biases.clear();
         self.p = DMatrix::zeros(N_INS, N_INS);
         self.ba = Vector3::zeros();
         self.bg = Vector3::zeros();
-        self.rejection_run = 0;
+        self.guard.reset();
         self.imu_fault = None;
-        self.fix_history.clear();
+        self.consensus.clear();
     }
 }
 

@@ -210,6 +210,16 @@ fn cfg_precise(lever: Vector3<f64>) -> InsConfig {
     }
 }
 
+/// The solution of an epoch, `None` while the filter aligns (it reports none then); any other
+/// error fails the test.
+fn running(r: &Result<Solution, FilterError>) -> Option<&Solution> {
+    match r {
+        Ok(s) => Some(s),
+        Err(FilterError::Aligning { .. }) => None,
+        Err(e) => panic!("{e}"),
+    }
+}
+
 fn run_filter(f: &mut InsFilter, run: &Run) -> Vec<Result<Solution, FilterError>> {
     let mut out = Vec::new();
     let mut k = 0;
@@ -223,36 +233,44 @@ fn run_filter(f: &mut InsFilter, run: &Run) -> Vec<Result<Solution, FilterError>
     out
 }
 
+/// Both starts of a navigation-grade INS on error-free data: gyrocompassing at rest (the car
+/// waits 30 s before pulling away; the 2 s levelling window fills at epoch 2) and, with the
+/// gyrocompass disabled, the heading from the GNSS velocity once the car moves. Either way
+/// centimetres and 0.1° after the U-turn.
 #[test]
 fn aligns_and_converges_with_error_free_imu() {
     let lever = Vector3::new(0.8, -0.3, -1.2);
     let run = simulate(170.0, &lever, 0.01, 0.001, 1);
-    let mut f = InsFilter::new(cfg_precise(lever)).unwrap();
-    let sols = run_filter(&mut f, &run);
-    let mut started = None;
-    for (k, s) in sols.iter().enumerate() {
-        let s = s.as_ref().unwrap();
-        if s.status == SolutionStatus::Initialized {
-            started = Some(k);
+    let gyrocompass = cfg_precise(lever);
+    let from_motion = InsConfig { gyrocompass_max_sigma_rad: 0.0, ..cfg_precise(lever) };
+    // Heading from motion needs ≥ 3 m/s: the car reaches it 1.5 s after pulling away at t = 30 s.
+    for (cfg, starts) in [(gyrocompass, 2..=3), (from_motion, 31..=33)] {
+        let mut f = InsFilter::new(cfg).unwrap();
+        let sols = run_filter(&mut f, &run);
+        let mut started = None;
+        for (k, s) in sols.iter().enumerate() {
+            let Some(s) = running(s) else { continue };
+            if s.status == SolutionStatus::Initialized {
+                started = Some(k);
+            }
+            assert!(s.pos_m.iter().all(|v| v.is_finite()));
         }
-        assert!(s.pos_m.iter().all(|v| v.is_finite()));
+        let k0 = started.expect("alignment completed");
+        assert!(starts.contains(&k0), "started at epoch {k0}, expected {starts:?}");
+        // After the U-turn (ends at t ≈ 68 s): centimetres and 0.1°.
+        const POS_TOL_M: f64 = 0.05;
+        const ATT_TOL_RAD: f64 = 0.1 * std::f64::consts::PI / 180.0;
+        for (k, s) in sols.iter().enumerate().skip(75) {
+            let s = running(s).expect("running after the U-turn");
+            let tr = &run.truth[k];
+            let pa = tr.nav.antenna_position_m(&Body(lever));
+            let e = (s.pos_m.0 - pa.0).norm();
+            assert!(e < POS_TOL_M, "epoch {k}: position error {e} m");
+        }
+        let last = run.truth.last().unwrap();
+        let eps = attitude_error_ecef_rad(&last.nav.att_ecef_from_body, &f.nav_state().att_ecef_from_body);
+        assert!(eps.norm() < ATT_TOL_RAD, "attitude error {} deg", eps.norm().to_degrees());
     }
-    // Heading needs ≥ 3 m/s: the car reaches it 1.5 s after pulling away at t = 30 s.
-    let k0 = started.expect("alignment completed");
-    assert!((31..=33).contains(&k0), "started at epoch {k0}");
-    // After the U-turn (ends at t ≈ 68 s): centimetres and 0.1°.
-    const POS_TOL_M: f64 = 0.05;
-    const ATT_TOL_RAD: f64 = 0.1 * std::f64::consts::PI / 180.0;
-    for (k, s) in sols.iter().enumerate().skip(75) {
-        let s = s.as_ref().unwrap();
-        let tr = &run.truth[k];
-        let pa = tr.nav.antenna_position_m(&Body(lever));
-        let e = (s.pos_m.0 - pa.0).norm();
-        assert!(e < POS_TOL_M, "epoch {k}: position error {e} m");
-    }
-    let last = run.truth.last().unwrap();
-    let eps = attitude_error_ecef_rad(&last.nav.att_ecef_from_body, &f.nav_state().att_ecef_from_body);
-    assert!(eps.norm() < ATT_TOL_RAD, "attitude error {} deg", eps.norm().to_degrees());
 }
 
 #[test]
@@ -266,8 +284,10 @@ fn attitude_converges_after_the_u_turn_and_holds_through_the_stop() {
             f.process_imu_sample(&run.imu[k]).unwrap();
             k += 1;
         }
-        let s = f.process_gnss(ep).unwrap();
+        let r = f.process_gnss(ep);
+        let s = running(&r);
         if e >= 70 {
+            let s = s.expect("running after the U-turn");
             let tr = &run.truth[e];
             let eps = attitude_error_ecef_rad(&tr.nav.att_ecef_from_body, &f.nav_state().att_ecef_from_body);
             assert!(
@@ -321,7 +341,8 @@ fn starts_in_motion_without_a_stop_and_converges() {
                 f.process_imu_sample(&run.imu[k]).unwrap();
                 k += 1;
             }
-            let s = f.process_gnss(ep).unwrap();
+            let r = f.process_gnss(ep);
+            let Some(s) = running(&r) else { continue };
             if let (true, Some(_)) = (f.is_running(), start) {
                 let tr = &run.truth[e];
                 let g = tr.nav.pos_m.to_geodetic();
@@ -384,7 +405,7 @@ fn a_spoiled_velocity_epoch_does_not_spoil_the_motion_start() {
     let started_at = |run: &Run| {
         let mut f = InsFilter::new(cfg).unwrap();
         let sols = run_filter(&mut f, run);
-        sols.iter().position(|s| s.as_ref().unwrap().status == SolutionStatus::Initialized)
+        sols.iter().position(|s| running(s).is_some_and(|s| s.status == SolutionStatus::Initialized))
     };
     let clean = started_at(&run).expect("clean start");
     let tr = run.truth[clean].nav;
@@ -395,7 +416,7 @@ fn a_spoiled_velocity_epoch_does_not_spoil_the_motion_start() {
     }
     let mut f = InsFilter::new(cfg).unwrap();
     let sols = run_filter(&mut f, &run);
-    let k = sols.iter().position(|s| s.as_ref().unwrap().status == SolutionStatus::Initialized);
+    let k = sols.iter().position(|s| running(s).is_some_and(|s| s.status == SolutionStatus::Initialized));
     let k = k.expect("started after the spoiled epoch left the window");
     println!("clean start at epoch {clean}, with a spoiled velocity at {clean}: epoch {k}");
     assert!(k > clean, "started on the spoiled window at {k}");
@@ -435,6 +456,10 @@ fn gap_and_corrupt_imu_trigger_typed_reinit_not_nan() {
                     saw_gap = true;
                 }
             }
+            // A restart whose fix is not yet consensual goes back to alignment.
+            Err(FilterError::Aligning { after, .. }) => {
+                saw_gap |= matches!(after, Some(Divergence::Gap { .. }))
+            }
             Err(err) => panic!("epoch {e}: {err}"),
         }
     }
@@ -473,7 +498,8 @@ fn matched_nees(runs: usize, duration_s: f64) -> (f64, f64, f64) {
                 f.process_imu_sample(&run.imu[k]).unwrap();
                 k += 1;
             }
-            f.process_gnss(ep).unwrap();
+            let r = f.process_gnss(ep);
+            running(&r);
             if !f.is_running() {
                 first_running = first_running.max(e + 1);
                 continue;
@@ -565,59 +591,9 @@ fn error_state_dimension_follows_the_correction_error_model() {
         assert_eq!(m, 8);
         assert_eq!(f.states_per_satellite(), stride);
         assert_eq!(f.covariance().shape(), (15 + stride * m, 15 + stride * m));
-        assert_eq!(f.mp.len(), stride * m);
+        assert_eq!(f.biases.n_states(), stride * m);
     }
     assert_eq!(InsFilter::new(InsConfig::default()).unwrap().states_per_satellite(), 1);
-}
-
-/// Removing a satellite deletes its own states only: the other satellites' bias estimates,
-/// variances and correlations (with each other and the 15 inertial states) are kept at their
-/// shifted indices; one added later is appended at 0 with its prior variance(s). Both modes.
-#[test]
-fn bias_states_follow_their_satellite_on_removal_and_addition() {
-    let run = simulate(60.0, &cfg_noisy().lever_arm_b_m.0, 0.3, 0.02, 5);
-    for model in [CorrectionErrorModel::none(), CorrectionErrorModel::base_monitor()] {
-        let (mut f, _) = run_with_model(cfg_noisy(), model, &run, Some(60.0), None);
-        assert!(f.is_running());
-        let s = f.states_per_satellite();
-        let sats = f.tracked().to_vec();
-        let (mp0, p0) = (f.mp.clone(), f.covariance().clone());
-        assert!(mp0.iter().all(|v| *v != 0.0), "estimates not trivially zero");
-        let gone = 2;
-        f.remove_sat(gone);
-        assert!(!f.tracked().contains(&sats[gone]));
-        assert_eq!(f.mp.len(), s * (sats.len() - 1));
-        let mut map: Vec<(usize, usize)> = (0..MP).map(|k| (k, k)).collect();
-        for (i, &sat) in sats.iter().enumerate().filter(|&(i, _)| i != gone) {
-            let j = f.mp_index(sat).unwrap();
-            for d in 0..s {
-                assert_eq!(f.mp[s * j + d], mp0[s * i + d], "{sat} state {d}");
-                map.push((MP + s * j + d, MP + s * i + d));
-            }
-        }
-        assert_eq!(map.len(), f.covariance().nrows());
-        for &(a, oa) in &map {
-            for &(b, ob) in &map {
-                assert_eq!(f.covariance()[(a, b)], p0[(oa, ob)], "P[{a},{b}] (was [{oa},{ob}])");
-            }
-        }
-        let t = f.last_gnss_t.unwrap();
-        f.add_sat(sats[gone], 0.6, Some(60.0), t);
-        let k = MP + s * f.mp_index(sats[gone]).unwrap();
-        assert_eq!(k, MP + s * (sats.len() - 1));
-        assert_eq!(f.covariance().nrows(), k + s);
-        assert_eq!(f.covariance()[(k, k)], f.cfg.mp_variance_m2(0.6));
-        if s == 2 {
-            assert_eq!(f.covariance()[(k + 1, k + 1)], model.variance_m2(Some(60.0)));
-        }
-        for d in 0..s {
-            assert_eq!(f.mp[k - MP + d], 0.0);
-            for j in 0..k {
-                assert_eq!(f.covariance()[(k + d, j)], 0.0);
-                assert_eq!(f.covariance()[(j, k + d)], 0.0);
-            }
-        }
-    }
 }
 
 /// With the model off the correction-error states are not allocated; the old layout kept
@@ -635,7 +611,10 @@ fn model_off_matches_the_old_floor_layout() {
     assert_eq!((f_off.states_per_satellite(), f_old.states_per_satellite()), (1, 2));
     let (mut max_dp, mut max_dv, mut n7) = (0.0f64, 0.0f64, 0);
     for (k, (a, b)) in off.iter().zip(&old).enumerate() {
-        let (a, b) = (a.as_ref().unwrap(), b.as_ref().unwrap());
+        let (Some(a), Some(b)) = (running(a), running(b)) else {
+            assert_eq!(running(a).is_some(), running(b).is_some(), "epoch {k}");
+            continue;
+        };
         assert_eq!(a.status, b.status, "epoch {k}");
         assert_eq!(a.counts, b.counts, "epoch {k}");
         n7 += usize::from(a.status == SolutionStatus::Updated && a.counts.sats_usable == 7);
@@ -645,7 +624,7 @@ fn model_off_matches_the_old_floor_layout() {
     assert!(n7 >= 9, "{n7} updates with the satellite lost");
     assert_eq!(f_off.tracked(), f_old.tracked());
     for (i, sat) in f_off.tracked().iter().enumerate() {
-        let d = (f_off.mp[i] - f_old.mp[2 * i]).abs();
+        let d = (f_off.biases.estimates()[i] - f_old.biases.estimates()[2 * i]).abs();
         assert!(d < 1e-4, "{sat}: multipath estimates differ by {d} m");
     }
     eprintln!("model off vs old floor layout: max |Δp| {max_dp:.2e} m, |Δv| {max_dv:.2e} m/s");

@@ -613,67 +613,6 @@ fn state_dimension_follows_the_correction_error_model() {
     assert_eq!(PvaFilter::new(PvaConfig::default()).unwrap().states_per_satellite(), 1);
 }
 
-/// Removing a satellite deletes its own states only: every other satellite's bias states
-/// keep their values, variances and correlations (with each other and with p, v, a), now at
-/// their shifted indices; a satellite added later goes to the end at 0 with its prior
-/// variance(s), uncorrelated. Both modes (stride 1 and 2).
-#[test]
-fn bias_states_follow_their_satellite_on_removal_and_addition() {
-    for model in [CorrectionErrorModel::none(), CorrectionErrorModel::base_monitor()] {
-        let cfg = PvaConfig { correction_error: model, ..PvaConfig::default() };
-        let (mut f, _) = run_world(cfg, 12, 40, Some(60.0));
-        let s = f.states_per_satellite();
-        let sats = f.tracked().to_vec();
-        assert!(sats.len() >= 6, "{} satellites", sats.len());
-        let (x0, p0) = (f.state().clone(), f.covariance().clone());
-        let old_index: Vec<usize> = sats.iter().map(|&sat| f.mp_index(sat).unwrap()).collect();
-        assert!(old_index.iter().enumerate().all(|(i, &k)| k == MP + s * i));
-        // The estimates are not trivially zero (the test would not see a shift otherwise).
-        assert!(x0.rows(MP, x0.len() - MP).iter().all(|v| *v != 0.0));
-        let gone = 1;
-        f.remove_state(gone);
-        assert_eq!(f.tracked().len(), sats.len() - 1);
-        assert!(!f.tracked().contains(&sats[gone]));
-        assert_eq!(f.state().len(), MP + s * (sats.len() - 1));
-        // Old index of every state still present: p, v, a, then the remaining satellites'.
-        let mut map: Vec<(usize, usize)> = (0..MP).map(|k| (k, k)).collect();
-        for (i, &sat) in sats.iter().enumerate().filter(|&(i, _)| i != gone) {
-            let k = f.mp_index(sat).unwrap();
-            for d in 0..s {
-                map.push((k + d, old_index[i] + d));
-            }
-        }
-        assert_eq!(map.len(), f.state().len());
-        for &(a, oa) in &map {
-            assert_eq!(f.state()[a], x0[oa], "state {a} (was {oa})");
-            for &(b, ob) in &map {
-                assert_eq!(f.covariance()[(a, b)], p0[(oa, ob)], "P[{a},{b}] (was [{oa},{ob}])");
-            }
-        }
-        // Add it back: appended at the end, existing indices unchanged.
-        let before: Vec<usize> = f.tracked().iter().map(|&sat| f.mp_index(sat).unwrap()).collect();
-        let t = f.t.unwrap();
-        f.add_sat(sats[gone], 0.6, Some(60.0), t);
-        let after: Vec<usize> =
-            f.tracked()[..before.len()].iter().map(|&sat| f.mp_index(sat).unwrap()).collect();
-        assert_eq!(before, after);
-        let k = f.mp_index(sats[gone]).unwrap();
-        assert_eq!(k, MP + s * (sats.len() - 1));
-        assert_eq!(f.state().len(), k + s);
-        assert_eq!(f.covariance()[(k, k)], cfg.mp_variance_m2(0.6));
-        if s == 2 {
-            assert_eq!(f.covariance()[(k + 1, k + 1)], model.variance_m2(Some(60.0)));
-        }
-        for d in 0..s {
-            assert_eq!(f.state()[k + d], 0.0);
-            for j in 0..k {
-                assert_eq!(f.covariance()[(k + d, j)], 0.0);
-                assert_eq!(f.covariance()[(j, k + d)], 0.0);
-            }
-        }
-    }
-}
-
 /// With the model off the filter no longer carries the correction-error states; the old
 /// layout kept them at the floor variance 10⁻⁶ m² (σ = 1 mm). A model that is active but
 /// always at the floor (σ₀ = 10⁻⁹ m, q = k = 0) reproduces that old layout exactly, so the

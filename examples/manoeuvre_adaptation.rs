@@ -1,0 +1,66 @@
+//! The PVA filter's manoeuvre adaptation measured (issue 14, item 2): the largest process-noise
+//! inflation factor λ_max that the shared GNSS step may apply when most Doppler rows fail at
+//! once (`estimator::filter::gnss_step`), swept over the default drive with several world
+//! seeds, and the error-free drive. Prints mean / max horizontal error and the percentage of
+//! epochs within 1 m over the epochs after the 500 s warm-up.
+//!
+//! Run: `cargo run --release --example manoeuvre_adaptation [SEEDS]` (default 6 seeds).
+
+use dgnss::experiment::{load_scenario, prepare, warmup_s};
+use dgnss::pipeline::{run_rover, RunSpec};
+use estimator::dgnss::CorrectionKind;
+use estimator::filter::pva::{PvaConfig, PvaFilter};
+use estimator::filter::RoverFilter;
+use rayon::prelude::*;
+use std::path::Path;
+
+fn main() {
+    let seeds: u64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(6);
+    let lambdas = [0.0, 10.0, 100.0, 1000.0, 10000.0];
+    let mut worlds = vec![("error-free drive".to_string(), {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/error-free-drive.toml");
+        load_scenario(Some(&p)).expect("scenario").scenario
+    })];
+    let base = load_scenario(None).expect("built-in scenario").scenario;
+    for k in 0..seeds {
+        let mut sc = base.clone();
+        sc.seed = 9000 + k;
+        worlds.push((format!("default drive, seed {}", sc.seed), sc));
+    }
+    let rows: Vec<Vec<String>> = worlds
+        .par_iter()
+        .map(|(label, sc)| {
+            let p = prepare(sc).expect("prepare");
+            let from = warmup_s(&p);
+            let spec =
+                RunSpec::for_scenario(sc, CorrectionKind::LineFit, None, sim::rng::run_seed(sc.seed, 0));
+            let mut filters: Vec<Box<dyn RoverFilter + Send>> = lambdas
+                .iter()
+                .map(|&l| {
+                    Box::new(
+                        PvaFilter::new(PvaConfig { max_inflation: l, ..PvaConfig::default() }).expect("cfg"),
+                    ) as Box<dyn RoverFilter + Send>
+                })
+                .collect();
+            let run = run_rover(&p.dataset, &spec, &mut filters).expect("run");
+            run.records
+                .iter()
+                .zip(&lambdas)
+                .map(|(recs, l)| {
+                    let h: Vec<f64> =
+                        recs.iter().filter(|r| r.t_s > from).map(|r| r.horizontal_m()).collect();
+                    let mean = h.iter().sum::<f64>() / h.len().max(1) as f64;
+                    let max = h.iter().copied().fold(0.0, f64::max);
+                    let within =
+                        100.0 * h.iter().filter(|e| **e <= 1.0).count() as f64 / h.len().max(1) as f64;
+                    format!("| {label} | {l} | {} | {mean:.3} | {max:.3} | {within:.1} |", h.len())
+                })
+                .collect()
+        })
+        .collect();
+    println!("| world | λ_max | epochs | H mean (m) | H max (m) | < 1 m H (%) |");
+    println!("|---|---|---|---|---|---|");
+    for r in rows.iter().flatten() {
+        println!("{r}");
+    }
+}
