@@ -101,13 +101,11 @@ pub struct CompensatedMeasurement {
 /// would average it away (measured: white inflation of R left the NEES optimistic and made
 /// the NIS conservative, `tests/prop_consistency.rs` module docs).
 ///
-/// Off by default ([`CorrectionErrorModel::none`], the seed's model): on the default drive the
-/// states make both filters consistent at large ℓ but less accurate — `dgnss run --latency
-/// 500`: INS mean H 1.09 → 1.49 m, < 1 m 71.9 → 18.5 %; PVA 1.37 → 1.57 m (ℓ = 0: INS
-/// 0.331 → 0.347 m) — because a per-satellite bias of σ_c ≈ 1 m leaves the double differences
-/// little to say about position; a longer τ_c (3000 s, 20 000 s) recovered only part of it
-/// (INS < 1 m 40 %, 54 %). Enable it where honest covariances matter more than the last
-/// decimetre (integrity, consistency tests): [`CorrectionErrorModel::base_monitor`],
+/// Off by default ([`CorrectionErrorModel::none`], the seed's model): a per-satellite bias of
+/// σ_c ≈ 1 m at large ℓ leaves the double differences less to say about position, so the
+/// states trade accuracy for consistent covariances; how much is measured in
+/// `docs/findings.md` (it changed with the filter fixes of issue 14). Enable it where honest
+/// covariances matter (integrity, consistency tests): [`CorrectionErrorModel::base_monitor`],
 /// `dgnss run --age-model`.
 ///
 /// [`CorrectionErrorModel::base_monitor`] parameters, from what the base station itself can compute, acting as its own
