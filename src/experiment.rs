@@ -8,14 +8,13 @@
 
 use crate::pipeline::{run_rover, Dataset, PipelineError, RunRecords, RunSpec};
 use estimator::ddiff::{CorrectionErrorModel, DdCovariance};
-use estimator::filter::ins::model::ImuErrorModel;
 use estimator::filter::ins::replay::ImuReplay;
 use estimator::filter::ins::{InsConfig, InsFilter};
 use estimator::filter::pva::{PvaConfig, PvaFilter};
 use estimator::filter::RoverFilter;
 use estimator::insmech::ImuSample;
 use sim::constellation::load_ephemerides;
-use sim::imu::{ImuSimulator, ImuSpec};
+use sim::imu::ImuSimulator;
 use sim::scenario::{Scenario, ScenarioError};
 use sim::world::{World, WorldConfig};
 use std::path::Path;
@@ -127,39 +126,26 @@ impl Default for FilterOptions {
     }
 }
 
-/// The estimator's model of the scenario's IMU: the navigation-grade model for a navigation
-/// or error-free IMU, the ADIS16360 model otherwise. The estimator keeps its own copy of the
-/// parameters (it must run without the simulator), so only the grade is taken over.
-fn filter_imu_model(spec: &ImuSpec) -> ImuErrorModel {
-    if *spec == ImuSpec::navigation_grade() || *spec == ImuSpec::error_free() {
-        ImuErrorModel::navigation_grade()
-    } else {
-        ImuErrorModel::adis16360()
-    }
-}
-
-/// PVA and GNSS/INS filters for `prepared`'s scenario, in that order.
+/// PVA and GNSS/INS filters for `prepared`'s scenario, in that order, with the assumptions of
+/// its `[filter]` section (never the world's truth settings) and the installation's lever arm
+/// and IMU rate; `opts` override γ (the CLI's `--gamma`), the DD covariance model and the
+/// aged-correction error model.
 pub fn filters(
     prepared: &Prepared,
     opts: FilterOptions,
 ) -> Result<Vec<Box<dyn RoverFilter + Send>>, ExperimentError> {
-    let mut pva = PvaConfig {
+    let sc = &prepared.scenario;
+    let settings = match opts.gamma {
+        Some(g) => sc.filter.with_gamma(g).map_err(setup)?,
+        None => sc.filter.clone(),
+    };
+    let pva =
+        PvaConfig { covariance: opts.covariance, correction_error: opts.correction_error, ..settings.pva() };
+    let ins = InsConfig {
         covariance: opts.covariance,
         correction_error: opts.correction_error,
-        ..PvaConfig::default()
+        ..settings.ins(sc.imu.antenna_lever_arm_b_m, 1.0 / sc.time.imu_rate_hz)
     };
-    let mut ins = InsConfig {
-        imu: filter_imu_model(&prepared.scenario.imu.spec),
-        lever_arm_b_m: prepared.scenario.imu.antenna_lever_arm_b_m,
-        imu_dt_s: 1.0 / prepared.scenario.time.imu_rate_hz,
-        covariance: opts.covariance,
-        correction_error: opts.correction_error,
-        ..InsConfig::default()
-    };
-    if let Some(g) = opts.gamma {
-        pva.np.gamma = g;
-        ins.np.gamma = g;
-    }
     let pva = PvaFilter::new(pva).map_err(setup)?;
     let ins = InsFilter::new(ins).map_err(setup)?;
     Ok(vec![Box::new(pva), Box::new(ImuReplay::new(ins, prepared.imu.clone()))])
@@ -175,9 +161,15 @@ pub fn run_filters(
     Ok(run_rover(&prepared.dataset, spec, &mut fs)?)
 }
 
-/// The base warm-up excluded from statistics: the line-fit window L (seed §VI-A).
+/// The base warm-up excluded from statistics: the line-fit window L (seed §VI-A), at most
+/// half the run. The one definition for `run`, the sweeps and the tests.
 pub fn warmup_s(prepared: &Prepared) -> f64 {
-    prepared.dataset.corrections.window_s.min(0.5 * prepared.scenario.time.duration_s)
+    warmup_for_s(&prepared.scenario.corrections, prepared.scenario.time.duration_s)
+}
+
+/// [`warmup_s`] before simulating: from the correction settings and the run's length.
+pub fn warmup_for_s(corrections: &estimator::dgnss::CorrectionConfig, duration_s: f64) -> f64 {
+    corrections.window_s.min(0.5 * duration_s)
 }
 
 #[cfg(test)]

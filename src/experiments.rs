@@ -126,10 +126,11 @@ pub fn run_seed(scenario_seed: u64, id: &str, index: usize) -> u64 {
     sim::rng::splitmix64(&mut s)
 }
 
-/// The rover white-noise model the filters assume: C/N0-scaled, 0.45 m code and 0.02 m/s
-/// range-rate σ at 47 dB-Hz (the u-blox M8T class of `[noise.rover]`, as `dgnss run` uses).
+/// The rover white-noise model the filters assume by default (`[filter]` defaults,
+/// [`estimator::filter::settings`]: C/N0-scaled, 0.45 m code and 0.02 m/s range-rate σ at
+/// 47 dB-Hz, from the DLL/FLL jitter formulas of a consumer L1 receiver).
 pub fn rover_noise() -> NoiseModel {
-    NoiseModel::Cn0 { sigma0_pr_m: 0.45, sigma0_rr_m_s: 0.02, cn0_ref_dbhz: 47.0 }
+    estimator::filter::settings::FilterSettings::default().noise()
 }
 
 fn spec_for(sc: &Scenario, kind: CorrectionKind, latency_s: f64, seed: u64) -> RunSpec {
@@ -165,6 +166,19 @@ pub struct LatencyParams {
     pub latencies_s: Vec<f64>,
     /// Correction kinds.
     pub kinds: Vec<String>,
+    /// Length of the scored span at the end of the run, s: every latency is scored on the same
+    /// epochs, t ≥ max(T − span, L + ℓ_max) (seed Fig. 2b: the N_d = 500 final epochs).
+    pub span_s: f64,
+}
+
+/// Default [`LatencyParams::span_s`]: the seed's N_d = 500 epochs at 1 Hz.
+pub const DEFAULT_SCORED_SPAN_S: f64 = 500.0;
+
+/// Start of the span every latency of a sweep is scored on, s since the start: the last
+/// `span_s` seconds of a `duration_s` run, but no earlier than L + ℓ_max (where the last
+/// latency's corrections from a full window begin to arrive).
+pub fn scored_from_s(warmup_s: f64, max_latency_s: f64, duration_s: f64, span_s: f64) -> f64 {
+    (duration_s - span_s).max(warmup_s + max_latency_s)
 }
 
 /// Latencies from..=to in steps of `step` (integer steps, no accumulated rounding).
@@ -225,6 +239,8 @@ pub struct LatencyResult {
     pub filters: Vec<FilterRow>,
     /// e_c per satellite.
     pub ec: Vec<SatEc>,
+    /// Start of the scored span (common to every latency of the sweep), s since the start.
+    pub scored_from_s: f64,
 }
 
 fn filter_rows(
@@ -302,13 +318,19 @@ pub fn sweep_latency(
 ) -> Result<usize, ExperimentError> {
     let sc = &loaded.scenario;
     let kinds: Vec<CorrectionKind> = params.kinds.iter().map(|k| parse_kind(k)).collect::<Result<_, _>>()?;
-    let max_latency_s = sc.time.duration_s - WARMUP_S;
+    let warmup = crate::experiment::warmup_for_s(&sc.corrections, sc.time.duration_s);
+    let max_latency_s = sc.time.duration_s - warmup;
     if let Some(l) = params.latencies_s.iter().find(|&&l| l >= max_latency_s) {
         return Err(ExperimentError::Invalid(format!(
-            "latency {l} s leaves no epoch to analyse: a {} s scenario has epochs after {WARMUP_S} s + latency only for latencies below {max_latency_s} s",
+            "latency {l} s leaves no epoch to analyse: a {} s scenario has epochs after {warmup} s + latency only for latencies below {max_latency_s} s",
             sc.time.duration_s
         )));
     }
+    if !(params.span_s.is_finite() && params.span_s > 0.0) {
+        return Err(ExperimentError::Invalid(format!("--span {}: must be > 0", params.span_s)));
+    }
+    let l_max = params.latencies_s.iter().copied().fold(0.0, f64::max);
+    let from_s = scored_from_s(warmup, l_max, sc.time.duration_s, params.span_s);
     let jobs: Vec<(f64, CorrectionKind)> =
         params.latencies_s.iter().flat_map(|&l| kinds.iter().map(move |&k| (l, k))).collect();
     let manifest = Manifest {
@@ -326,14 +348,14 @@ pub fn sweep_latency(
             let spec = spec_for(sc, kind, latency_s, run_seed(sc.seed, "latency", i));
             let mut filters = filter_set(p, NpTest::default().gamma).map_err(|e| e.to_string())?;
             let run = run_rover(d, &spec, &mut filters).map_err(|e| e.to_string())?;
-            // As the seed's Fig. 2b: the epochs whose correction c(t; t − ℓ) comes from a
-            // full L window, t > L + ℓ.
-            let from_s = WARMUP_S + latency_s;
+            // As the seed's Fig. 2b: every latency on the same final epochs, all of which get
+            // their correction c(t; t − ℓ) from a full L window (t ≥ L + ℓ_max).
             Ok(LatencyResult {
                 latency_s,
                 correction: kind_name(kind).into(),
                 filters: filter_rows(&run, from_s, expected_epochs(d, from_s))?,
                 ec: ec_per_satellite(d, kind, latency_s),
+                scored_from_s: from_s,
             })
         })?;
     finish_if_complete(out)?;
@@ -521,14 +543,14 @@ fn f(v: f64) -> String {
 /// The `latency.csv` text.
 pub fn latency_csv(results: &[LatencyResult]) -> String {
     let mut s = String::from(
-        "latency_s,correction,filter,mean_h_m,std_h_m,p95_h_m,within_1m_pct,ec_mean_m,ec_std_m\n",
+        "latency_s,correction,filter,mean_h_m,std_h_m,p95_h_m,within_1m_pct,ec_mean_m,ec_std_m,scored_from_s\n",
     );
     for r in results {
         let (ec_mean, ec_std) = pooled(&r.ec);
         for row in &r.filters {
             let _ = writeln!(
                 s,
-                "{},{},{},{},{},{},{:.2},{},{}",
+                "{},{},{},{},{},{},{:.2},{},{},{}",
                 r.latency_s,
                 r.correction,
                 row.filter,
@@ -537,7 +559,8 @@ pub fn latency_csv(results: &[LatencyResult]) -> String {
                 f(row.p95_h_m),
                 row.within_1m_pct,
                 f(ec_mean),
-                f(ec_std)
+                f(ec_std),
+                r.scored_from_s
             );
         }
     }
@@ -601,7 +624,10 @@ fn finalize_latency(scenario: &str, results: &[LatencyResult], out: &Path) -> Re
         }
     }
     LineChart {
-        title: format!("{scenario}: horizontal error vs correction latency, mean ± 1σ (seed Fig. 2b)"),
+        title: format!(
+            "{scenario}: H error vs latency, mean ± 1σ, same epochs t ≥ {:.0} s (Fig. 2b)",
+            results.first().map_or(0.0, |r| r.scored_from_s)
+        ),
         x_label: "correction latency ℓ, s".into(),
         y_label: "horizontal position error, m".into(),
         series: curves.iter().map(|((flt, k), pts)| to_series(format!("{flt}, {k}"), pts)).collect(),

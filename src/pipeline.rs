@@ -165,8 +165,8 @@ impl RunSpec {
 
     /// The run of `sc` that `dgnss run` makes: the scenario's channel (loss, outages, latency
     /// model) with the latency replaced by a fixed ℓ when `latency_s` is given, the run
-    /// stream `seed`, the rover noise model the product gives the filters
-    /// ([`crate::experiments::rover_noise`]), no outliers, and the scenario's maximum
+    /// stream `seed`, the rover noise model of the scenario's `[filter]` section, no
+    /// outliers, and the scenario's maximum
     /// correction age ([`max_age_for_latency_s`]).
     pub fn for_scenario(
         sc: &sim::scenario::Scenario,
@@ -187,7 +187,7 @@ impl RunSpec {
             channel,
             seed,
             outliers: None,
-            noise: crate::experiments::rover_noise(),
+            noise: sc.filter.noise(),
             max_age_s: max_age_for_latency_s(sc.corrections.max_age_s, fixed),
         }
     }

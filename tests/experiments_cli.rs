@@ -76,13 +76,16 @@ fn four_shards_merged_equal_the_unsharded_latency_sweep_and_resume_does_nothing(
     let mut lines = csv.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "latency_s,correction,filter,mean_h_m,std_h_m,p95_h_m,within_1m_pct,ec_mean_m,ec_std_m"
+        "latency_s,correction,filter,mean_h_m,std_h_m,p95_h_m,within_1m_pct,ec_mean_m,ec_std_m,scored_from_s"
     );
     // 4 latencies × 2 kinds × filters, every row complete.
     let rows: Vec<&str> = lines.collect();
     assert!(rows.len() >= 8 && rows.len() % 8 == 0, "{csv}");
     for r in &rows {
-        assert_eq!(r.split(',').count(), 9, "{r}");
+        assert_eq!(r.split(',').count(), 10, "{r}");
+        // Every latency on the same final epochs: t ≥ max(900 − 500, L + ℓ_max) with
+        // L = min(500, 900 / 2) = 450 s and ℓ_max = 300 s.
+        assert_eq!(r.rsplit(',').next(), Some("750"), "{r}");
         assert!(r.split(',').all(|c| !c.is_empty()), "{r}");
     }
 
@@ -209,8 +212,9 @@ fn bad_input_exits_2_with_one_line() {
     let _ = std::fs::remove_dir_all(&out);
 }
 
-/// A latency that leaves no epoch after 500 s + ℓ is refused up front, in one line, before
-/// any job runs (exit code 2, nothing written).
+/// A latency that leaves no epoch after the warm-up L + ℓ is refused up front, in one line,
+/// before any job runs (exit code 2, nothing written). A 700 s run has L = min(500, 350) s
+/// (`dgnss::experiment::warmup_s`, the same rule as `run`), so ℓ = 400 s leaves nothing.
 #[test]
 fn latency_beyond_the_scenario_is_a_clear_error() {
     let sc = short_scenario("toolong", 700.0);
@@ -221,7 +225,7 @@ fn latency_beyond_the_scenario_is_a_clear_error() {
         "--from",
         "0",
         "--to",
-        "300",
+        "400",
         "--step",
         "100",
         "--quiet",
@@ -231,6 +235,6 @@ fn latency_beyond_the_scenario_is_a_clear_error() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     let err = stderr(&o);
     assert_eq!(err.trim().lines().count(), 1, "{err}");
-    assert!(err.contains("latency 200 s leaves no epoch to analyse"), "{err}");
+    assert!(err.contains("latency 400 s leaves no epoch to analyse"), "{err}");
     assert!(!out.join("latency.csv").exists());
 }

@@ -9,10 +9,8 @@
 use dgnss::experiment::{self, FilterOptions, Prepared};
 use dgnss::pipeline::{run_rover, RunSpec};
 use estimator::ddiff::{DdCovariance, GnssEpoch};
-use estimator::filter::ins::model::ImuErrorModel;
 use estimator::filter::ins::{InsConfig, InsFilter};
 use estimator::filter::{FilterError, RoverFilter, Solution};
-use sim::imu::ImuSpec;
 use sim::scenario::Scenario;
 use std::sync::{Arc, Mutex};
 
@@ -75,17 +73,9 @@ pub fn gnss_epochs(p: &Prepared) -> Vec<GnssEpoch> {
 
 /// The GNSS/INS configuration `dgnss::experiment::filters` uses for `sc` (full DD covariance).
 pub fn ins_config(sc: &Scenario) -> InsConfig {
-    let imu = if sc.imu.spec == ImuSpec::navigation_grade() || sc.imu.spec == ImuSpec::error_free() {
-        ImuErrorModel::navigation_grade()
-    } else {
-        ImuErrorModel::adis16360()
-    };
     InsConfig {
-        imu,
-        lever_arm_b_m: sc.imu.antenna_lever_arm_b_m,
-        imu_dt_s: 1.0 / sc.time.imu_rate_hz,
         covariance: DdCovariance::Full,
-        ..InsConfig::default()
+        ..sc.filter.ins(sc.imu.antenna_lever_arm_b_m, 1.0 / sc.time.imu_rate_hz)
     }
 }
 

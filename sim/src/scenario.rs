@@ -27,6 +27,8 @@
 //!   draw from the stream `"imu/rover"`.
 //! - `[multipath.base]`, `[multipath.rover]`: [`MultipathConfig`] (all keys) [its `base()` /
 //!   `rover()`].
+//! - `[filter]`: [`estimator::filter::settings::RawFilterSettings`] — what the rover filters
+//!   assume (mask, γ, noise, multipath, dynamics, IMU model), never read from the world below.
 //! - `[corrections]`: [`estimator::dgnss::RawCorrectionConfig`] (`window_s` L [500],
 //!   `publish_interval_s` [1], `kind` = "line-fit" | "rtcm" ["line-fit"], `max_age_s` [900], `max_extrapolation_ratio` [0 = no limit, ≥ 0],
 //!   `max_gap_s` [10], `min_samples` [10], `iode_switch_span_s` [L], `rtcm_rate_window_s` [30],
@@ -205,6 +207,8 @@ pub struct ScenarioRaw {
     pub multipath: Option<MultipathRaw>,
     /// `[corrections]`.
     pub corrections: Option<RawCorrectionConfig>,
+    /// `[filter]`: what the rover filters assume (estimator side, never the world's truth).
+    pub filter: Option<estimator::filter::settings::RawFilterSettings>,
     /// `[channel]`.
     pub channel: Option<RawChannelConfig>,
     /// `[errors]` (`[errors.orbit]`, `[errors.iono]`, `[errors.tropo]`, `[errors.enabled]`).
@@ -564,6 +568,8 @@ pub struct Scenario {
     pub multipath: MultipathSection,
     /// Base-station corrections and the rover's age limit.
     pub corrections: CorrectionConfig,
+    /// The rover filters' assumptions (mask, γ, noise, multipath, dynamics, IMU model).
+    pub filter: estimator::filter::settings::FilterSettings,
     /// Correction link: latency, loss, outages.
     pub channel: ChannelConfig,
     /// Truth error models (orbit/clock, ionosphere, troposphere) and their switches.
@@ -639,6 +645,10 @@ impl Scenario {
             corrections: CorrectionConfig::try_from(raw.corrections.unwrap_or_default()).map_err(|e| {
                 FieldError::new(e.field, format!("{} {}", e.value, e.reason)).prefixed("corrections")
             })?,
+            filter: estimator::filter::settings::FilterSettings::try_from(raw.filter.unwrap_or_default())
+                .map_err(|e| {
+                    FieldError::new(e.field, format!("{} {}", e.value, e.reason)).prefixed("filter")
+                })?,
             channel: ChannelConfig::try_from(raw.channel.unwrap_or_default()).map_err(|e| {
                 FieldError::new(e.field, format!("{} {}", e.value, e.reason)).prefixed("channel")
             })?,

@@ -95,9 +95,17 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let warmup = warmup_s(&prepared) + latency_s.unwrap_or(0.0);
     let expected = count_analysed_epochs(&prepared, warmup);
     let mut summaries = Vec::new();
+    // A filter with no solution in the span (an INS that never aligned) is reported as
+    // unsolved, not as an error that would hide the other filters' results.
+    let mut unsolved = Vec::new();
     for (name, recs) in run.filters.iter().zip(&run.records) {
+        if dgnss::report::analysed(recs, warmup).next().is_none() {
+            unsolved.push(name.clone());
+            continue;
+        }
         summaries.push((name.clone(), summarize(name, recs, warmup, expected).map_err(CliError::msg)?));
     }
+    let gamma = args.gamma.unwrap_or(sc.filter.raw().gamma);
     println!(
         "{}: seed {}, latency {}, {} corrections, gamma {}, {} epochs after {:.0} s (warm-up L + latency)",
         sc.name,
@@ -107,12 +115,15 @@ pub fn run(args: Args) -> Result<(), CliError> {
             CorrectionKind::LineFit => "line-fit",
             CorrectionKind::Rtcm => "rtcm",
         },
-        args.gamma.unwrap_or(3.0),
+        gamma,
         expected,
         warmup
     );
     print!("{}", table(&summaries));
-    let json = summary_json(&sc.name, sc.seed, latency_s, args.gamma.unwrap_or(3.0), expected, &summaries);
+    for name in &unsolved {
+        println!("  {name:<6} no solution in the analysed span: solved 0/{expected}");
+    }
+    let json = summary_json(&sc.name, sc.seed, latency_s, gamma, expected, &summaries, &unsolved);
     write_atomic(&out.join("summary.json"), json.as_bytes()).map_err(CliError::msg)?;
     write_epochs_csv(&out.join("epochs.csv"), &run).map_err(CliError::msg)?;
     write_figures(&out, &run, warmup, &sc.name).map_err(CliError::msg)?;
@@ -132,10 +143,14 @@ pub fn summary_json(
     gamma: f64,
     epochs: usize,
     summaries: &[(String, FilterSummary)],
+    unsolved: &[String],
 ) -> String {
     let mut filters = serde_json::Map::new();
     for (name, s) in summaries {
         filters.insert(name.to_lowercase(), serde_json::to_value(s).unwrap_or_default());
+    }
+    for name in unsolved {
+        filters.insert(name.to_lowercase(), serde_json::json!({ "epochs": 0, "missing_epochs": epochs }));
     }
     let v = serde_json::json!({
         "scenario": scenario,

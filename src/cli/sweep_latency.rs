@@ -19,6 +19,10 @@ pub struct Args {
     /// Latency step, s.
     #[arg(long, default_value_t = 50.0)]
     pub step: f64,
+    /// Length of the scored span at the end of the run, s: every latency is scored on the same
+    /// epochs, t ≥ max(duration − span, L + the largest latency) (seed Fig. 2b: N_d = 500).
+    #[arg(long, default_value_t = dgnss::experiments::DEFAULT_SCORED_SPAN_S)]
+    pub span: f64,
     /// Correction kinds, comma separated: line-fit, rtcm.
     #[arg(long, default_value = "line-fit,rtcm")]
     pub kinds: String,
@@ -35,7 +39,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
     for k in a.kinds.split(',') {
         kinds.push(dgnss::experiments::kind_name(parse_kind(k).map_err(CliError::msg)?).to_string());
     }
-    let params = LatencyParams { latencies_s, kinds };
+    let params = LatencyParams { latencies_s, kinds, span_s: a.span };
     let out = a.sweep.out_dir(&loaded.scenario.name, "latency");
     let opts = a.sweep.options();
     let n = sweep_latency(&loaded, &params, &out, opts).map_err(CliError::msg)?;

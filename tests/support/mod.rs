@@ -60,8 +60,8 @@ pub enum Motion {
     Parked,
 }
 
-/// Grade of the rover's IMU (the simulated sensor; the GNSS/INS filter assumes the matching
-/// error model, `dgnss::experiment::filters`).
+/// Grade of the rover's IMU (the simulated sensor; the scenario's `[filter]` section is set to
+/// assume the matching error model).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ImuGrade {
     /// ADIS16360 (consumer/MEMS, seed App. B): the default scenario's.
@@ -118,7 +118,9 @@ impl Variation {
             sc.route = None;
         }
         if imu != ImuGrade::Consumer {
+            // The world gets the sensor, and the user who installed it tells the filter.
             sc.imu.spec = imu.spec();
+            sc.filter = sc.filter.with_imu(estimator::filter::settings::AssumedImu::Navigation);
         }
         sc
     }

@@ -186,27 +186,67 @@ pub fn update(
         let s = s_all.select_rows(&idx).select_columns(&idx);
         (meas.dz.select_rows(&idx), meas.h.select_rows(&idx), r, s, ws.pht.select_columns(&idx))
     };
+    let (dx, nis) = gain_and_joseph(p, &dz, &h, &r, &s, &pht, ws)?;
+    Ok(UpdateOutcome { dx, screening, innovations: dz, s, labels, nis, sigma_all })
+}
+
+/// Gain by Cholesky solve and Joseph-form covariance update for rows already screened:
+/// returns (δx, NIS).
+fn gain_and_joseph(
+    p: &mut DMatrix<f64>,
+    dz: &DVector<f64>,
+    h: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    s: &DMatrix<f64>,
+    pht: &DMatrix<f64>,
+    ws: &mut Workspace,
+) -> Result<(DVector<f64>, f64), KalmanError> {
+    let (n, k_rows) = (p.nrows(), dz.len());
     let chol = s.clone().cholesky().ok_or(KalmanError::InnovationNotPositiveDefinite(k_rows))?;
     // K = P Hᵀ S⁻¹  ⇔  S Kᵀ = H P  (S symmetric): one Cholesky solve for Kᵀ.
     let mut kt = pht.transpose();
     chol.solve_mut(&mut kt);
     fit(&mut ws.k, n, k_rows);
     ws.k.copy_from(&kt.transpose());
-    let dx = &ws.k * &dz;
+    let dx = &ws.k * dz;
     // NIS via the triangular factor: ‖L⁻¹ dz‖².
-    let nis = chol.l().solve_lower_triangular(&dz).map_or(f64::NAN, |y| y.norm_squared());
+    let nis = chol.l().solve_lower_triangular(dz).map_or(f64::NAN, |y| y.norm_squared());
     // Joseph form: A = I − K H; P ← A P Aᵀ + K R Kᵀ.
     fit(&mut ws.a_nn, n, n);
     ws.a_nn.fill_with_identity();
-    ws.a_nn.gemm(-1.0, &ws.k, &h, 1.0);
+    ws.a_nn.gemm(-1.0, &ws.k, h, 1.0);
     fit(&mut ws.tmp_nn, n, n);
     ws.tmp_nn.gemm(1.0, &ws.a_nn, p, 0.0);
     fit(&mut ws.kr, n, k_rows);
-    ws.kr.gemm(1.0, &ws.k, &r, 0.0);
+    ws.kr.gemm(1.0, &ws.k, r, 0.0);
     p.gemm(1.0, &ws.kr, &ws.k.transpose(), 0.0);
     p.gemm(1.0, &ws.tmp_nn, &ws.a_nn.transpose(), 1.0);
     symmetrize(p);
-    Ok(UpdateOutcome { dx, screening, innovations: dz, s, labels, nis, sigma_all })
+    Ok((dx, nis))
+}
+
+/// Update with a pseudo-measurement that is not a GNSS row (a vehicle constraint: zero
+/// velocity, non-holonomic): residual `dz`, Jacobian `h`, noise `r`, no screening. Returns
+/// (δx, NIS).
+pub fn update_constraint(
+    p: &mut DMatrix<f64>,
+    dz: &DVector<f64>,
+    h: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    ws: &mut Workspace,
+) -> Result<(DVector<f64>, f64), KalmanError> {
+    let (n, m) = (p.nrows(), dz.len());
+    if p.ncols() != n || h.shape() != (m, n) || r.shape() != (m, m) {
+        return Err(KalmanError::Dimension(format!(
+            "P {:?}, H {:?}, R {:?}, dz {m}",
+            p.shape(),
+            h.shape(),
+            r.shape()
+        )));
+    }
+    let pht = &*p * h.transpose();
+    let s = h * &pht + r;
+    gain_and_joseph(p, dz, h, r, &s, &pht, ws)
 }
 
 /// Sequential form of the update without screening: decorrelate the rows with the Cholesky

@@ -19,6 +19,7 @@ pub mod gnss_step;
 pub mod ins;
 pub mod kalman;
 pub mod pva;
+pub mod settings;
 
 use crate::ddiff::{DdError, GnssEpoch};
 use crate::frames::{Body, Ecef, Geodetic, Ned};

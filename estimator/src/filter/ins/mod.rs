@@ -92,10 +92,14 @@
 //! over. It never panics and
 //! never outputs NaN.
 //!
+//! **Land-vehicle constraints** (`vehicle_constraints`): the non-holonomic constraint while
+//! moving and, optionally, zero-velocity updates at rest, as pseudo-measurements after the
+//! GNSS update of each epoch.
+//!
 //! Limitations: under persistent §IX-A outliers near the gate (μ ≈ 10–12 m at γ = 5) the
 //! filter can still lock onto an outlier-biased state in which the residual test rejects
-//! good rows as often as bad ones (measured in `tests/ins_street.rs`); no carrier phase; no
-//! non-holonomic or zero-velocity constraints; no
+//! good rows as often as bad ones (measured in `tests/ins_street.rs`); no carrier phase;
+//! constraints at the GNSS epoch only (1 Hz), not at the IMU rate; no
 //! scale-factor/misalignment states; IMU samples must end at the GNSS epoch (the simulator
 //! aligns them), a residual offset up to `max_imu_lag_s` is bridged by extrapolating the
 //! antenna position with its velocity.
@@ -173,6 +177,18 @@ pub struct InsConfig {
     pub heading_min_speed_m_s: f64,
     /// Side-slip allowance in the initial yaw σ, rad.
     pub heading_slip_sigma_rad: f64,
+    /// Zero-velocity update σ at rest (IMU stationarity detector), m/s; 0 disables, the
+    /// default: with Doppler rows the GNSS already holds a stopped car's velocity to mm/s, and
+    /// σ = 0.02 m/s measured neutral on the default drive and slightly worse on the error-free
+    /// one (`docs/findings.md`). It matters where the GNSS is blocked at a stop.
+    pub zupt_sigma_m_s: f64,
+    /// The zero-velocity update also needs the filter's speed below this, m/s.
+    pub zupt_max_speed_m_s: f64,
+    /// Non-holonomic constraint σ of the body lateral and vertical velocity, m/s; 0 disables.
+    /// On by default (0.1 m/s, Godha & Cannon 2007); measured neutral on the default drive.
+    pub nhc_sigma_m_s: f64,
+    /// The non-holonomic constraint applies above this speed, m/s.
+    pub nhc_min_speed_m_s: f64,
     /// Gyrocompass at rest when its yaw σ ([`align::gyrocompass_sigma_rad`] for the IMU model)
     /// is at most this, rad; 0 disables.
     pub gyrocompass_max_sigma_rad: f64,
@@ -238,6 +254,10 @@ impl Default for InsConfig {
             heading_min_speed_m_s: 3.0,
             heading_slip_sigma_rad: 1f64.to_radians(),
             gyrocompass_max_sigma_rad: 2f64.to_radians(),
+            zupt_sigma_m_s: 0.0,
+            zupt_max_speed_m_s: 0.05,
+            nhc_sigma_m_s: 0.1,
+            nhc_min_speed_m_s: 1.0,
             init_max_rms_m: 3.0,
             init_consensus_epochs: 3,
             init_consensus_m: 3.0,
@@ -262,7 +282,7 @@ impl InsConfig {
             }
         })?;
         let pos = |v: f64| v > 0.0 && v.is_finite();
-        let checks: [(&'static str, f64, bool); 20] = [
+        let checks: [(&'static str, f64, bool); 24] = [
             ("motion_level_window_s", self.motion_level_window_s, pos(self.motion_level_window_s)),
             (
                 "motion_level_max_yaw_rate_rad_s",
@@ -291,6 +311,18 @@ impl InsConfig {
             ),
             ("heading_min_speed_m_s", self.heading_min_speed_m_s, pos(self.heading_min_speed_m_s)),
             ("heading_slip_sigma_rad", self.heading_slip_sigma_rad, self.heading_slip_sigma_rad >= 0.0),
+            (
+                "zupt_sigma_m_s",
+                self.zupt_sigma_m_s,
+                self.zupt_sigma_m_s >= 0.0 && self.zupt_sigma_m_s.is_finite(),
+            ),
+            (
+                "nhc_sigma_m_s",
+                self.nhc_sigma_m_s,
+                self.nhc_sigma_m_s >= 0.0 && self.nhc_sigma_m_s.is_finite(),
+            ),
+            ("nhc_min_speed_m_s", self.nhc_min_speed_m_s, self.nhc_min_speed_m_s >= 0.0),
+            ("zupt_max_speed_m_s", self.zupt_max_speed_m_s, self.zupt_max_speed_m_s >= 0.0),
             (
                 "gyrocompass_max_sigma_rad",
                 self.gyrocompass_max_sigma_rad,
@@ -634,6 +666,52 @@ impl InsFilter {
     fn antenna_prior(&self, lag_s: f64) -> AntennaPrior {
         let (pa, va) = self.antenna();
         AntennaPrior { pos_m: Ecef(pa.0 + va.0 * lag_s), vel_m_s: va, jacobian: self.antenna_jacobian() }
+    }
+
+    /// The land-vehicle constraints at the GNSS epoch (Shin, *Estimation Techniques for
+    /// Low-Cost Inertial Navigation*, UCGE 20219, 2005, §5.3; Godha & Cannon, GPS Solutions
+    /// 2007): at rest (the IMU stationarity detector and a filter speed below
+    /// `zupt_max_speed_m_s`) a zero-velocity update, v = 0 with σ
+    /// `zupt_sigma_m_s`; moving faster than `nhc_min_speed_m_s`, the non-holonomic constraint
+    /// that a car does not slide sideways or leave the road: the body-frame lateral and
+    /// vertical velocity of the IMU point are 0 with σ `nhc_sigma_m_s` (it covers slip and
+    /// suspension travel; the IMU must sit on the car's centre line above the rear axle for
+    /// the constraint to hold in turns). With v_b = Ĉᵀ v and C = (I + [ε×]) Ĉ:
+    /// δv_b = Ĉᵀ δv + Ĉᵀ [v̂×] ε. Applied after the GNSS update, fed back like it.
+    fn vehicle_constraints(&mut self) -> Result<(), FilterError> {
+        let n = self.n();
+        let v = self.nav.vel_m_s.0;
+        let c = self.nav.att_ecef_from_body.to_rotation_matrix().into_inner();
+        // The IMU detector alone cannot tell rest from cruising at constant velocity (neither
+        // rotates nor accelerates): rest also needs the filter's own, Doppler-aided speed below
+        // `zupt_max_speed_m_s` (a car creeping to a stop at constant deceleration fools the
+        // IMU detector too).
+        let at_rest = self.detector.is_stationary() && v.norm() < self.cfg.zupt_max_speed_m_s;
+        let (dz, h, sigma) = if self.cfg.zupt_sigma_m_s > 0.0 && at_rest {
+            let mut h = DMatrix::zeros(3, n);
+            for k in 0..3 {
+                h[(k, VEL + k)] = 1.0;
+            }
+            (DVector::from_iterator(3, (-v).iter().copied()), h, self.cfg.zupt_sigma_m_s)
+        } else if self.cfg.nhc_sigma_m_s > 0.0 && v.norm() > self.cfg.nhc_min_speed_m_s {
+            let ct = c.transpose();
+            let v_b = ct * v;
+            let h_att = ct * skew(&v);
+            let mut h = DMatrix::zeros(2, n);
+            for (r, axis) in [1usize, 2].iter().enumerate() {
+                for k in 0..3 {
+                    h[(r, VEL + k)] = ct[(*axis, k)];
+                    h[(r, ATT + k)] = h_att[(*axis, k)];
+                }
+            }
+            (DVector::from_vec(vec![-v_b.y, -v_b.z]), h, self.cfg.nhc_sigma_m_s)
+        } else {
+            return Ok(());
+        };
+        let r = DMatrix::identity(dz.len(), dz.len()) * sigma * sigma;
+        let (dx, _) = kalman::update_constraint(&mut self.p, &dz, &h, &r, &mut self.ws)?;
+        self.inject(&dx);
+        Ok(())
     }
 
     /// Inject δx into the nominal state (closed loop) — the error state is then zero.
@@ -1087,7 +1165,10 @@ impl RoverFilter for InsFilter {
         }
         self.last_gnss_t = Some(epoch.t);
         self.biases.refresh(epoch, self.cfg.drop_after_s, &mut self.p);
-        let step = self.predict_covariance(dt).and_then(|_| self.update(epoch, lag, true));
+        let step = self
+            .predict_covariance(dt)
+            .and_then(|_| self.update(epoch, lag, true))
+            .and_then(|upd| self.vehicle_constraints().map(|_| upd));
         let result = match step {
             Ok(r) => self.check_health().map(|_| r),
             Err(FilterError::Kalman(k)) => Err(Divergence::Kalman(k)),
