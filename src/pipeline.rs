@@ -1,4 +1,4 @@
-//! The end-to-end chain every experiment runs (DESIGN.md "Data flow"):
+//! The end-to-end chain every experiment runs (the project design's "Data flow"):
 //!
 //! ```text
 //! sim::World ─► base ObservationEpoch ─► estimator BaseStation ─► CorrectionMessage (both kinds)

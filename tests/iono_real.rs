@@ -203,7 +203,7 @@ fn world_ionosphere_is_as_rough_as_the_real_one() {
 /// scenario: 0.29 | 0.40, 0.31 | 0.26, 0.23 | 0.20, 0.16 | 0.16, 0.15 | 0.15, 0.13 | 0.14 m
 /// (10–20° … 60–70°). The real MP1 is nearly white at 30 s (lag-30 s autocorrelation 0.24),
 /// while the design asks for a base correlation time
-/// of 100–150 s (DESIGN.md): the scenario is pessimistic for the line fit's averaging,
+/// of 100–150 s (the project design): the scenario is pessimistic for the line fit's averaging,
 /// which is printed here, not asserted.
 #[test]
 fn real_base_multipath_matches_the_scenario_magnitude() {

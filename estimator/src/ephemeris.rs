@@ -329,12 +329,6 @@ impl EphemerisStore {
     }
 }
 
-/// Rotation matrix about z by `angle_rad` (used by orbit construction).
-pub fn rot_z(angle_rad: f64) -> Matrix3<f64> {
-    let (s, c) = angle_rad.sin_cos();
-    Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
-}
-
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;

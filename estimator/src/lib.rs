@@ -1,7 +1,7 @@
 //! # estimator — the dgnss navigation library
 //!
 //! Everything here must also run on real receiver data: it never depends on the simulator.
-//! Data flow (DESIGN.md): base observations + broadcast ephemerides → latency-robust
+//! Data flow (the project design, `../shared/DESIGN.md` beside a checkout): base observations + broadcast ephemerides → latency-robust
 //! corrections (seed eq. 5–9) → rover double differences (eq. 13–18) → PVA Kalman filter or
 //! GNSS/INS EKF with a Neyman–Pearson residual test → per-epoch solutions.
 //!

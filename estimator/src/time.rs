@@ -68,11 +68,6 @@ impl GpsTime {
         ns_to_s(self.ns.rem_euclid(NS_PER_WEEK))
     }
 
-    /// Seconds into the GPS day, in [0, 86400).
-    pub fn sod_s(self) -> f64 {
-        ns_to_s(self.ns.rem_euclid(86_400 * NS_PER_S))
-    }
-
     /// `self − earlier` in seconds, exact to the nanosecond before conversion.
     pub fn seconds_since(self, earlier: GpsTime) -> f64 {
         ns_to_s(self.ns - earlier.ns)

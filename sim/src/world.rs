@@ -505,11 +505,6 @@ impl World {
         Self::new(cfg, store, traj)
     }
 
-    /// The orbit/clock truth (per-satellite true state relative to broadcast).
-    pub fn orbit_truth(&self) -> &OrbitClockTruth {
-        &self.orbit
-    }
-
     /// The drawn ionospheric scale error of this scenario.
     pub fn iono_scale_error(&self) -> f64 {
         self.iono.scale_error()

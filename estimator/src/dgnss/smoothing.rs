@@ -136,12 +136,7 @@ pub struct Smoothed {
     pub restart: Option<RestartReason>,
 }
 
-impl HatchFilter {
-    /// Filtered code minus carrier χ̄, m.
-    pub fn code_minus_carrier_m(&self) -> f64 {
-        self.chi_m
-    }
-}
+impl HatchFilter {}
 
 /// One Hatch filter per satellite.
 #[derive(Debug, Clone)]

@@ -1,4 +1,4 @@
-//! The GNSS measurement step both rover filters share (DESIGN.md "Estimator"; the design of
+//! The GNSS measurement step both rover filters share (the project design's "Estimator"; the design of
 //! RTKLIB's one `ddres()` for every state layout, Takasu, RTKLIB 2.4.2 manual App. E.7).
 //!
 //! Each filter supplies only what is its own:

@@ -27,7 +27,7 @@ use crate::lsq::LsqError;
 use crate::sat::SatId;
 use crate::time::GpsTime;
 use kalman::{KalmanError, RowLabel};
-use nalgebra::{DMatrix, DVector, Matrix3, Matrix6};
+use nalgebra::{DMatrix, DVector, Matrix6};
 
 /// How a solution was obtained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -218,27 +218,9 @@ impl Solution {
         self.pos_m.to_geodetic()
     }
 
-    /// Position relative to `origin` (ECEF), expressed in the NED frame at `origin`.
-    pub fn pos_ned_from(&self, origin: &Geodetic) -> Ned {
-        let o = origin.to_ecef();
-        origin.ned_from_ecef_vector(&Ecef(self.pos_m.0 - o.0))
-    }
-
     /// Velocity in the NED frame at the solution's position.
     pub fn vel_ned(&self) -> Ned {
         self.geodetic().ned_from_ecef_vector(&self.vel_m_s)
-    }
-
-    /// Position covariance in the local NED frame, m².
-    pub fn cov_pos_ned(&self) -> Matrix3<f64> {
-        let c = self.geodetic().rot_ned_from_ecef();
-        c * self.cov_pos_vel.fixed_view::<3, 3>(0, 0) * c.transpose()
-    }
-
-    /// Velocity covariance in the local NED frame, m²/s².
-    pub fn cov_vel_ned(&self) -> Matrix3<f64> {
-        let c = self.geodetic().rot_ned_from_ecef();
-        c * self.cov_pos_vel.fixed_view::<3, 3>(3, 3) * c.transpose()
     }
 
     /// Horizontal and vertical (down) error of this solution w.r.t. a true position, in the

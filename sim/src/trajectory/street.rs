@@ -1111,18 +1111,6 @@ impl StreetTrajectory {
     pub fn origin(&self) -> Geodetic {
         self.origin
     }
-
-    /// Longitudinal state (arc length m, speed m/s, accel m/s², jerk m/s³) at route time.
-    pub fn longitudinal_at(&self, tau_s: f64) -> [f64; 4] {
-        self.longitudinal(tau_s)
-    }
-
-    /// Horizontal acceleration magnitude (longitudinal and lateral, path frame) at route time.
-    pub fn horizontal_accel_m_s2(&self, tau_s: f64) -> f64 {
-        let [s, sd, sdd, _] = self.longitudinal(tau_s);
-        let pp = self.path_at(s);
-        (sdd * sdd + (sd * sd * pp.kappa).powi(2)).sqrt()
-    }
 }
 
 impl Trajectory for StreetTrajectory {

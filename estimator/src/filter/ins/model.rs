@@ -268,28 +268,6 @@ pub fn system_matrix(lin: &Linearization, imu: &ImuErrorModel) -> Mat15 {
     f
 }
 
-/// Noise input matrix G (15×12) for w = [w_a, w_g, w_ba, w_bg].
-pub fn noise_input(c_eb: &Matrix3<f64>) -> SMatrix<f64, 15, 12> {
-    let mut g = SMatrix::<f64, 15, 12>::zeros();
-    g.fixed_view_mut::<3, 3>(VEL, 0).copy_from(&(-c_eb));
-    g.fixed_view_mut::<3, 3>(ATT, 3).copy_from(&(-c_eb));
-    g.fixed_view_mut::<3, 3>(BA, 6).copy_from(&Matrix3::identity());
-    g.fixed_view_mut::<3, 3>(BG, 9).copy_from(&Matrix3::identity());
-    g
-}
-
-/// Diagonal PSD Q_c (12×12) of w = [w_a, w_g, w_ba, w_bg].
-pub fn noise_psd(imu: &ImuErrorModel) -> SMatrix<f64, 12, 12> {
-    let mut q = SMatrix::<f64, 12, 12>::zeros();
-    for k in 0..3 {
-        q[(k, k)] = imu.accel.white_n.powi(2);
-        q[(3 + k, 3 + k)] = imu.gyro.white_n.powi(2);
-        q[(6 + k, 6 + k)] = imu.accel.bias_psd();
-        q[(9 + k, 9 + k)] = imu.gyro.bias_psd();
-    }
-    q
-}
-
 /// W = G Q_c Gᵀ. Isotropic sensor noise makes it independent of the attitude.
 pub fn gqgt(imu: &ImuErrorModel) -> Mat15 {
     let mut w = Mat15::zeros();
