@@ -681,9 +681,9 @@ impl Default for ConstellationSection {
 }
 
 impl TryFrom<ConstellationSectionRaw> for ConstellationSection {
-    type Error = crate::scenario::FieldError;
+    type Error = crate::validation::FieldError;
     fn try_from(raw: ConstellationSectionRaw) -> Result<Self, Self::Error> {
-        use crate::scenario::FieldError;
+        use crate::validation::FieldError;
         let mask_deg = raw.elevation_mask_deg.unwrap_or(DEFAULT_ELEVATION_MASK_DEG);
         if !(mask_deg.is_finite() && (0.0..90.0).contains(&mask_deg)) {
             return Err(FieldError::new("elevation_mask_deg", format!("{mask_deg} deg is outside [0, 90)")));

@@ -14,6 +14,7 @@ pub mod imu;
 pub mod rng;
 pub mod scenario;
 pub mod trajectory;
+pub mod validation;
 
 pub mod outliers;
 pub mod receiver;

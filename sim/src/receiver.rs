@@ -24,7 +24,7 @@ use crate::errors::multipath::{Multipath, MultipathConfig};
 use crate::errors::noise::{ThermalNoise, TrackingConfig, TrackingRaw};
 use crate::errors::{non_negative, ParamError};
 use crate::rng::stream;
-use crate::scenario::FieldError;
+use crate::validation::FieldError;
 use estimator::observation::ReceiverRole;
 use estimator::sat::SatId;
 use rand::Rng;

@@ -64,7 +64,6 @@
 use crate::channel::{ChannelConfig, RawChannelConfig};
 use crate::constellation::{ConstellationSection, ConstellationSectionRaw, ConstellationSource};
 use crate::errors::multipath::MultipathConfig;
-use crate::errors::ParamError;
 use crate::imu::{ImuConfig, ImuConfigRaw, ImuError};
 use crate::trajectory::street::{RouteConfig, RouteConfigRaw, RouteError, StreetTrajectory};
 use crate::trajectory::{Static, Trajectory};
@@ -89,35 +88,7 @@ pub const DEFAULT_ROVER_LLH: (f64, f64, f64) = (33.97, -117.33, 250.0);
 /// Default base position: 2.6 km north-west of the default rover (lat, lon deg, h m).
 pub const DEFAULT_BASE_LLH: (f64, f64, f64) = (33.98658, -117.34992, 260.0);
 
-/// A validation failure inside one section, before the file and line are known.
-#[derive(Debug, Clone, PartialEq)]
-pub struct FieldError {
-    /// Field path relative to the section, e.g. `tau_s`.
-    pub field: String,
-    /// What is wrong.
-    pub message: String,
-}
-
-impl FieldError {
-    /// New error for `field`.
-    pub fn new(field: impl Into<String>, message: String) -> Self {
-        Self { field: field.into(), message }
-    }
-
-    /// The same error with `prefix.` in front of the field path.
-    pub fn prefixed(mut self, prefix: &str) -> Self {
-        if !prefix.is_empty() {
-            self.field = format!("{prefix}.{}", self.field);
-        }
-        self
-    }
-}
-
-impl From<ParamError> for FieldError {
-    fn from(e: ParamError) -> Self {
-        Self { field: e.field.to_string(), message: format!("{} must be {}", e.value, e.requirement) }
-    }
-}
+pub use crate::validation::FieldError;
 
 /// Why a scenario could not be loaded.
 #[derive(Debug, thiserror::Error)]

@@ -43,48 +43,11 @@ pub mod noise;
 pub mod orbit;
 pub mod tropo;
 
-use crate::scenario::FieldError;
+use crate::validation::FieldError;
 use rand::Rng;
 use rand_distr::StandardNormal;
 
-/// An invalid model parameter (configuration error), naming the field.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("invalid {field} = {value}: must be {requirement}")]
-pub struct ParamError {
-    /// Field name as it appears in the scenario file.
-    pub field: &'static str,
-    /// The offending value.
-    pub value: f64,
-    /// What the value must satisfy.
-    pub requirement: &'static str,
-}
-
-/// Check `value > 0` and finite.
-pub fn positive(field: &'static str, value: f64) -> Result<f64, ParamError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(value)
-    } else {
-        Err(ParamError { field, value, requirement: "finite and > 0" })
-    }
-}
-
-/// Check `value >= 0` and finite.
-pub fn non_negative(field: &'static str, value: f64) -> Result<f64, ParamError> {
-    if value.is_finite() && value >= 0.0 {
-        Ok(value)
-    } else {
-        Err(ParamError { field, value, requirement: "finite and >= 0" })
-    }
-}
-
-/// Check `value` finite.
-pub fn finite(field: &'static str, value: f64) -> Result<f64, ParamError> {
-    if value.is_finite() {
-        Ok(value)
-    } else {
-        Err(ParamError { field, value, requirement: "finite" })
-    }
-}
+pub use crate::validation::{finite, non_negative, positive, ParamError};
 
 /// First-order Gauss–Markov process with correlation time `tau_s` and stationary standard
 /// deviation `sigma`, exactly discretized for any step (module docs). Autocorrelation
