@@ -34,7 +34,6 @@ use crate::sweep::{collect, run_jobs, Manifest, RunOptions, SweepError};
 use estimator::ddiff::NoiseModel;
 use estimator::dgnss::{correction_error, CorrectionHistory, CorrectionKind, CorrectionMessage};
 use estimator::filter::RoverFilter;
-use estimator::outlier::NpTest;
 use serde::{Deserialize, Serialize};
 use sim::channel::LatencyModel;
 use sim::outliers::OutlierModel;
@@ -169,6 +168,8 @@ pub struct LatencyParams {
     /// Length of the scored span at the end of the run, s: every latency is scored on the same
     /// epochs, t ≥ max(T − span, L + ℓ_max) (seed Fig. 2b: the N_d = 500 final epochs).
     pub span_s: f64,
+    /// NP threshold γ of both filters; `None`: the scenario's `[filter]` γ.
+    pub gamma: Option<f64>,
 }
 
 /// Default [`LatencyParams::span_s`]: the seed's N_d = 500 epochs at 1 Hz.
@@ -326,6 +327,9 @@ pub fn sweep_latency(
             sc.time.duration_s
         )));
     }
+    if let Some(g) = params.gamma {
+        sc.filter.with_gamma(g).map_err(|e| ExperimentError::Invalid(format!("--gamma: {e}")))?;
+    }
     if !(params.span_s.is_finite() && params.span_s > 0.0) {
         return Err(ExperimentError::Invalid(format!("--span {}: must be > 0", params.span_s)));
     }
@@ -346,7 +350,8 @@ pub fn sweep_latency(
             let p = data.get()?;
             let d = &p.dataset;
             let spec = spec_for(sc, kind, latency_s, run_seed(sc.seed, "latency", i));
-            let mut filters = filter_set(p, NpTest::default().gamma).map_err(|e| e.to_string())?;
+            let gamma = params.gamma.unwrap_or(sc.filter.raw().gamma);
+            let mut filters = filter_set(p, gamma).map_err(|e| e.to_string())?;
             let run = run_rover(d, &spec, &mut filters).map_err(|e| e.to_string())?;
             // As the seed's Fig. 2b: every latency on the same final epochs, all of which get
             // their correction c(t; t − ℓ) from a full L window (t ≥ L + ℓ_max).

@@ -423,7 +423,7 @@ fn ins_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
 /// while the INS waited for a stop to level, is now 0.27 m (mean) and 0.59 m (p95) better
 /// than PVA with the in-motion levelling.
 #[test]
-#[ignore = "claim fails on honest data since the PVA survives manoeuvres (issue 14): PVA - INS mean H per seed at l = 0 from -0.069 to +0.110 m (PVA better in 4 of 16 seeds: 9000, 9003, 9006, 9012; seed means INS 0.329 m, PVA 0.364 m), similar at 120/300/500 s. Reason: with the light-time factor and the manoeuvre adaptation the PVA no longer loses metres at U-turns, and the INS has no land-vehicle constraints yet (non-holonomic, zero velocity), so on straight cruising both are limited by the same code errors"]
+#[ignore = "claim fails on honest data since the PVA survives manoeuvres (issue 14): PVA - INS mean H per seed at l = 0 from -0.067 to +0.112 m (PVA better in 4 of 16 seeds: 9000, 9003, 9006, 9012; seed means INS 0.328 m, PVA 0.364 m), similar at 120/300/500 s. Reason: with the light-time factor and the manoeuvre adaptation the PVA no longer loses metres at U-turns; on straight cruising both are limited by the same rover code multipath, which the INS's land-vehicle constraints (non-holonomic on, ZUPT optional) do not reach: they measured neutral within 1 cm (docs/findings.md)"]
 fn ins_better_than_pva_on_identical_data() {
     let mut msgs = Vec::new();
     let mut bad = Vec::new();

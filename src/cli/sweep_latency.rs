@@ -23,6 +23,10 @@ pub struct Args {
     /// epochs, t ≥ max(duration − span, L + the largest latency) (seed Fig. 2b: N_d = 500).
     #[arg(long, default_value_t = dgnss::experiments::DEFAULT_SCORED_SPAN_S)]
     pub span: f64,
+    /// Neyman–Pearson residual threshold γ of both filters (default: the scenario's `[filter]`
+    /// gamma, 3 unless set).
+    #[arg(long)]
+    pub gamma: Option<f64>,
     /// Correction kinds, comma separated: line-fit, rtcm.
     #[arg(long, default_value = "line-fit,rtcm")]
     pub kinds: String,
@@ -39,7 +43,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
     for k in a.kinds.split(',') {
         kinds.push(dgnss::experiments::kind_name(parse_kind(k).map_err(CliError::msg)?).to_string());
     }
-    let params = LatencyParams { latencies_s, kinds, span_s: a.span };
+    let params = LatencyParams { latencies_s, kinds, span_s: a.span, gamma: a.gamma };
     let out = a.sweep.out_dir(&loaded.scenario.name, "latency");
     let opts = a.sweep.options();
     let n = sweep_latency(&loaded, &params, &out, opts).map_err(CliError::msg)?;
