@@ -6,27 +6,20 @@
 //!
 //! Run: `cargo run --release --example manoeuvre_adaptation [SEEDS]` (default 6 seeds).
 
-use dgnss::experiment::{load_scenario, prepare, warmup_s};
+use dgnss::experiment::{prepare, warmup_s};
 use dgnss::pipeline::{run_rover, RunSpec};
 use estimator::dgnss::CorrectionKind;
 use estimator::filter::pva::{PvaConfig, PvaFilter};
 use estimator::filter::RoverFilter;
 use rayon::prelude::*;
-use std::path::Path;
+
+#[path = "common/mod.rs"]
+mod common;
 
 fn main() {
     let seeds: u64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(6);
     let lambdas = [0.0, 10.0, 100.0, 1000.0, 10000.0];
-    let mut worlds = vec![("error-free drive".to_string(), {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/error-free-drive.toml");
-        load_scenario(Some(&p)).expect("scenario").scenario
-    })];
-    let base = load_scenario(None).expect("built-in scenario").scenario;
-    for k in 0..seeds {
-        let mut sc = base.clone();
-        sc.seed = 9000 + k;
-        worlds.push((format!("default drive, seed {}", sc.seed), sc));
-    }
+    let worlds = common::worlds(&[("error-free drive", "error-free-drive.toml")], seeds);
     let rows: Vec<Vec<String>> = worlds
         .par_iter()
         .map(|(label, sc)| {

@@ -1,37 +1,26 @@
 //! The GNSS/INS filter's land-vehicle constraints measured (issue 14, item 3): zero-velocity
-//! updates at rest and the non-holonomic constraint, each on and off, on the error-free drive,
-//! the urban canyon and the default drive with several world seeds. Prints mean / max horizontal error, the
+//! updates at rest and the non-holonomic constraint, each on and off, on the error-free drive
+//! and the default drive with several world seeds. Prints mean / max horizontal error, the
 //! percentage within 1 m and the mean position NEES over the epochs after the 500 s warm-up.
 //!
 //! Run: `cargo run --release --example vehicle_constraints [SEEDS]` (default 4 seeds).
 
-use dgnss::experiment::{load_scenario, prepare, warmup_s};
+use dgnss::experiment::{prepare, warmup_s};
 use dgnss::pipeline::{run_rover, RunSpec};
 use estimator::dgnss::CorrectionKind;
 use estimator::filter::ins::replay::ImuReplay;
 use estimator::filter::ins::{InsConfig, InsFilter};
 use estimator::filter::RoverFilter;
 use rayon::prelude::*;
-use std::path::Path;
+
+#[path = "common/mod.rs"]
+mod common;
 
 fn main() {
     let seeds: u64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(4);
     let variants: [(&str, f64, f64); 4] =
         [("none", 0.0, 0.0), ("ZUPT", 0.02, 0.0), ("NHC", 0.0, 0.1), ("ZUPT + NHC", 0.02, 0.1)];
-    let mut worlds = vec![("error-free drive".to_string(), {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/error-free-drive.toml");
-        load_scenario(Some(&p)).expect("scenario").scenario
-    })];
-    worlds.push(("urban canyon".to_string(), {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/urban-canyon.toml");
-        load_scenario(Some(&p)).expect("scenario").scenario
-    }));
-    let base = load_scenario(None).expect("built-in scenario").scenario;
-    for k in 0..seeds {
-        let mut sc = base.clone();
-        sc.seed = 9000 + k;
-        worlds.push((format!("default drive, seed {}", sc.seed), sc));
-    }
+    let worlds = common::worlds(&[("error-free drive", "error-free-drive.toml")], seeds);
     let rows: Vec<Vec<String>> = worlds
         .par_iter()
         .map(|(label, sc)| {

@@ -15,18 +15,18 @@
 //! stream before any filter sees the data (seed §IX-A: the same corrupted data for every
 //! algorithm).
 //!
-//! The rover never sees truth: its approximate position and receiver clock (needed for the
-//! reception time, the light time and Klobuchar) come from a single-epoch least-squares fix on
-//! its own compensated pseudoranges.
+//! The rover never sees truth: its receiver-side processing — approximate position and clock
+//! from its own fixes, reception time, satellite clock and drift, noise σ — is
+//! [`estimator::dgnss::RoverReceiver`], the same code that runs on recorded data.
 
 use estimator::atmosphere::{klobuchar_l1_delay_m, KlobucharParams};
-use estimator::ddiff::{CompensatedMeasurement, GnssEpoch, NoiseModel};
-use estimator::dgnss::{BaseStation, CorrectionConfig, CorrectionKind, CorrectionMessage, RoverCorrector};
+use estimator::ddiff::NoiseModel;
+use estimator::dgnss::{
+    BaseStation, CorrectionConfig, CorrectionKind, CorrectionMessage, RoverCorrector, RoverReceiver,
+};
 use estimator::ephemeris::EphemerisStore;
 use estimator::filter::{FilterError, RoverFilter, Solution};
-use estimator::frames::{Ecef, Geodetic, SPEED_OF_LIGHT_M_S};
-use estimator::lsq::{single_epoch_fix, LsqOptions};
-use estimator::observation::ObservationEpoch;
+use estimator::frames::{Ecef, Geodetic};
 use estimator::time::GpsTime;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -285,61 +285,6 @@ fn record(sol: &Solution, truth_state: &TruthState, origin: &Geodetic, t_s: f64)
     }
 }
 
-/// The rover's view of one epoch: compensated measurements ready for the filters.
-fn rover_epoch(
-    obs: &ObservationEpoch,
-    corrector: &mut RoverCorrector,
-    ephs: &EphemerisStore,
-    iono: &impl Fn(GpsTime, &Geodetic, f64, f64) -> f64,
-    approx: &mut (Ecef, f64),
-    noise: &NoiseModel,
-) -> Option<GnssEpoch> {
-    let lsq = LsqOptions { initial_pos_m: Some(approx.0), ..Default::default() };
-    // Two passes: the reception time t_tag − b needs the receiver clock b, which the fix on
-    // the first pass provides (an error δb moves the satellites by up to ~800 m/s · δb along
-    // the line of sight).
-    let mut epoch = None;
-    for _ in 0..2 {
-        let comp = corrector.compensate(obs, ephs, iono, &approx.0, approx.1);
-        let t_rx = obs.t.add_seconds(-approx.1);
-        let meas: Vec<CompensatedMeasurement> = comp
-            .measurements
-            .iter()
-            .filter_map(|c| {
-                let o = obs.get(c.sat)?;
-                let eph = ephs.by_iode(c.sat, c.iode).ok()?;
-                let drift_s_s = eph.state_at(t_rx).clock_drift_s_s;
-                let (sigma_pr_m, sigma_rr_m_s) = noise.sigmas(c.el_rad, o.cn0_dbhz);
-                Some(CompensatedMeasurement {
-                    sat: c.sat,
-                    pseudorange_m: c.compensated_m + c.sat_clock_m,
-                    range_rate_m_s: o.range_rate_m_s().map(|r| r + SPEED_OF_LIGHT_M_S * drift_s_s),
-                    sat_pos_m: c.sat_pos_m,
-                    sat_vel_m_s: c.sat_vel_m_s,
-                    el_rad: c.el_rad,
-                    cn0_dbhz: o.cn0_dbhz,
-                    sigma_pr_m,
-                    sigma_rr_m_s,
-                    correction_age_s: Some(c.age_s),
-                })
-            })
-            .collect();
-        let ge = GnssEpoch { t: t_rx, meas };
-        let Ok(fix) = single_epoch_fix(&ge, &lsq) else {
-            epoch = Some(ge);
-            break;
-        };
-        let new_clock_s = fix.clock_m / SPEED_OF_LIGHT_M_S;
-        let converged = (new_clock_s - approx.1).abs() < 1e-7 && (fix.pos_m.0 - approx.0 .0).norm() < 100.0;
-        *approx = (fix.pos_m, new_clock_s);
-        epoch = Some(ge);
-        if converged {
-            break;
-        }
-    }
-    epoch
-}
-
 /// Replay `data` through the channel of `spec` into every filter; records per filter.
 pub fn run_rover(
     data: &Dataset,
@@ -367,7 +312,7 @@ pub fn run_rover(
         });
     };
     // The rover's first guess is the Earth's centre (no truth); its own fixes take over.
-    let mut approx = (Ecef::zeros(), 0.0);
+    let mut receiver = RoverReceiver::new();
     let mut records = vec![Vec::new(); filters.len()];
     let mut skipped = vec![0usize; filters.len()];
     for (k, ep) in data.epochs.iter().enumerate() {
@@ -389,7 +334,7 @@ pub fn run_rover(
                 }
             }
         }
-        let Some(gnss) = rover_epoch(&obs, &mut corrector, &ephs, &iono, &mut approx, &spec.noise) else {
+        let Some(gnss) = receiver.epoch(&obs, &mut corrector, &ephs, &iono, &spec.noise) else {
             continue;
         };
         let t_s = data.elapsed_s(ep.t);

@@ -52,6 +52,7 @@ pub mod config;
 pub mod fit;
 pub mod latency;
 pub mod message;
+pub mod receiver;
 pub mod rover;
 pub mod smoothing;
 #[cfg(test)]
@@ -62,6 +63,7 @@ pub use config::{CorrectionConfig, CorrectionConfigError, RawCorrectionConfig};
 pub use fit::{fit_line, gm_line_variance_factors, gm_smoothed_line_variance_factors, LineFit};
 pub use latency::{correction_error, summarize, CorrectionErrorStats, CorrectionHistory};
 pub use message::{CorrectionKind, CorrectionMessage};
+pub use receiver::RoverReceiver;
 pub use rover::{
     reconstruct_m, CompensatedEpoch, CompensatedPseudorange, CorrectionStore, DropCounts, DropReason,
     RoverCorrector,

@@ -253,6 +253,32 @@ pub trait Inflation {
     fn inflate(&mut self, p: &mut DMatrix<f64>, lambda: f64) -> bool;
 }
 
+/// The usual answer to a dynamics mismatch: (λ − 1) times the last interval's process noise
+/// `q` of the first `core` states (the PVA's [p, v, a]: the Singer model with a λ times larger
+/// jerk PSD; the INS's 15 inertial states: a λ times larger IMU noise). Nothing to inflate
+/// before the first interval (`q` smaller than `core`).
+#[derive(Debug, Clone, Copy)]
+pub struct ProcessNoiseInflation<'a> {
+    /// The interval's discrete process noise (at least `core` × `core`).
+    pub q: &'a DMatrix<f64>,
+    /// Number of leading (kinematic) states to inflate.
+    pub core: usize,
+}
+
+impl Inflation for ProcessNoiseInflation<'_> {
+    fn inflate(&mut self, p: &mut DMatrix<f64>, lambda: f64) -> bool {
+        if self.q.nrows() < self.core || p.nrows() < self.core {
+            return false;
+        }
+        for i in 0..self.core {
+            for j in 0..self.core {
+                p[(i, j)] += (lambda - 1.0) * self.q[(i, j)];
+            }
+        }
+        true
+    }
+}
+
 /// No adaptation (for a start from a vague prior).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct NoInflation;

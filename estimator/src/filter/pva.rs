@@ -296,26 +296,6 @@ pub struct PvaFilter {
     consensus: StartConsensus,
 }
 
-/// The PVA's answer to a dynamics mismatch ([`gnss_step::Inflation`]): (λ − 1) times the
-/// interval's [p, v, a] process noise, i.e. the Singer model with a λ times larger jerk PSD.
-struct SingerInflation<'a> {
-    q: &'a DMatrix<f64>,
-}
-
-impl gnss_step::Inflation for SingerInflation<'_> {
-    fn inflate(&mut self, p: &mut DMatrix<f64>, lambda: f64) -> bool {
-        if self.q.nrows() < MP {
-            return false;
-        }
-        for i in 0..MP {
-            for j in 0..MP {
-                p[(i, j)] += (lambda - 1.0) * self.q[(i, j)];
-            }
-        }
-        true
-    }
-}
-
 impl PvaFilter {
     /// A filter with a validated configuration; it initializes on the first epoch.
     pub fn new(cfg: PvaConfig) -> Result<Self, FilterError> {
@@ -488,7 +468,7 @@ impl PvaFilter {
     fn measurement_update(&mut self, epoch: &GnssEpoch, adapt: bool) -> Result<GnssUpdate, FilterError> {
         let antenna = self.antenna_prior();
         let opts = self.cfg.step_options();
-        let mut singer = SingerInflation { q: &self.q };
+        let mut singer = gnss_step::ProcessNoiseInflation { q: &self.q, core: MP };
         let mut none = gnss_step::NoInflation;
         let inflation: &mut dyn gnss_step::Inflation = if adapt { &mut singer } else { &mut none };
         let upd = gnss_step::update(

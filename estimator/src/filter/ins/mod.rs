@@ -445,26 +445,6 @@ pub struct InsFilter {
     consensus: StartConsensus,
 }
 
-/// The INS's answer to a dynamics mismatch ([`gnss_step::Inflation`]): (λ − 1) times the
-/// interval's inertial process noise (a larger IMU noise than modelled).
-struct ImuNoiseInflation<'a> {
-    q: &'a DMatrix<f64>,
-}
-
-impl gnss_step::Inflation for ImuNoiseInflation<'_> {
-    fn inflate(&mut self, p: &mut DMatrix<f64>, lambda: f64) -> bool {
-        if self.q.nrows() < N_INS {
-            return false;
-        }
-        for i in 0..N_INS {
-            for j in 0..N_INS {
-                p[(i, j)] += (lambda - 1.0) * self.q[(i, j)];
-            }
-        }
-        true
-    }
-}
-
 fn detector_for(cfg: &InsConfig) -> StationarityDetector {
     let n = (cfg.level_window_s / cfg.imu_dt_s).round().max(2.0) as usize;
     StationarityDetector::new(n, cfg.stationary_gyro_rad_s, cfg.stationary_accel_std_m_s2)
@@ -729,7 +709,7 @@ impl InsFilter {
     fn update(&mut self, epoch: &GnssEpoch, lag_s: f64, adapt: bool) -> Result<GnssUpdate, FilterError> {
         let antenna = self.antenna_prior(lag_s);
         let opts = self.cfg.step_options();
-        let mut imu = ImuNoiseInflation { q: &self.q };
+        let mut imu = gnss_step::ProcessNoiseInflation { q: &self.q, core: N_INS };
         let mut none = gnss_step::NoInflation;
         let inflation: &mut dyn gnss_step::Inflation = if adapt { &mut imu } else { &mut none };
         let upd = gnss_step::update(
