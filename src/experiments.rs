@@ -99,23 +99,14 @@ pub fn filter_set(p: &Prepared, gamma: f64) -> Result<Vec<Box<dyn RoverFilter + 
         .map_err(|e| ExperimentError::Invalid(format!("filters: {e}")))
 }
 
-/// Stable text name of a correction kind (CSV, manifest).
+/// Stable text name of a correction kind (CSV, manifest): [`CorrectionKind::name`].
 pub fn kind_name(kind: CorrectionKind) -> &'static str {
-    match kind {
-        CorrectionKind::LineFit => "line-fit",
-        CorrectionKind::Rtcm => "rtcm",
-    }
+    kind.name()
 }
 
-/// Parse a correction kind name.
+/// Parse a correction kind name ([`CorrectionKind`]'s `FromStr`), as a `--kinds` error.
 pub fn parse_kind(s: &str) -> Result<CorrectionKind, ExperimentError> {
-    match s.trim() {
-        "line-fit" => Ok(CorrectionKind::LineFit),
-        "rtcm" => Ok(CorrectionKind::Rtcm),
-        other => Err(ExperimentError::Invalid(format!(
-            "--kinds: unknown correction kind {other:?} (line-fit, rtcm)"
-        ))),
-    }
+    s.parse().map_err(|e| ExperimentError::Invalid(format!("--kinds: {e}")))
 }
 
 /// The per-run seed of job/trial `index`: SplitMix64 of the scenario seed mixed with a stable

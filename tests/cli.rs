@@ -25,6 +25,15 @@ fn shared(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data").join(rel)
 }
 
+/// Absent reference data: a failure under `DGNSS_REQUIRE_SHARED_DATA` (set by `.ci/run`), else
+/// a printed skip (`tests/common::absent`, which this binary does not link).
+fn absent(why: &str) {
+    if std::env::var_os("DGNSS_REQUIRE_SHARED_DATA").is_some() {
+        panic!("{why} (DGNSS_REQUIRE_SHARED_DATA is set: reference data are required)");
+    }
+    println!("SKIPPED: {why}");
+}
+
 #[test]
 fn help_documents_every_command() {
     let o = dgnss(&["--help"]);
@@ -60,7 +69,7 @@ fn check_summarises_the_default_scenario() {
 fn sky_with_a_rinex_file_matches_the_library() {
     let nav_path = shared("rinex/brdc1820.10n");
     if !nav_path.exists() {
-        println!("SKIPPED: {} absent", nav_path.display());
+        absent(&format!("{} absent", nav_path.display()));
         return;
     }
     let nav = nav_path.to_str().unwrap();
@@ -134,7 +143,7 @@ fn bad_scenario_is_one_line_exit_2() {
         let o = dgnss(&["sky", "--nav", nav_path.to_str().unwrap(), "--site", "0,0,0", "--at", "1600:0"]);
         assert_one_line_error(&o, "no satellite has a valid ephemeris");
     } else {
-        println!("SKIPPED (sky outside the file's span): {} absent", nav_path.display());
+        absent(&format!("(sky outside the file's span) {} absent", nav_path.display()));
     }
     let o = dgnss(&["frobnicate"]);
     assert_one_line_error(&o, "frobnicate");
@@ -145,7 +154,7 @@ fn bad_scenario_is_one_line_exit_2() {
 fn check_with_a_rinex_constellation() {
     let nav_path = shared("rinex/brdc1820.10n");
     if !nav_path.exists() {
-        println!("SKIPPED: {} absent", nav_path.display());
+        absent(&format!("{} absent", nav_path.display()));
         return;
     }
     let dir = std::env::temp_dir().join(format!("dgnss-cli-rinex-{}", std::process::id()));

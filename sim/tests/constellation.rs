@@ -26,6 +26,12 @@ fn start() -> GpsTime {
 fn transcription_matches_shared_csv() {
     let path = shared_data().join("gps_nominal_24slot_SPS_PS_2008.csv");
     let Ok(text) = std::fs::read_to_string(&path) else {
+        // `.ci/run` sets DGNSS_REQUIRE_SHARED_DATA: there a missing file is a failure.
+        assert!(
+            std::env::var_os("DGNSS_REQUIRE_SHARED_DATA").is_none(),
+            "{} absent (DGNSS_REQUIRE_SHARED_DATA is set: reference data are required)",
+            path.display()
+        );
         println!("SKIPPED: {} absent", path.display());
         return;
     };

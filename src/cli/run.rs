@@ -45,11 +45,7 @@ pub struct Args {
 }
 
 fn parse_kind(s: &str) -> Result<CorrectionKind, String> {
-    match s {
-        "line-fit" => Ok(CorrectionKind::LineFit),
-        "rtcm" => Ok(CorrectionKind::Rtcm),
-        _ => Err(format!("unknown correction kind {s:?} (line-fit | rtcm)")),
-    }
+    s.parse().map_err(|e: estimator::dgnss::message::UnknownCorrectionKind| e.to_string())
 }
 
 /// Run the command.
@@ -111,10 +107,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         sc.name,
         sc.seed,
         latency_s.map(|l| format!("{l} s")).unwrap_or_else(|| "random".into()),
-        match args.corrections {
-            CorrectionKind::LineFit => "line-fit",
-            CorrectionKind::Rtcm => "rtcm",
-        },
+        args.corrections,
         gamma,
         expected,
         warmup

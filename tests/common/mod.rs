@@ -3,27 +3,40 @@
 
 use std::path::PathBuf;
 
+/// Environment variable that makes absent reference data a test failure instead of a skip
+/// (`.ci/run` sets it: CI has `../shared/data`, so a skip there would hide a broken path).
+pub const REQUIRE_DATA_VAR: &str = "DGNSS_REQUIRE_SHARED_DATA";
+
+/// Report absent reference data: a failure when [`REQUIRE_DATA_VAR`] is set, else
+/// `SKIPPED: <why>` on stdout.
+pub fn absent(why: &str) {
+    if std::env::var_os(REQUIRE_DATA_VAR).is_some() {
+        panic!("{why} ({REQUIRE_DATA_VAR} is set: reference data are required)");
+    }
+    println!("SKIPPED: {why}");
+}
+
 /// The shared reference-data folder `../shared/data` beside the workspace root, or `None`
-/// (after printing `SKIPPED: <why>`) when it is absent. Tests that need it must return when
-/// this is `None` so that a missing folder is reported, never silently passed.
+/// (after [`absent`]) when it is missing. Tests that need it must return when this is `None`
+/// so that a missing folder is reported, never silently passed.
 pub fn data_dir(test: &str) -> Option<PathBuf> {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..").join("shared").join("data");
     if dir.is_dir() {
         Some(dir)
     } else {
-        println!("SKIPPED: {test}: reference data folder {} not found", dir.display());
+        absent(&format!("{test}: reference data folder {} not found", dir.display()));
         None
     }
 }
 
-/// A file inside the shared data folder, or `None` (after printing `SKIPPED: <why>`) if the
-/// folder or the file is missing.
+/// A file inside the shared data folder, or `None` (after [`absent`]) if the folder or the
+/// file is missing.
 pub fn data_file(test: &str, rel: &str) -> Option<PathBuf> {
     let p = data_dir(test)?.join(rel);
     if p.is_file() {
         Some(p)
     } else {
-        println!("SKIPPED: {test}: reference file {} not found", p.display());
+        absent(&format!("{test}: reference file {} not found", p.display()));
         None
     }
 }

@@ -24,6 +24,38 @@ pub enum CorrectionKind {
     Rtcm,
 }
 
+impl CorrectionKind {
+    /// The stable text name (scenario files, CLI, CSV, manifests): "line-fit" or "rtcm".
+    pub fn name(self) -> &'static str {
+        match self {
+            CorrectionKind::LineFit => "line-fit",
+            CorrectionKind::Rtcm => "rtcm",
+        }
+    }
+}
+
+impl std::fmt::Display for CorrectionKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// An unknown correction kind name.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown correction kind {0:?} (line-fit, rtcm)")]
+pub struct UnknownCorrectionKind(pub String);
+
+impl std::str::FromStr for CorrectionKind {
+    type Err = UnknownCorrectionKind;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.trim() {
+            "line-fit" => Ok(CorrectionKind::LineFit),
+            "rtcm" => Ok(CorrectionKind::Rtcm),
+            other => Err(UnknownCorrectionKind(other.to_string())),
+        }
+    }
+}
+
 /// One satellite's correction, valid from `t0` with the ephemeris `iode`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CorrectionMessage {
