@@ -115,7 +115,7 @@ pub struct CompensatedMeasurement {
 /// variance (the base's own multipath + noise, carried as `residual_rms_m` in every message)
 /// is the aged-correction error variance: 0.0225, 0.089, 0.170, 0.393, 1.037 m² at ℓ = 0,
 /// 60, 120, 250, 500 s on the default drive (three seeds, line fit, L = 500 s;
-/// `tests/diag_dd_errors.rs::base_monitor_aged_correction_error`). The law fits them within
+/// `cargo run --release --example dd_error_budget monitor`). The law fits them within
 /// 2%: σ₀ = 0.15 m, q = 9.8·10⁻⁴ m²/s, k = 0.00145 m/s. τ_c = L = 500 s, the time over
 /// which the fit window is renewed. (The base's e_c of seed eq. 40, fresh minus aged fit,
 /// overestimates the aged error: it contains the fresh fit's own error too.)

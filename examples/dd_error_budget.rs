@@ -2,9 +2,11 @@
 //! of the default drive against what the filters assume, split with the world's truth ledger
 //! into the rover part (multipath + thermal noise) and the correction part (everything the
 //! correction did not remove: base multipath/noise left after the line fit, extrapolation
-//! over the age, spatial decorrelation). Prints tables; asserts only that data were seen.
+//! over the age, spatial decorrelation). Prints tables (a diagnostic: it asserts only that
+//! data were seen, so it is an example, not a test).
 //!
-//! Run: `cargo test --release --test diag_dd_errors -- --ignored --nocapture`.
+//! Run: `cargo run --release --example dd_error_budget [NAME...]` with NAME among
+//! `budget`, `ec`, `ec-between`, `monitor`, `multipath` (default: all; ~1 min each).
 
 use dgnss::experiment::prepare;
 use estimator::dgnss::{CorrectionKind, RoverCorrector};
@@ -146,8 +148,6 @@ fn diag(latency_s: f64, kind: CorrectionKind) {
     assert!(dd.n > 100);
 }
 
-#[test]
-#[ignore = "diagnostic: prints the DD error budget (actual vs assumed), ~1 min"]
 fn dd_error_budget_actual_vs_assumed() {
     for l in [0.0, 100.0, 250.0, 500.0] {
         diag(l, CorrectionKind::LineFit);
@@ -156,8 +156,6 @@ fn dd_error_budget_actual_vs_assumed() {
 
 /// What the base itself can compute (seed eq. 40, Fig. 2a): the RMS over satellites and
 /// epochs of e_c(ℓ) = ĉ(k; k) − ĉ(k; k − ℓ), line-fit corrections, three seeds.
-#[test]
-#[ignore = "diagnostic: prints the base's e_c(ℓ) RMS, ~1 min"]
 fn base_ec_rms_vs_latency() {
     for seed in [1u64, 2, 3] {
         let mut sc = dgnss::experiment::load_scenario(None).expect("scenario").scenario;
@@ -178,8 +176,6 @@ fn base_ec_rms_vs_latency() {
 
 /// The part of e_c(ℓ) that survives between-satellite differencing: per epoch, e_c of every
 /// satellite minus the epoch's mean over satellites (what is common cancels in DDs).
-#[test]
-#[ignore = "diagnostic: prints the base's between-satellite e_c(ℓ) RMS, ~1 min"]
 fn base_ec_between_satellites_rms_vs_latency() {
     use std::collections::BTreeMap;
     for seed in [1u64, 2, 3] {
@@ -230,8 +226,6 @@ fn base_ec_between_satellites_rms_vs_latency() {
 /// for ℓ ≫ the base multipath correlation time); the latter is what the fit residual RMS
 /// (`residual_rms_m`, carried in every message) measures. Prints
 /// √(Var e_mon(ℓ) − mean residual²).
-#[test]
-#[ignore = "diagnostic: prints the base monitor's aged-correction error, ~1 min"]
 fn base_monitor_aged_correction_error() {
     use estimator::dgnss::BaseStation;
     use std::collections::BTreeMap;
@@ -295,8 +289,6 @@ fn base_monitor_aged_correction_error() {
 /// filters' C/N0 model is subtracted. Prints σ_M per bin and the least-squares fit of the
 /// exponential elevation law σ_M(el) = f + h·e^{−el/e₀} (Hofmann-Wellenhof et al., *GNSS*,
 /// §5.3.2; Rost & Wanninger 2009). Two seeds of the default drive.
-#[test]
-#[ignore = "diagnostic: rover multipath calibration from code-minus-carrier, ~1 min"]
 fn rover_multipath_from_code_minus_carrier() {
     use std::collections::BTreeMap;
     const W: usize = 600;
@@ -374,4 +366,21 @@ fn rover_multipath_from_code_minus_carrier() {
         best.3,
         (best.0 / pts.len() as f64).sqrt()
     );
+}
+
+fn main() {
+    let all: [(&str, fn()); 5] = [
+        ("budget", dd_error_budget_actual_vs_assumed),
+        ("ec", base_ec_rms_vs_latency),
+        ("ec-between", base_ec_between_satellites_rms_vs_latency),
+        ("monitor", base_monitor_aged_correction_error),
+        ("multipath", rover_multipath_from_code_minus_carrier),
+    ];
+    let wanted: Vec<String> = std::env::args().skip(1).collect();
+    for (name, run) in all {
+        if wanted.is_empty() || wanted.iter().any(|w| w == name) {
+            println!("== {name}");
+            run();
+        }
+    }
 }

@@ -1,13 +1,12 @@
-//! Diagnostic (ignored): why the RTCM-style baseline matches the line fit in PVA position
+//! Diagnostic (an example: it prints and asserts nothing about the outcome): why the RTCM-style baseline matches the line fit in PVA position
 //! when the base smooths its code, although the line fit's aged corrections are far better
 //! against the truth (tests/corrections_world.rs). Hypothesis: the PVA filter's
 //! per-satellite multipath states absorb the slowly drifting error of an aged correction.
 //! Test: the same seeds, ℓ = 500 s, the default PVA and one whose multipath states are held
 //! near zero (σ₀ = 1 cm), both correction kinds. Prints the table; asserts nothing about the
-//! outcome. Measured (8 seeds): mean H line fit vs RTCM-style 0.834 vs 0.856 m with the
-//! default filter, 0.934 vs 1.052 m with the states held: the states absorb much of the
-//! RTCM-style error, and suppressing them costs both kinds accuracy.
+//! outcome. Measured figures: `docs/findings.md`.
 
+#[path = "../tests/support/mod.rs"]
 mod support;
 
 use dgnss::experiment::warmup_s;
@@ -19,9 +18,8 @@ use estimator::filter::RoverFilter;
 use rayon::prelude::*;
 use support::Variation;
 
-#[test]
-#[ignore = "diagnostic, ~7 s: prints mean H of PVA with default vs suppressed multipath states for line fit and RTCM-style at l = 500 s over 8 seeds"]
-fn multipath_states_and_the_rtcm_baseline() {
+/// Run: `cargo run --release --example rtcm_parity` (~7 s).
+fn main() {
     let latency_s = 500.0;
     let rows: Vec<(u64, [f64; 4])> = (9000..9008u64)
         .into_par_iter()
