@@ -722,8 +722,7 @@ impl InsFilter {
             &mut self.ws,
         )?;
         if let Some(out) = &upd.outcome {
-            let dx = out.dx.clone();
-            self.inject(&dx);
+            self.inject(&out.dx);
         }
         Ok(upd)
     }
