@@ -24,15 +24,15 @@ use estimator::ddiff::NoiseModel;
 use estimator::dgnss::{
     BaseStation, CorrectionConfig, CorrectionKind, CorrectionMessage, RoverCorrector, RoverReceiver,
 };
-use estimator::ephemeris::EphemerisStore;
-use estimator::filter::{FilterError, RoverFilter, Solution};
+use estimator::ephemeris::{BroadcastEphemeris, EphemerisStore};
+use estimator::filter::{FilterError, MeasurementCounts, RoverFilter, Solution};
+use estimator::observation::ObservationEpoch;
 use estimator::frames::{Ecef, Geodetic};
 use estimator::time::GpsTime;
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Matrix6};
 use serde::{Deserialize, Serialize};
 use sim::channel::{ChannelConfig, CorrectionChannel, LatencyModel};
 use sim::outliers::OutlierModel;
-use sim::trajectory::TruthState;
 use sim::world::{World, WorldEpoch};
 use std::collections::HashMap;
 
@@ -248,7 +248,7 @@ pub struct RunRecords {
     pub skipped_epochs: Vec<usize>,
 }
 
-fn record(sol: &Solution, truth_state: &TruthState, origin: &Geodetic, t_s: f64) -> EpochRecord {
+fn record(sol: &Solution, truth_state: &AntennaTruth, origin: &Geodetic, t_s: f64) -> EpochRecord {
     let truth = &truth_state.pos_m;
     let g = truth.to_geodetic();
     let c = g.rot_ned_from_ecef();
@@ -261,10 +261,12 @@ fn record(sol: &Solution, truth_state: &TruthState, origin: &Geodetic, t_s: f64)
     let pos_err = DVector::from_column_slice(err_ecef.as_slice());
     let p3 = DMatrix::from_iterator(3, 3, sol.cov_pos_vel.fixed_view::<3, 3>(0, 0).iter().copied());
     let nees_pos = estimator::consistency::nees(&pos_err, &p3).ok();
-    let vel_err = truth_state.vel_m_s.0 - sol.vel_m_s.0;
-    let pv_err = DVector::from_iterator(6, err_ecef.iter().chain(vel_err.iter()).copied());
-    let p6 = DMatrix::from_iterator(6, 6, sol.cov_pos_vel.iter().copied());
-    let nees_pos_vel = estimator::consistency::nees(&pv_err, &p6).ok();
+    let nees_pos_vel = truth_state.vel_m_s.and_then(|v| {
+        let vel_err = v.0 - sol.vel_m_s.0;
+        let pv_err = DVector::from_iterator(6, err_ecef.iter().chain(vel_err.iter()).copied());
+        let p6 = DMatrix::from_iterator(6, 6, sol.cov_pos_vel.iter().copied());
+        estimator::consistency::nees(&pv_err, &p6).ok()
+    });
     EpochRecord {
         t_s,
         err_ned_m: [e.x, e.y, e.z],
@@ -285,6 +287,72 @@ fn record(sol: &Solution, truth_state: &TruthState, origin: &Geodetic, t_s: f64)
     }
 }
 
+/// One rover epoch as the chain consumes it, from the simulator or from recorded files.
+#[derive(Debug, Clone, Copy)]
+pub struct RoverInput<'a> {
+    /// What the rover receiver logged.
+    pub obs: &'a ObservationEpoch,
+    /// Navigation records first received with this epoch.
+    pub nav: &'a [BroadcastEphemeris],
+    /// The antenna's truth, where known.
+    pub truth: Option<AntennaTruth>,
+}
+
+/// The rover antenna's true state at an epoch (ECEF, m and m/s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AntennaTruth {
+    /// Antenna position, ECEF, m.
+    pub pos_m: Ecef,
+    /// Antenna velocity w.r.t. the Earth, ECEF axes, m/s, where known.
+    pub vel_m_s: Option<Ecef>,
+}
+
+/// One filter's solution at one epoch, kept for the solution files (`.pos`, NMEA).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fix {
+    /// Epoch (receiver time tag corrected by the rover's clock estimate: GPS time).
+    pub t: GpsTime,
+    /// Antenna position, ECEF, m.
+    pub pos_m: Ecef,
+    /// Antenna velocity, ECEF axes, m/s.
+    pub vel_m_s: Ecef,
+    /// Covariance of [position; velocity], ECEF.
+    pub cov_pos_vel: Matrix6<f64>,
+    /// Measurement counts of the update.
+    pub counts: MeasurementCounts,
+    /// Satellites of the epoch that passed the mask and validity checks (pivot included).
+    pub sats_used: usize,
+    /// Age of the oldest correction applied at this epoch, s (None without corrections).
+    pub correction_age_s: Option<f64>,
+}
+
+/// What the chain keeps besides the truth comparison.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ReplayOptions {
+    /// Keep every solution ([`Fix`]) per filter (for solution files; costs memory).
+    pub keep_fixes: bool,
+}
+
+/// The output of [`replay`]: the truth comparison, and the solutions when asked for.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Replayed {
+    /// Per-filter truth comparison (empty where there is no truth).
+    pub records: RunRecords,
+    /// `fixes[f]`: filter f's solutions, when [`ReplayOptions::keep_fixes`].
+    pub fixes: Vec<Vec<Fix>>,
+}
+
+/// The source-independent part of every run: what the rover knows before its first epoch.
+#[derive(Debug, Clone, Copy)]
+pub struct ReplaySetup<'a> {
+    /// Origin of elapsed time (`t_s` of the records).
+    pub start: GpsTime,
+    /// Broadcast ionosphere coefficients.
+    pub klobuchar: KlobucharParams,
+    /// The correction configuration the base used (the rover's extrapolation limit).
+    pub corrections: &'a CorrectionConfig,
+}
+
 /// Replay `data` through the channel of `spec` into every filter; records per filter.
 pub fn run_rover(
     data: &Dataset,
@@ -295,78 +363,115 @@ pub fn run_rover(
         .messages
         .get(&spec.kind)
         .ok_or_else(|| PipelineError::Invalid(format!("no {:?} corrections simulated", spec.kind)))?;
-    let mut channel = CorrectionChannel::new(spec.channel.clone(), data.start, spec.seed);
+    let publications =
+        data.epochs.iter().zip(msgs).filter(|(_, m)| !m.is_empty()).map(|(ep, m)| (ep.t, m.as_slice()));
+    // Solutions are antenna positions; the world's `rover_truth` is the IMU reference point,
+    // so the comparison is with the antenna truth.
+    let inputs = data.epochs.iter().map(|ep| RoverInput {
+        obs: &ep.rover,
+        nav: &ep.nav,
+        truth: Some(AntennaTruth { pos_m: ep.rover_antenna_pos_m, vel_m_s: Some(ep.rover_antenna_vel_m_s) }),
+    });
+    let setup = ReplaySetup { start: data.start, klobuchar: data.klobuchar, corrections: &data.corrections };
+    Ok(replay(&setup, inputs, publications, spec, filters, ReplayOptions::default())?.records)
+}
+
+/// The chain behind every run, on simulated and recorded data alike: base publications
+/// (time-ordered, stamped with their publication time) go through the channel of `spec`; at
+/// each rover epoch the rover corrector takes what has arrived, the rover receiver forms its
+/// GNSS epoch (with the run's §IX-A outliers, if any), and every filter processes it.
+pub fn replay<'a>(
+    setup: &ReplaySetup<'_>,
+    inputs: impl IntoIterator<Item = RoverInput<'a>>,
+    publications: impl IntoIterator<Item = (GpsTime, &'a [CorrectionMessage])>,
+    spec: &RunSpec,
+    filters: &mut [Box<dyn RoverFilter + Send>],
+    options: ReplayOptions,
+) -> Result<Replayed, PipelineError> {
+    let mut publications = publications.into_iter().peekable();
+    let mut channel = CorrectionChannel::new(spec.channel.clone(), setup.start, spec.seed);
     let mut corrector = RoverCorrector::new(spec.max_age_s)
-        .with_max_extrapolation_ratio(data.corrections.max_extrapolation_ratio);
+        .with_max_extrapolation_ratio(setup.corrections.max_extrapolation_ratio);
     let mut outlier_rng = sim::rng::stream(spec.seed, "outliers/rover");
-    let iono = klobuchar_model(data.klobuchar);
+    let iono = klobuchar_model(setup.klobuchar);
     let mut ephs = EphemerisStore::new();
-    let origin = data.epochs.first().map(|e| e.rover_truth.pos_m.to_geodetic());
-    let Some(origin) = origin else {
-        return Ok(RunRecords {
-            filters: filters.iter().map(|f| f.name().to_string()).collect(),
-            records: vec![Vec::new(); filters.len()],
-            corrections_dropped: 0,
-            corrections_used: 0,
-            skipped_epochs: vec![0; filters.len()],
-        });
-    };
+    let mut origin: Option<Geodetic> = None;
     // The rover's first guess is the Earth's centre (no truth); its own fixes take over.
     let mut receiver = RoverReceiver::new();
     let mut records = vec![Vec::new(); filters.len()];
+    let mut fixes = vec![Vec::new(); filters.len()];
     let mut skipped = vec![0usize; filters.len()];
-    for (k, ep) in data.epochs.iter().enumerate() {
-        if !msgs[k].is_empty() {
-            channel.send(ep.t, &msgs[k]);
+    for input in inputs {
+        let t = input.obs.t;
+        while let Some((t_pub, msgs)) = publications.next_if(|(t_pub, _)| *t_pub <= t) {
+            channel.send(t_pub, msgs);
         }
-        for m in channel.deliver_until(ep.t) {
+        for m in channel.deliver_until(t) {
             corrector.receive(m);
         }
-        for n in &ep.nav {
+        for n in input.nav {
             ephs.insert(n.clone());
         }
-        let mut obs = ep.rover.clone();
-        if let Some(model) = &spec.outliers {
-            let tracked: Vec<_> = obs.obs.iter().map(|o| o.sat).collect();
-            for (sat, v) in model.draw(&mut outlier_rng, &tracked) {
-                if let Some(o) = obs.obs.iter_mut().find(|o| o.sat == sat) {
-                    o.pseudorange_m += v;
+        let mut drawn;
+        let obs = match &spec.outliers {
+            Some(model) => {
+                drawn = input.obs.clone();
+                let tracked: Vec<_> = drawn.obs.iter().map(|o| o.sat).collect();
+                for (sat, v) in model.draw(&mut outlier_rng, &tracked) {
+                    if let Some(o) = drawn.obs.iter_mut().find(|o| o.sat == sat) {
+                        o.pseudorange_m += v;
+                    }
                 }
+                &drawn
             }
-        }
-        let Some(gnss) = receiver.epoch(&obs, &mut corrector, &ephs, &iono, &spec.noise) else {
+            None => input.obs,
+        };
+        let Some(gnss) = receiver.epoch(obs, &mut corrector, &ephs, &iono, &spec.noise) else {
             continue;
         };
-        let t_s = data.elapsed_s(ep.t);
+        if origin.is_none() {
+            origin = input.truth.map(|tr| tr.pos_m.to_geodetic());
+        }
+        let t_s = t.seconds_since(setup.start);
         for (f, filter) in filters.iter_mut().enumerate() {
             match filter.process_gnss(&gnss) {
                 Ok(sol) => {
-                    // Solutions are antenna positions; the world's `rover_truth` is the IMU
-                    // reference point, so compare with the antenna truth.
-                    let mut antenna = ep.rover_truth;
-                    antenna.pos_m = ep.rover_antenna_pos_m;
-                    antenna.vel_m_s = ep.rover_antenna_vel_m_s;
-                    records[f].push(record(&sol, &antenna, &origin, t_s))
+                    if let (Some(truth), Some(origin)) = (input.truth, origin.as_ref()) {
+                        records[f].push(record(&sol, &truth, origin, t_s));
+                    }
+                    if options.keep_fixes {
+                        fixes[f].push(Fix {
+                            t: sol.t,
+                            pos_m: sol.pos_m,
+                            vel_m_s: sol.vel_m_s,
+                            cov_pos_vel: sol.cov_pos_vel,
+                            counts: sol.counts,
+                            sats_used: sol.counts.sats_usable,
+                            correction_age_s: oldest_correction_s(&gnss),
+                        });
+                    }
                 }
                 Err(e) if epoch_skippable(&e) => skipped[f] += 1,
                 Err(e) => {
-                    return Err(PipelineError::Filter {
-                        filter: filter.name(),
-                        t: ep.t,
-                        message: e.to_string(),
-                    })
+                    return Err(PipelineError::Filter { filter: filter.name(), t, message: e.to_string() })
                 }
             }
         }
     }
     let counts = corrector.counts();
-    Ok(RunRecords {
+    let records = RunRecords {
         filters: filters.iter().map(|f| f.name().to_string()).collect(),
         records,
         corrections_dropped: counts.dropped(),
         corrections_used: counts.used,
         skipped_epochs: skipped,
-    })
+    };
+    Ok(Replayed { records, fixes })
+}
+
+/// Age of the oldest correction applied in `gnss`, s.
+fn oldest_correction_s(gnss: &estimator::ddiff::GnssEpoch) -> Option<f64> {
+    gnss.meas.iter().filter_map(|m| m.correction_age_s).reduce(f64::max)
 }
 
 /// Errors after which a filter simply has no solution at this epoch (too few satellites to
