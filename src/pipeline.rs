@@ -25,9 +25,9 @@ use estimator::dgnss::{
     BaseStation, CorrectionConfig, CorrectionKind, CorrectionMessage, RoverCorrector, RoverReceiver,
 };
 use estimator::ephemeris::{BroadcastEphemeris, EphemerisStore};
-use estimator::filter::{FilterError, MeasurementCounts, RoverFilter, Solution};
-use estimator::observation::ObservationEpoch;
+use estimator::filter::{FilterError, MeasurementCounts, RoverFilter};
 use estimator::frames::{Ecef, Geodetic};
+use estimator::observation::ObservationEpoch;
 use estimator::time::GpsTime;
 use nalgebra::{DMatrix, DVector, Matrix6};
 use serde::{Deserialize, Serialize};
@@ -85,35 +85,76 @@ fn klobuchar_model(p: KlobucharParams) -> impl Fn(GpsTime, &Geodetic, f64, f64) 
     move |t, rx, az, el| klobuchar_l1_delay_m(&p, t, rx, az, el)
 }
 
+/// The base station as every run drives it: its own ephemeris store (what its receiver
+/// decoded), the broadcast Klobuchar model for its carrier smoothing, the standard
+/// troposphere; at each publication the messages of both correction kinds, so the line fit
+/// and the RTCM baseline are compared on identical data.
+#[derive(Debug)]
+pub struct BasePublisher {
+    base: BaseStation,
+    ephs: EphemerisStore,
+    klobuchar: KlobucharParams,
+    kind: CorrectionKind,
+}
+
+/// What one base epoch published, per kind (both empty between publications).
+pub type Published = [(CorrectionKind, Vec<CorrectionMessage>); 2];
+
+impl BasePublisher {
+    /// A base at its surveyed `pos_m` with `corrections`.
+    pub fn new(
+        pos_m: Ecef,
+        corrections: CorrectionConfig,
+        klobuchar: KlobucharParams,
+        t: GpsTime,
+    ) -> Result<Self, PipelineError> {
+        let kind = corrections.kind;
+        let base = BaseStation::new(pos_m, corrections)
+            .map_err(|e| PipelineError::Base { t, message: e.to_string() })?;
+        Ok(Self { base, ephs: EphemerisStore::new(), klobuchar, kind })
+    }
+
+    /// Take the navigation records `nav` first received now, process `obs`, return what was
+    /// published.
+    pub fn epoch(
+        &mut self,
+        obs: &ObservationEpoch,
+        nav: &[BroadcastEphemeris],
+    ) -> Result<Published, PipelineError> {
+        for n in nav {
+            self.ephs.insert(n.clone());
+        }
+        let iono = klobuchar_model(self.klobuchar);
+        let tropo = |_t: GpsTime, rx: &Geodetic, el: f64| estimator::atmosphere::tropo_slant_delay_m(rx, el);
+        let report = self
+            .base
+            .process_epoch(obs, &self.ephs, &iono, &tropo)
+            .map_err(|e| PipelineError::Base { t: obs.t, message: e.to_string() })?;
+        let published = !report.messages.is_empty();
+        let kind = self.kind;
+        let mut out: Published = [(CorrectionKind::LineFit, Vec::new()), (CorrectionKind::Rtcm, Vec::new())];
+        let mut own = Some(report.messages);
+        for (k, msgs) in out.iter_mut() {
+            if !published {
+                continue;
+            }
+            *msgs = if *k == kind { own.take().unwrap_or_default() } else { self.base.build_messages(*k) };
+        }
+        Ok(out)
+    }
+}
+
 impl Dataset {
     /// Run the world to its end and the base station on its observations.
     pub fn simulate(world: World, corrections: CorrectionConfig) -> Result<Self, PipelineError> {
         let klobuchar = world.klobuchar();
         let base_pos = world.config().base_site.to_ecef();
         let start = world.config().start;
-        let mut base = BaseStation::new(base_pos, corrections.clone())
-            .map_err(|e| PipelineError::Base { t: start, message: e.to_string() })?;
-        let iono = klobuchar_model(klobuchar);
-        let tropo = |_t: GpsTime, rx: &Geodetic, el: f64| estimator::atmosphere::tropo_slant_delay_m(rx, el);
-        let mut base_ephs = EphemerisStore::new();
+        let mut base = BasePublisher::new(base_pos, corrections.clone(), klobuchar, start)?;
         let mut epochs = Vec::new();
         let mut messages: HashMap<CorrectionKind, Vec<Vec<CorrectionMessage>>> = HashMap::new();
         for ep in world {
-            for n in &ep.nav {
-                base_ephs.insert(n.clone());
-            }
-            let report = base
-                .process_epoch(&ep.base, &base_ephs, &iono, &tropo)
-                .map_err(|e| PipelineError::Base { t: ep.t, message: e.to_string() })?;
-            let published = !report.messages.is_empty();
-            for kind in [CorrectionKind::LineFit, CorrectionKind::Rtcm] {
-                let msgs = if !published {
-                    Vec::new()
-                } else if kind == corrections.kind {
-                    report.messages.clone()
-                } else {
-                    base.build_messages(kind)
-                };
+            for (kind, msgs) in base.epoch(&ep.base, &ep.nav)? {
                 messages.entry(kind).or_default().push(msgs);
             }
             epochs.push(ep);
@@ -248,7 +289,9 @@ pub struct RunRecords {
     pub skipped_epochs: Vec<usize>,
 }
 
-fn record(sol: &Solution, truth_state: &AntennaTruth, origin: &Geodetic, t_s: f64) -> EpochRecord {
+/// A solution compared with the truth (seed eq. 39: NED at the truth); east/north relative
+/// to `origin` for maps; `t_s` the record's time axis.
+pub fn score(sol: &Fix, truth_state: &AntennaTruth, origin: &Geodetic, t_s: f64) -> EpochRecord {
     let truth = &truth_state.pos_m;
     let g = truth.to_geodetic();
     let c = g.rot_ned_from_ecef();
@@ -282,8 +325,8 @@ fn record(sol: &Solution, truth_state: &AntennaTruth, origin: &Geodetic, t_s: f6
         rejected: sol.counts.rejected(),
         nees_pos,
         nees_pos_vel,
-        nis: sol.nis.map(|n| (n, sol.innovations.len())),
-        reinit: sol.reinit.is_some(),
+        nis: sol.nis,
+        reinit: sol.reinit,
     }
 }
 
@@ -324,6 +367,13 @@ pub struct Fix {
     pub sats_used: usize,
     /// Age of the oldest correction applied at this epoch, s (None without corrections).
     pub correction_age_s: Option<f64>,
+    /// Horizontal dilution of precision of the epoch's satellites at the solution (kept
+    /// fixes only).
+    pub hdop: Option<f64>,
+    /// NIS of the rows used and their count.
+    pub nis: Option<(f64, usize)>,
+    /// Whether the filter re-initialized at this epoch.
+    pub reinit: bool,
 }
 
 /// What the chain keeps besides the truth comparison.
@@ -436,19 +486,23 @@ pub fn replay<'a>(
         for (f, filter) in filters.iter_mut().enumerate() {
             match filter.process_gnss(&gnss) {
                 Ok(sol) => {
+                    let fix = Fix {
+                        t: sol.t,
+                        pos_m: sol.pos_m,
+                        vel_m_s: sol.vel_m_s,
+                        cov_pos_vel: sol.cov_pos_vel,
+                        counts: sol.counts,
+                        sats_used: sol.counts.sats_usable,
+                        correction_age_s: oldest_correction_s(&gnss),
+                        hdop: if options.keep_fixes { hdop(&gnss, &sol.pos_m) } else { None },
+                        nis: sol.nis.map(|n| (n, sol.innovations.len())),
+                        reinit: sol.reinit.is_some(),
+                    };
                     if let (Some(truth), Some(origin)) = (input.truth, origin.as_ref()) {
-                        records[f].push(record(&sol, &truth, origin, t_s));
+                        records[f].push(score(&fix, &truth, origin, t_s));
                     }
                     if options.keep_fixes {
-                        fixes[f].push(Fix {
-                            t: sol.t,
-                            pos_m: sol.pos_m,
-                            vel_m_s: sol.vel_m_s,
-                            cov_pos_vel: sol.cov_pos_vel,
-                            counts: sol.counts,
-                            sats_used: sol.counts.sats_usable,
-                            correction_age_s: oldest_correction_s(&gnss),
-                        });
+                        fixes[f].push(fix);
                     }
                 }
                 Err(e) if epoch_skippable(&e) => skipped[f] += 1,
@@ -467,6 +521,22 @@ pub fn replay<'a>(
         skipped_epochs: skipped,
     };
     Ok(Replayed { records, fixes })
+}
+
+/// HDOP = √(Q_NN + Q_EE), Q = (GᵀG)⁻¹ with rows [−uᵀ_NED, 1] per satellite of `gnss`
+/// (Misra & Enge, *Global Positioning System*, 2nd ed., §6.1.2).
+fn hdop(gnss: &estimator::ddiff::GnssEpoch, pos_m: &Ecef) -> Option<f64> {
+    let site = pos_m.to_geodetic();
+    let mut gtg = nalgebra::Matrix4::<f64>::zeros();
+    for m in &gnss.meas {
+        let los = site.ned_from_ecef_vector(&Ecef(m.sat_pos_m.0 - pos_m.0));
+        let u = los.0 / los.0.norm();
+        let row = nalgebra::Vector4::new(-u.x, -u.y, -u.z, 1.0);
+        gtg += row * row.transpose();
+    }
+    let q = gtg.try_inverse()?;
+    let h = (q[(0, 0)] + q[(1, 1)]).sqrt();
+    h.is_finite().then_some(h)
 }
 
 /// Age of the oldest correction applied in `gnss`, s.

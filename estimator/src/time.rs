@@ -10,7 +10,9 @@
 //! files carry the continuous week. [`resolve_week_10bit`] maps a 10-bit week to the
 //! continuous week nearest a reference time.
 //!
-//! Limitations: no UTC/leap-second handling (not needed: every input here is GPS time).
+//! UTC appears only in output formats that require it (NMEA 0183 GGA): [`gps_minus_utc_s`]
+//! holds the leap seconds announced by IERS Bulletin C up to 2017-01-01 (GPS − UTC = 18 s;
+//! none announced since, Bulletin C 72, 2026).
 
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -114,6 +116,39 @@ fn ns_to_s(ns: i64) -> f64 {
     (ns / NS_PER_S) as f64 + (ns % NS_PER_S) as f64 / 1e9
 }
 
+/// GPS − UTC leap seconds from 1980 on: (UTC date of the step, GPS − UTC after it), IERS
+/// Bulletin C (the steps at 1981-07-01 … 2017-01-01).
+const LEAP_STEPS: [((i32, u32, u32), i64); 18] = [
+    ((1981, 7, 1), 1),
+    ((1982, 7, 1), 2),
+    ((1983, 7, 1), 3),
+    ((1985, 7, 1), 4),
+    ((1988, 1, 1), 5),
+    ((1990, 1, 1), 6),
+    ((1991, 1, 1), 7),
+    ((1992, 7, 1), 8),
+    ((1993, 7, 1), 9),
+    ((1994, 7, 1), 10),
+    ((1996, 1, 1), 11),
+    ((1997, 7, 1), 12),
+    ((1999, 1, 1), 13),
+    ((2006, 1, 1), 14),
+    ((2009, 1, 1), 15),
+    ((2012, 7, 1), 16),
+    ((2015, 7, 1), 17),
+    ((2017, 1, 1), 18),
+];
+
+/// GPS − UTC at `t`, whole seconds (IERS Bulletin C; 0 before 1981-07-01). A step at UTC
+/// midnight of date D takes effect at GPS time D 00:00:00 + the new offset.
+pub fn gps_minus_utc_s(t: GpsTime) -> i64 {
+    LEAP_STEPS
+        .iter()
+        .rev()
+        .find(|&&((y, m, d), n)| t >= GpsTime::from_calendar(y, m, d, 0, 0, 0.0).add_seconds(n as f64))
+        .map_or(0, |&(_, n)| n)
+}
+
 /// Map a broadcast 10-bit week number (0–1023) to the continuous week closest to `reference`
 /// (IS-GPS-200 §20.3.3.3.1.1: the transmitted week is modulo 1024).
 pub fn resolve_week_10bit(week10: u16, reference: GpsTime) -> i64 {
@@ -161,6 +196,19 @@ const fn civil_from_days(z: i64) -> (i64, i64, i64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// GPS − UTC: 13 s in 2005 (GEONET files), 15 s in 2010, 18 s since 2017 (IERS Bulletin C).
+    #[test]
+    fn leap_seconds() {
+        assert_eq!(gps_minus_utc_s(GpsTime::from_calendar(1980, 1, 6, 0, 0, 0.0)), 0);
+        assert_eq!(gps_minus_utc_s(GpsTime::from_calendar(2005, 4, 2, 0, 0, 0.0)), 13);
+        assert_eq!(gps_minus_utc_s(GpsTime::from_calendar(2010, 7, 1, 0, 0, 0.0)), 15);
+        assert_eq!(gps_minus_utc_s(GpsTime::from_calendar(2023, 1, 8, 10, 0, 0.0)), 18);
+        // 2016-12-31 23:59:60 UTC = 2017-01-01 00:00:17 GPS: still 17 just before the step.
+        let step = GpsTime::from_calendar(2017, 1, 1, 0, 0, 18.0);
+        assert_eq!(gps_minus_utc_s(step.add_seconds(-0.5)), 17);
+        assert_eq!(gps_minus_utc_s(step), 18);
+    }
 
     #[test]
     fn gps_epoch_is_week_zero() {

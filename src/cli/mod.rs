@@ -5,6 +5,7 @@
 pub mod check;
 pub mod merge;
 pub mod outliers;
+pub mod process;
 pub mod run;
 pub mod simulate;
 pub mod sky;
@@ -51,6 +52,10 @@ pub enum Command {
     /// Outlier Monte Carlo (seed §IX, Fig. 3): mean horizontal error and % measurements used
     /// vs outlier size μ per NP threshold γ: outliers.csv, outliers_error.png, outliers_used.png.
     Outliers(outliers::Args),
+    /// Run the corrections and filters on recorded files (base and rover RINEX, navigation,
+    /// optional IMU log): .pos, NMEA GGA and summary.json per run; with --truth also the
+    /// statistics, epochs.csv and figures of `run`.
+    Process(process::Args),
     /// Combine shard directories of one sweep into what a single run writes.
     Merge(merge::Args),
 }
@@ -80,6 +85,7 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
         Command::SweepLatency(a) => sweep_latency::run(a),
         Command::Outliers(a) => outliers::run(a),
         Command::Merge(a) => merge::run(a),
+        Command::Process(a) => process::run(a),
     }
 }
 

@@ -488,16 +488,20 @@ fn adapt_to_mismatch(
 pub struct StartConsensus {
     needed: usize,
     radius_m: f64,
-    max_span_s: f64,
+    step_s: f64,
     history: Vec<(GpsTime, Ecef, Option<Ecef>)>,
+    last_interval_s: Option<f64>,
+    rate_s: f64,
 }
 
 impl StartConsensus {
     /// Require `needed` (≥ 1) agreeing fixes within `radius_m`, spread over at most
-    /// `needed · step_s` seconds (older fixes are forgotten).
+    /// `needed · step` seconds (older fixes are forgotten), where the step is `step_s` or the
+    /// data's own epoch interval when that is longer (a 30 s receiver) — once two
+    /// consecutive intervals agree within 10 %, so that one gap is not mistaken for a rate.
     pub fn new(needed: usize, radius_m: f64, step_s: f64) -> Self {
         let needed = needed.max(1);
-        Self { needed, radius_m, max_span_s: needed as f64 * step_s, history: Vec::new() }
+        Self { needed, radius_m, step_s, history: Vec::new(), last_interval_s: None, rate_s: 0.0 }
     }
 
     /// Fixes needed.
@@ -508,7 +512,14 @@ impl StartConsensus {
     /// Add `fix` and return how many of the kept fixes (itself included) agree with it.
     pub fn push(&mut self, fix: &PointFix) -> usize {
         let t = fix.t;
-        self.history.retain(|(tf, _, _)| t.seconds_since(*tf) <= self.max_span_s && *tf < t);
+        if let Some(dt) = self.history.last().map(|(tf, _, _)| t.seconds_since(*tf)) {
+            if self.last_interval_s.is_some_and(|prev| (dt - prev).abs() <= 0.1 * dt) {
+                self.rate_s = dt;
+            }
+            self.last_interval_s = Some(dt);
+        }
+        let max_span_s = self.needed as f64 * self.step_s.max(self.rate_s);
+        self.history.retain(|(tf, _, _)| t.seconds_since(*tf) <= max_span_s && *tf < t);
         self.history.push((t, fix.pos_m, fix.vel_m_s));
         while self.history.len() > self.needed {
             self.history.remove(0);
@@ -536,6 +547,8 @@ impl StartConsensus {
     /// Forget the fixes.
     pub fn clear(&mut self) {
         self.history.clear();
+        self.last_interval_s = None;
+        self.rate_s = 0.0;
     }
 }
 
@@ -689,6 +702,10 @@ mod tests {
         assert!(!c.agrees(&fix(0.0, 0.0, 0.0)));
         assert!(!c.agrees(&fix(100.0, 0.0, 0.0)));
         assert!(c.agrees(&fix(101.0, 0.0, 0.0)));
+        // A 30 s receiver: once its rate is seen twice, its fixes stay within the span.
+        let mut c = StartConsensus::new(3, 3.0, 10.0);
+        let n: Vec<usize> = [0.0, 30.0, 60.0, 90.0].iter().map(|&t| c.push(&fix(t, 0.0, 0.0))).collect();
+        assert_eq!(n, [1, 2, 3, 3]);
     }
 
     #[test]

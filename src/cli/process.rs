@@ -1,0 +1,274 @@
+//! `dgnss process --rover R --base B --nav N --out DIR`: the same corrections and filters as
+//! `run`, on recorded files ([`dgnss::recorded`]). Writes per filter a `.pos` (RTKLIB ECEF
+//! form) and an NMEA GGA file, `summary.json`, and with `--truth` also `epochs.csv`, the
+//! statistics of `run` and its figures.
+
+use super::CliError;
+use dgnss::experiment::{load_scenario, warmup_for_s};
+use dgnss::output::{ensure_dir, write_atomic};
+use dgnss::pipeline::{max_age_for_latency_s, RunRecords, RunSpec};
+use dgnss::recorded::{read_imu_csv, score_fixes, BasePositionSource, Recorded, RecordedFiles};
+use dgnss::report::{summarize, table, write_epochs_csv, write_figures};
+use dgnss::solution_files::{gga_file, pos_file};
+use dgnss::truth::Truth;
+use estimator::dgnss::CorrectionKind;
+use estimator::filter::ins::replay::ImuReplay;
+use estimator::filter::ins::InsFilter;
+use estimator::filter::pva::PvaFilter;
+use estimator::filter::RoverFilter;
+use estimator::frames::{Body, Ecef};
+use sim::channel::{ChannelConfig, LatencyModel};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Arguments of `dgnss process`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Rover observation file (RINEX 2.10/2.11 or 3.02–3.05, plain or gzip).
+    #[arg(long)]
+    pub rover: PathBuf,
+    /// Base observation file.
+    #[arg(long)]
+    pub base: PathBuf,
+    /// Navigation file(s), RINEX 2 or 3 (repeat or separate with commas to merge).
+    #[arg(long, required = true, value_delimiter = ',')]
+    pub nav: Vec<PathBuf>,
+    /// Base antenna position X,Y,Z (ECEF, m); default: the base header's APPROX POSITION XYZ.
+    #[arg(long, value_parser = parse_xyz, allow_hyphen_values = true)]
+    pub base_pos: Option<Ecef>,
+    /// IMU log (CSV, see `dgnss::recorded`): enables the GNSS/INS filter.
+    #[arg(long)]
+    pub imu: Option<PathBuf>,
+    /// Antenna position in the IMU body frame, forward,right,down (m); required with --imu.
+    #[arg(long, value_parser = parse_xyz, allow_hyphen_values = true)]
+    pub lever_arm: Option<Ecef>,
+    /// Reference to score against: X,Y,Z (static, ECEF m), an RTKLIB .pos file, or a CSV of
+    /// GPS week, time of week and ECEF position.
+    #[arg(long, allow_hyphen_values = true)]
+    pub truth: Option<String>,
+    /// Replay the base's messages this many seconds late (the seed's latency experiment).
+    #[arg(long, default_value_t = 0.0)]
+    pub latency: f64,
+    /// Correction kind: line-fit (seed eq. 9) or rtcm.
+    #[arg(long, default_value = "line-fit", value_parser = parse_kind)]
+    pub corrections: CorrectionKind,
+    /// Filters to run: pva, ins (ins needs --imu).
+    #[arg(long, value_delimiter = ',', default_value = "pva")]
+    pub filter: Vec<String>,
+    /// Scenario file whose [filter] and [corrections] sections set the filters' assumptions and
+    /// the base's correction settings (default: the built-in scenario's).
+    #[arg(long)]
+    pub settings: Option<PathBuf>,
+    /// Epochs before this many seconds from the first rover epoch are left out of the
+    /// statistics (default: as `run`, the line-fit window L, at most half the run).
+    #[arg(long)]
+    pub warmup: Option<f64>,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// No progress messages.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+fn parse_kind(s: &str) -> Result<CorrectionKind, String> {
+    s.parse().map_err(|e: estimator::dgnss::message::UnknownCorrectionKind| e.to_string())
+}
+
+fn parse_xyz(s: &str) -> Result<Ecef, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>().map_err(|_| format!("{p:?} is not a number")))
+        .collect::<Result<_, _>>()?;
+    match v.as_slice() {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok(Ecef::new(*x, *y, *z)),
+        _ => Err(format!("{s:?}: expected three numbers X,Y,Z")),
+    }
+}
+
+/// Run the command.
+pub fn run(args: Args) -> Result<(), CliError> {
+    let t0 = Instant::now();
+    if !(args.latency.is_finite() && args.latency >= 0.0) {
+        return Err(CliError(format!("--latency {}: must be a finite number >= 0", args.latency)));
+    }
+    if let Some(w) = args.warmup {
+        if !(w.is_finite() && w >= 0.0) {
+            return Err(CliError(format!("--warmup {w}: must be a finite number >= 0")));
+        }
+    }
+    let mut want_pva = false;
+    let mut want_ins = false;
+    for f in &args.filter {
+        match f.to_ascii_lowercase().as_str() {
+            "pva" => want_pva = true,
+            "ins" => want_ins = true,
+            other => return Err(CliError(format!("--filter {other}: expected pva or ins"))),
+        }
+    }
+    if want_ins && (args.imu.is_none() || args.lever_arm.is_none()) {
+        return Err(CliError("--filter ins needs --imu FILE and --lever-arm F,R,D".into()));
+    }
+    let sc = load_scenario(args.settings.as_deref()).map_err(CliError::msg)?.scenario;
+    let truth = args.truth.as_deref().map(Truth::from_arg).transpose().map_err(CliError::msg)?;
+    let talk = !args.quiet && std::io::stderr().is_terminal();
+    let files = RecordedFiles {
+        rover: args.rover.clone(),
+        base: args.base.clone(),
+        nav: args.nav.clone(),
+        base_pos: args.base_pos,
+    };
+    let rec = Recorded::load(&files, sc.corrections.clone()).map_err(CliError::msg)?;
+    let start = rec.start();
+    let duration_s = rec.rover[rec.rover.len() - 1].t.seconds_since(start);
+    let source = match rec.base_pos_source {
+        BasePositionSource::Given => "--base-pos",
+        BasePositionSource::Header => "the base header's APPROX POSITION XYZ",
+    };
+    println!(
+        "base position {:.4}, {:.4}, {:.4} m (ECEF) from {source}; {} base epochs, {} rover epochs over {:.0} s",
+        rec.base_pos.x,
+        rec.base_pos.y,
+        rec.base_pos.z,
+        rec.base_epochs,
+        rec.rover.len(),
+        duration_s
+    );
+    if let Some(from) = rec.fit_gap_raised_s {
+        println!(
+            "note: the base samples every {:.0} s: its line-fit gap limit is {:.0} s (configured {from:.0} s)",
+            rec.base_interval_s, rec.corrections.max_gap_s
+        );
+    }
+    if !rec.klobuchar_in_file {
+        println!("note: no ION ALPHA/BETA in the navigation files; the rover's Klobuchar model is zero");
+    }
+    if !rec.unknown_satellites.is_empty() {
+        let s: Vec<String> = rec.unknown_satellites.iter().map(|s| s.to_string()).collect();
+        println!("note: no ephemeris for {} (dropped)", s.join(" "));
+    }
+
+    let settings = &sc.filter;
+    let mut filters: Vec<Box<dyn RoverFilter + Send>> = Vec::new();
+    // A filter restarts after a gap longer than its max_gap_s; for a receiver logging more
+    // sparsely (30 s), the limit follows the rover's own interval (2.5 epochs, as the base).
+    let rover_gap_s = 2.5 * dgnss::recorded::median_interval_s(&rec.rover);
+    if want_pva {
+        let mut cfg = settings.pva();
+        cfg.max_gap_s = cfg.max_gap_s.max(rover_gap_s);
+        filters.push(Box::new(PvaFilter::new(cfg).map_err(CliError::msg)?));
+    }
+    if want_ins {
+        let (Some(imu_path), Some(l)) = (&args.imu, args.lever_arm) else { unreachable!("checked above") };
+        let imu = read_imu_csv(imu_path, start).map_err(CliError::msg)?;
+        let dt = imu[1].t.seconds_since(imu[0].t);
+        let mut cfg = settings.ins(Body::new(l.x, l.y, l.z), dt);
+        cfg.max_gap_s = cfg.max_gap_s.max(rover_gap_s);
+        let ins = InsFilter::new(cfg).map_err(CliError::msg)?;
+        filters.push(Box::new(ImuReplay::new(ins, imu)));
+    }
+    let spec = RunSpec {
+        kind: args.corrections,
+        channel: ChannelConfig {
+            latency: LatencyModel::Fixed { latency_s: args.latency },
+            ..Default::default()
+        },
+        seed: 0,
+        outliers: None,
+        noise: settings.noise(),
+        max_age_s: max_age_for_latency_s(sc.corrections.max_age_s, args.latency),
+    };
+    if talk {
+        eprintln!("processing {} rover epochs...", rec.rover.len());
+    }
+    let out = rec.replay(&spec, &mut filters).map_err(CliError::msg)?;
+    ensure_dir(&args.out).map_err(CliError::msg)?;
+    let names = out.records.filters.clone();
+    let mut written = Vec::new();
+    for (name, fixes) in names.iter().zip(&out.fixes) {
+        let comments = vec![
+            format!("program   : dgnss {} process ({name})", env!("CARGO_PKG_VERSION")),
+            format!("inp file  : {}", args.rover.display()),
+            format!("inp file  : {}", args.base.display()),
+            format!("corrections {}, latency {} s", args.corrections, args.latency),
+        ];
+        let stem = name.to_lowercase();
+        let pos = args.out.join(format!("{stem}.pos"));
+        write_atomic(&pos, pos_file(fixes, &comments).as_bytes()).map_err(CliError::msg)?;
+        let nmea = args.out.join(format!("{stem}.nmea"));
+        write_atomic(&nmea, gga_file(fixes).as_bytes()).map_err(CliError::msg)?;
+        written.push(pos);
+        written.push(nmea);
+    }
+    let warmup = args.warmup.unwrap_or_else(|| warmup_for_s(&sc.corrections, duration_s)) + args.latency;
+    let expected = rec.rover.iter().filter(|e| e.t.seconds_since(start) > warmup).count();
+    let mut filters_json = serde_json::Map::new();
+    for (name, fixes) in names.iter().zip(&out.fixes) {
+        let solved = fixes.iter().filter(|f| f.t.seconds_since(start) > warmup).count();
+        filters_json.insert(
+            name.to_lowercase(),
+            serde_json::json!({ "epochs_solved": solved, "epochs_expected": expected, "solutions": fixes.len() }),
+        );
+    }
+    println!(
+        "{} corrections, latency {} s, {} epochs after {:.0} s (warm-up{})",
+        args.corrections,
+        args.latency,
+        expected,
+        warmup,
+        if args.latency > 0.0 { " + latency" } else { "" }
+    );
+    if let Some(truth) = &truth {
+        let records: Vec<_> = out.fixes.iter().map(|f| score_fixes(f, truth, start)).collect();
+        let run = RunRecords { records, ..out.records.clone() };
+        let mut summaries = Vec::new();
+        for (name, recs) in run.filters.iter().zip(&run.records) {
+            if dgnss::report::analysed(recs, warmup).next().is_none() {
+                println!("  {name:<6} no solution scored against the truth after {warmup:.0} s");
+                continue;
+            }
+            let s = summarize(name, recs, warmup, expected).map_err(CliError::msg)?;
+            if let Some(v) = filters_json.get_mut(&name.to_lowercase()) {
+                v["statistics"] = serde_json::to_value(&s).unwrap_or_default();
+            }
+            summaries.push((name.clone(), s));
+        }
+        print!("{}", table(&summaries));
+        let csv = args.out.join("epochs.csv");
+        write_epochs_csv(&csv, &run).map_err(CliError::msg)?;
+        written.push(csv);
+        if !summaries.is_empty() {
+            let title = args.rover.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            write_figures(&args.out, &run, warmup, &title).map_err(CliError::msg)?;
+        }
+    } else {
+        for (name, fixes) in names.iter().zip(&out.fixes) {
+            println!("  {name:<6} {} solutions (no --truth: nothing to score)", fixes.len());
+        }
+    }
+    let json = serde_json::json!({
+        "rover": args.rover.display().to_string(),
+        "base": args.base.display().to_string(),
+        "base_position_m": [rec.base_pos.x, rec.base_pos.y, rec.base_pos.z],
+        "base_position_source": source,
+        "corrections": args.corrections.to_string(),
+        "latency_s": args.latency,
+        "warmup_s": warmup,
+        "epochs": expected,
+        "corrections_used": out.records.corrections_used,
+        "corrections_dropped": out.records.corrections_dropped,
+        "base_interval_s": rec.base_interval_s,
+        "base_fit_gap_limit_s": rec.corrections.max_gap_s,
+        "filters": filters_json,
+    });
+    let summary = args.out.join("summary.json");
+    write_atomic(&summary, serde_json::to_string_pretty(&json).unwrap_or_default().as_bytes())
+        .map_err(CliError::msg)?;
+    written.push(summary);
+    for f in &written {
+        println!("  wrote {}", f.display());
+    }
+    println!("  took  {:.2} s", t0.elapsed().as_secs_f64());
+    Ok(())
+}

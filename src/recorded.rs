@@ -1,0 +1,415 @@
+//! Recorded data in: a base and a rover observation file, navigation files and optionally an
+//! IMU log, run through the same chain as the simulator's world ([`crate::pipeline::replay`]:
+//! base station, channel, rover receiver, filters). Nothing here knows a truth; scoring
+//! against one ([`crate::truth`]) happens after the run, at each solution's epoch.
+//!
+//! The base is processed first, over all its epochs, with every navigation record of the
+//! files (a record's transmission time, when the file gives it, still keeps it from being
+//! used before it was broadcast: [`estimator::ephemeris::EphemerisStore::select`]). Its
+//! publications are stamped with their base epoch and replayed to the rover through a
+//! channel of the run's latency, so base and rover may have different rates (a 30 s base
+//! with a 1 s rover is what the seed's line fit is made for).
+//!
+//! IMU log (`--imu`), CSV with a header line, one row per sample, body axes
+//! forward-right-down, interval-average specific force (m/s²) and angular rate w.r.t.
+//! inertial space (rad/s) over the interval ending at the row's time:
+//! - `gps_week,tow_s,fx_m_s2,fy_m_s2,fz_m_s2,wx_rad_s,wy_rad_s,wz_rad_s` (GPS time), or
+//! - `t_s,fx_m_s2,…` as `dgnss simulate` writes it (`sim::imu::IMU_CSV_HEADER`): `t_s` counts
+//!   from the run's start, taken as the first rover epoch's time tag rounded to the whole
+//!   second (the simulator starts its receivers on a whole second).
+//!
+//! The interval of a sample is the time since the previous one (the first takes the second's).
+
+use crate::pipeline::{
+    replay, BasePublisher, Fix, PipelineError, ReplayOptions, ReplaySetup, Replayed, RoverInput, RunSpec,
+};
+use estimator::atmosphere::KlobucharParams;
+use estimator::dgnss::{CorrectionConfig, CorrectionKind, CorrectionMessage};
+use estimator::ephemeris::BroadcastEphemeris;
+use estimator::filter::RoverFilter;
+use estimator::frames::{Body, Ecef};
+use estimator::insmech::ImuSample;
+use estimator::observation::{ObservationEpoch, ReceiverRole};
+use estimator::rinex::nav::NavFile;
+use estimator::rinex::obs::ObsFile;
+use estimator::sat::SatId;
+use estimator::time::GpsTime;
+use std::collections::{BTreeSet, HashMap};
+use std::path::{Path, PathBuf};
+
+/// Why recorded inputs could not be used; every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordedError {
+    /// An observation file that does not read.
+    #[error("{path}: {message}")]
+    Obs {
+        /// File.
+        path: PathBuf,
+        /// The reader's message (with its line).
+        message: String,
+    },
+    /// A navigation file that does not read.
+    #[error("{path}: {message}")]
+    Nav {
+        /// File.
+        path: PathBuf,
+        /// The reader's message (with its line).
+        message: String,
+    },
+    /// An observation file without data epochs.
+    #[error("{path}: no observation epochs")]
+    NoEpochs {
+        /// File.
+        path: PathBuf,
+    },
+    /// Epoch time tags that do not increase.
+    #[error("{path}: epoch {index} at {t} is not after the previous epoch")]
+    OutOfOrder {
+        /// File.
+        path: PathBuf,
+        /// 0-based epoch index.
+        index: usize,
+        /// Its time tag.
+        t: GpsTime,
+    },
+    /// Base and rover do not overlap in time.
+    #[error("{rover} ({rover_from} – {rover_to}) and base {base} ({base_from} – {base_to}) do not overlap in time")]
+    NoOverlap {
+        /// Rover file.
+        rover: PathBuf,
+        /// Rover first epoch.
+        rover_from: GpsTime,
+        /// Rover last epoch.
+        rover_to: GpsTime,
+        /// Base file.
+        base: PathBuf,
+        /// Base first epoch.
+        base_from: GpsTime,
+        /// Base last epoch.
+        base_to: GpsTime,
+    },
+    /// The navigation files hold none of the satellites the rover observed.
+    #[error("{nav}: no ephemeris for any satellite the rover observed ({observed})")]
+    NoEphemerides {
+        /// Navigation file(s).
+        nav: String,
+        /// Satellites observed.
+        observed: String,
+    },
+    /// No base position given and none in the base header.
+    #[error("{path}: no APPROX POSITION XYZ in the header; give --base-pos X,Y,Z")]
+    NoBasePosition {
+        /// Base file.
+        path: PathBuf,
+    },
+    /// An IMU log that does not read.
+    #[error("{path}: line {line}: {reason}")]
+    Imu {
+        /// File.
+        path: PathBuf,
+        /// 1-based line (0: the file as a whole).
+        line: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The chain failed.
+    #[error(transparent)]
+    Pipeline(#[from] PipelineError),
+}
+
+/// Where the base position came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BasePositionSource {
+    /// Given by the user.
+    Given,
+    /// The base file's `APPROX POSITION XYZ`.
+    Header,
+}
+
+/// The files of a recorded run.
+#[derive(Debug, Clone)]
+pub struct RecordedFiles {
+    /// Rover observations.
+    pub rover: PathBuf,
+    /// Base observations.
+    pub base: PathBuf,
+    /// Navigation files (merged).
+    pub nav: Vec<PathBuf>,
+    /// Base position; default the base header's.
+    pub base_pos: Option<Ecef>,
+}
+
+/// Recorded inputs with the base already run: ready for [`Recorded::replay`].
+#[derive(Debug, Clone)]
+pub struct Recorded {
+    /// Rover epochs, time ordered.
+    pub rover: Vec<ObservationEpoch>,
+    /// Every navigation record of the files.
+    pub nav: Vec<BroadcastEphemeris>,
+    /// Broadcast ionosphere (the navigation header's; zero coefficients when absent).
+    pub klobuchar: KlobucharParams,
+    /// Whether the navigation files carried ionosphere coefficients.
+    pub klobuchar_in_file: bool,
+    /// Base position used.
+    pub base_pos: Ecef,
+    /// Where it came from.
+    pub base_pos_source: BasePositionSource,
+    /// Base epochs processed.
+    pub base_epochs: usize,
+    /// Publications per kind: (base epoch, messages), time ordered, non-empty.
+    pub publications: HashMap<CorrectionKind, Vec<(GpsTime, Vec<CorrectionMessage>)>>,
+    /// The base's correction settings.
+    pub corrections: CorrectionConfig,
+    /// Rover satellites without any ephemeris (they are dropped by the rover).
+    pub unknown_satellites: Vec<SatId>,
+    /// The base's sampling interval (median spacing of its epochs), s.
+    pub base_interval_s: f64,
+    /// The configured fit-gap limit when it was raised to follow a sparse base, s.
+    pub fit_gap_raised_s: Option<f64>,
+}
+
+/// Median spacing of `epochs`' time tags, s (1 s for a single epoch).
+pub fn median_interval_s(epochs: &[ObservationEpoch]) -> f64 {
+    let mut d: Vec<f64> = epochs.windows(2).map(|w| w[1].t.seconds_since(w[0].t)).collect();
+    if d.is_empty() {
+        return 1.0;
+    }
+    d.sort_by(f64::total_cmp);
+    d[d.len() / 2]
+}
+
+fn read_obs(path: &Path, role: ReceiverRole) -> Result<ObsFile, RecordedError> {
+    let f = ObsFile::read(path, role)
+        .map_err(|e| RecordedError::Obs { path: path.to_path_buf(), message: e.to_string() })?;
+    if f.epochs.is_empty() {
+        return Err(RecordedError::NoEpochs { path: path.to_path_buf() });
+    }
+    for (i, w) in f.epochs.windows(2).enumerate() {
+        if w[1].t <= w[0].t {
+            return Err(RecordedError::OutOfOrder { path: path.to_path_buf(), index: i + 1, t: w[1].t });
+        }
+    }
+    Ok(f)
+}
+
+impl Recorded {
+    /// Read the files, check that they fit together, run the base station over its epochs.
+    pub fn load(files: &RecordedFiles, corrections: CorrectionConfig) -> Result<Recorded, RecordedError> {
+        let rover = read_obs(&files.rover, ReceiverRole::Rover)?;
+        let base = read_obs(&files.base, ReceiverRole::Base)?;
+        let (r0, r1) = (rover.epochs[0].t, rover.epochs[rover.epochs.len() - 1].t);
+        let (b0, b1) = (base.epochs[0].t, base.epochs[base.epochs.len() - 1].t);
+        if b0 > r1 || r0 > b1 {
+            return Err(RecordedError::NoOverlap {
+                rover: files.rover.clone(),
+                rover_from: r0,
+                rover_to: r1,
+                base: files.base.clone(),
+                base_from: b0,
+                base_to: b1,
+            });
+        }
+        let mut nav = Vec::new();
+        let mut klobuchar = None;
+        for p in &files.nav {
+            let f = NavFile::read(p)
+                .map_err(|e| RecordedError::Nav { path: p.clone(), message: e.to_string() })?;
+            klobuchar = klobuchar.or(f.iono);
+            nav.extend(f.ephemerides);
+        }
+        let with_eph: BTreeSet<SatId> = nav.iter().map(|e| e.sat).collect();
+        let observed: BTreeSet<SatId> =
+            rover.epochs.iter().flat_map(|e| e.obs.iter().map(|o| o.sat)).collect();
+        let unknown: Vec<SatId> = observed.difference(&with_eph).copied().collect();
+        if unknown.len() == observed.len() {
+            return Err(RecordedError::NoEphemerides {
+                nav: files.nav.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "),
+                observed: observed.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(" "),
+            });
+        }
+        let (base_pos, base_pos_source) = match (files.base_pos, base.approx_position_m) {
+            (Some(p), _) => (p, BasePositionSource::Given),
+            (None, Some(p)) => (p, BasePositionSource::Header),
+            (None, None) => return Err(RecordedError::NoBasePosition { path: files.base.clone() }),
+        };
+        // A fit restarts after a gap of max_gap_s; a base that samples more sparsely than that
+        // (GEONET: 30 s) would restart at every sample. The limit follows the base's own
+        // interval: 2.5 samples, i.e. one missed sample is bridged, as 10 s bridges nine at 1 Hz.
+        let mut corrections = corrections;
+        let base_interval_s = median_interval_s(&base.epochs);
+        let fit_gap_raised_s = (corrections.max_gap_s < 2.5 * base_interval_s).then(|| {
+            let from = corrections.max_gap_s;
+            corrections.max_gap_s = 2.5 * base_interval_s;
+            from
+        });
+        let klobuchar_in_file = klobuchar.is_some();
+        let klobuchar = klobuchar.unwrap_or(KlobucharParams { alpha: [0.0; 4], beta: [0.0; 4] });
+        let mut publisher = BasePublisher::new(base_pos, corrections.clone(), klobuchar, b0)?;
+        let mut publications: HashMap<CorrectionKind, Vec<(GpsTime, Vec<CorrectionMessage>)>> =
+            HashMap::new();
+        for (k, ep) in base.epochs.iter().enumerate() {
+            let first = if k == 0 { nav.as_slice() } else { &[] };
+            for (kind, msgs) in publisher.epoch(ep, first)? {
+                let list = publications.entry(kind).or_default();
+                if !msgs.is_empty() {
+                    list.push((ep.t, msgs));
+                }
+            }
+        }
+        Ok(Recorded {
+            rover: rover.epochs,
+            nav,
+            klobuchar,
+            klobuchar_in_file,
+            base_pos,
+            base_pos_source,
+            base_epochs: base.epochs.len(),
+            publications,
+            corrections,
+            unknown_satellites: unknown,
+            base_interval_s,
+            fit_gap_raised_s,
+        })
+    }
+
+    /// First rover epoch.
+    pub fn start(&self) -> GpsTime {
+        self.rover[0].t
+    }
+
+    /// Run the rover chain with `spec` (kind, channel latency, noise, maximum age) into
+    /// `filters`, keeping every solution.
+    pub fn replay(
+        &self,
+        spec: &RunSpec,
+        filters: &mut [Box<dyn RoverFilter + Send>],
+    ) -> Result<Replayed, RecordedError> {
+        let empty = Vec::new();
+        let pubs = self.publications.get(&spec.kind).unwrap_or(&empty);
+        let inputs = self.rover.iter().enumerate().map(|(k, obs)| RoverInput {
+            obs,
+            nav: if k == 0 { self.nav.as_slice() } else { &[] },
+            truth: None,
+        });
+        let setup =
+            ReplaySetup { start: self.start(), klobuchar: self.klobuchar, corrections: &self.corrections };
+        let publications = pubs.iter().map(|(t, m)| (*t, m.as_slice()));
+        Ok(replay(&setup, inputs, publications, spec, filters, ReplayOptions { keep_fixes: true })?)
+    }
+}
+
+/// Score `fixes` against `truth` at each fix's epoch: the records `run` writes, `t_s` from
+/// `start`, east/north from the first truth point used. Fixes the truth does not cover are
+/// left out.
+pub fn score_fixes(
+    fixes: &[Fix],
+    truth: &crate::truth::Truth,
+    start: GpsTime,
+) -> Vec<crate::pipeline::EpochRecord> {
+    let mut origin = None;
+    fixes
+        .iter()
+        .filter_map(|f| {
+            let tr = truth.at(f.t)?;
+            let o = *origin.get_or_insert_with(|| tr.pos_m.to_geodetic());
+            Some(crate::pipeline::score(f, &tr, &o, f.t.seconds_since(start)))
+        })
+        .collect()
+}
+
+/// Read an IMU log (format in the module documentation); `start` is the run's first rover
+/// epoch (the origin of a `t_s` column).
+pub fn read_imu_csv(path: &Path, start: GpsTime) -> Result<Vec<ImuSample>, RecordedError> {
+    let err = |line: usize, reason: String| RecordedError::Imu { path: path.to_path_buf(), line, reason };
+    let bytes = estimator::rinex::read_maybe_gzip(path).map_err(|e| err(0, e.to_string()))?;
+    let text = String::from_utf8(bytes).map_err(|_| err(0, "not UTF-8 text".into()))?;
+    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let Some((_, header)) = lines.next() else { return Err(err(1, "empty file".into())) };
+    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    let tail = ["fx_m_s2", "fy_m_s2", "fz_m_s2", "wx_rad_s", "wy_rad_s", "wz_rad_s"];
+    let (time_cols, origin) = if cols.len() == 8 && cols[..2] == ["gps_week", "tow_s"] && cols[2..] == tail {
+        (2, None)
+    } else if cols.len() == 7 && cols[0] == "t_s" && cols[1..] == tail {
+        let whole = GpsTime::from_nanos((start.nanos() as f64 / 1e9).round() as i64 * 1_000_000_000);
+        (1, Some(whole))
+    } else {
+        return Err(err(
+            1,
+            format!("header {header:?} is neither gps_week,tow_s,{t} nor t_s,{t}", t = tail.join(",")),
+        ));
+    };
+    let mut rows: Vec<(GpsTime, [f64; 6])> = Vec::new();
+    for (i, l) in lines {
+        let line = i + 1;
+        let f: Vec<&str> = l.split(',').map(str::trim).collect();
+        if f.len() != cols.len() {
+            return Err(err(line, format!("{} fields, header has {}", f.len(), cols.len())));
+        }
+        let mut v = [0.0; 8];
+        for (k, s) in f.iter().enumerate() {
+            v[k] = s
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| err(line, format!("{} is not a number: {s:?}", cols[k])))?;
+        }
+        let t = match origin {
+            Some(o) => o.add_seconds(v[0]),
+            None => GpsTime::from_week_tow(v[0] as i64, v[1]),
+        };
+        if let Some((prev, _)) = rows.last() {
+            if t <= *prev {
+                return Err(err(line, format!("time {t} is not after the previous sample")));
+            }
+        }
+        let mut m = [0.0; 6];
+        m.copy_from_slice(&v[time_cols..time_cols + 6]);
+        rows.push((t, m));
+    }
+    if rows.len() < 2 {
+        return Err(err(0, "fewer than two samples".into()));
+    }
+    Ok(rows
+        .iter()
+        .enumerate()
+        .map(|(k, (t, m))| {
+            let dt_s = if k == 0 { rows[1].0.seconds_since(*t) } else { t.seconds_since(rows[k - 1].0) };
+            ImuSample::from_rates(*t, dt_s, Body::new(m[3], m[4], m[5]), Body::new(m[0], m[1], m[2]))
+        })
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn imu_csv_both_forms() {
+        let dir = std::env::temp_dir().join(format!("dgnss-imu-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("imu.csv");
+        let start = GpsTime::from_week_tow(2244, 36000.0000001);
+        std::fs::write(
+            &p,
+            format!(
+                "{}\n0.005,0.1,0.2,-9.8,0.001,0.002,0.003\n0.010,0.1,0.2,-9.8,0.001,0.002,0.003\n",
+                sim::imu::IMU_CSV_HEADER
+            ),
+        )
+        .unwrap();
+        let s = read_imu_csv(&p, start).unwrap();
+        assert_eq!(s[0].t, GpsTime::from_week_tow(2244, 36000.005));
+        assert!((s[0].dt_s - 0.005).abs() < 1e-12 && (s[1].dt_s - 0.005).abs() < 1e-12);
+        assert!((s[1].f_ib_b_m_s2().z + 9.8).abs() < 1e-12);
+        assert!((s[1].omega_ib_b_rad_s().y - 0.002).abs() < 1e-12);
+        std::fs::write(&p, "gps_week,tow_s,fx_m_s2,fy_m_s2,fz_m_s2,wx_rad_s,wy_rad_s,wz_rad_s\n2244,1.0,0,0,0,0,0,0\n2244,1.01,0,0,0,0,0,0\n").unwrap();
+        let s = read_imu_csv(&p, start).unwrap();
+        assert_eq!(s[1].t, GpsTime::from_week_tow(2244, 1.01));
+        std::fs::write(&p, "gps_week,tow_s,fx_m_s2,fy_m_s2,fz_m_s2,wx_rad_s,wy_rad_s,wz_rad_s\n2244,1.0,0,0,0,0,0,0\n2244,0.5,0,0,0,0,0,0\n").unwrap();
+        let e = read_imu_csv(&p, start).unwrap_err().to_string();
+        assert!(e.contains("line 3") && e.contains("not after"), "{e}");
+        std::fs::write(&p, "time,ax\n").unwrap();
+        assert!(matches!(read_imu_csv(&p, start), Err(RecordedError::Imu { line: 1, .. })));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

@@ -1,0 +1,336 @@
+//! Solution files other GNSS software reads: RTKLIB's `.pos` (ECEF form) and NMEA 0183 GGA,
+//! written from a filter's [`Fix`]es; and the reader of `.pos` files (ECEF or geodetic
+//! form), so an RTKLIB solution can serve as the truth of a recorded run or be compared
+//! with ours epoch by epoch.
+//!
+//! `.pos` (RTKLIB 2.4 manual, Appendix B.3 "Solution file format"): `%` header lines, then
+//! one line per epoch: GPST as `yyyy/mm/dd hh:mm:ss.sss`, x/y/z-ecef (m), Q (4 = DGPS), ns
+//! (satellites used), sdx sdy sdz (m) and sdxy sdyz sdzx (m; the signed square roots of the
+//! covariances, `sign(c)·√|c|`), the age of the differential correction (s) and the
+//! ambiguity ratio (0: no ambiguities here), then the velocity columns of RTKLIB's
+//! "output velocity" option (vx/vy/vz-ecef and their six sd columns).
+//!
+//! GGA (NMEA 0183 v4.11 §"GGA"): UTC time (GPS − UTC from [`gps_minus_utc_s`]), latitude
+//! and longitude as ddmm.mmmmmmm, fix quality 2 (differential), satellites used, HDOP, then
+//! the altitude and the geoid separation. This testbed carries no geoid model, so the
+//! separation field is 0.0 and the altitude is the WGS-84 ellipsoidal height (the NMEA
+//! relation altitude = h − N holds with N = 0); a user who needs orthometric heights applies
+//! the geoid of the region.
+
+use crate::pipeline::Fix;
+use estimator::frames::{Ecef, Geodetic};
+use estimator::time::{gps_minus_utc_s, GpsTime};
+use std::fmt::Write as _;
+
+/// RTKLIB quality flag of a code-differential solution.
+const Q_DGPS: u8 = 4;
+
+/// `sign(c)·√|c|`: RTKLIB's sd column of a covariance.
+fn signed_sqrt(c: f64) -> f64 {
+    c.signum() * c.abs().sqrt()
+}
+
+fn gpst_text(t: GpsTime) -> String {
+    let ms = (t.nanos() as f64 / 1e6).round() as i64;
+    let (y, mo, d, h, mi, s) = GpsTime::from_nanos(ms * 1_000_000).to_calendar();
+    format!("{y:04}/{mo:02}/{d:02} {h:02}:{mi:02}:{s:06.3}")
+}
+
+/// A `.pos` file (ECEF form, GPST) of `fixes`; `comments` become `%` header lines.
+pub fn pos_file(fixes: &[Fix], comments: &[String]) -> String {
+    let mut s = String::new();
+    for c in comments {
+        let _ = writeln!(s, "% {c}");
+    }
+    if let (Some(a), Some(b)) = (fixes.first(), fixes.last()) {
+        let _ = writeln!(
+            s,
+            "% obs start : {} GPST (week{:04} {:10.1}s)",
+            gpst_text(a.t),
+            a.t.week(),
+            a.t.tow_s()
+        );
+        let _ = writeln!(
+            s,
+            "% obs end   : {} GPST (week{:04} {:10.1}s)",
+            gpst_text(b.t),
+            b.t.week(),
+            b.t.tow_s()
+        );
+    }
+    let _ = writeln!(s, "% pos mode  : dgps");
+    let _ =
+        writeln!(s, "% (x/y/z-ecef=WGS84,Q=1:fix,2:float,3:sbas,4:dgps,5:single,6:ppp,ns=# of satellites)");
+    let _ = writeln!(
+        s,
+        "%  GPST                      x-ecef(m)      y-ecef(m)      z-ecef(m)   Q  ns   sdx(m)   sdy(m)   sdz(m)  sdxy(m)  sdyz(m)  sdzx(m) age(s)  ratio  vx-ecef(m/s)  vy-ecef(m/s)  vz-ecef(m/s)  sdvx     sdvy     sdvz     sdvxy    sdvyz    sdvzx"
+    );
+    for f in fixes {
+        let c = &f.cov_pos_vel;
+        let _ = write!(
+            s,
+            "{}  {:14.4} {:14.4} {:14.4} {:3} {:3} {:8.4} {:8.4} {:8.4} {:8.4} {:8.4} {:8.4} {:6.2} {:6.1}",
+            gpst_text(f.t),
+            f.pos_m.x,
+            f.pos_m.y,
+            f.pos_m.z,
+            Q_DGPS,
+            f.sats_used,
+            c[(0, 0)].max(0.0).sqrt(),
+            c[(1, 1)].max(0.0).sqrt(),
+            c[(2, 2)].max(0.0).sqrt(),
+            signed_sqrt(c[(0, 1)]),
+            signed_sqrt(c[(1, 2)]),
+            signed_sqrt(c[(2, 0)]),
+            f.correction_age_s.unwrap_or(0.0),
+            0.0
+        );
+        let _ = writeln!(
+            s,
+            " {:13.5} {:13.5} {:13.5} {:8.5} {:8.5} {:8.5} {:8.5} {:8.5} {:8.5}",
+            f.vel_m_s.x,
+            f.vel_m_s.y,
+            f.vel_m_s.z,
+            c[(3, 3)].max(0.0).sqrt(),
+            c[(4, 4)].max(0.0).sqrt(),
+            c[(5, 5)].max(0.0).sqrt(),
+            signed_sqrt(c[(3, 4)]),
+            signed_sqrt(c[(4, 5)]),
+            signed_sqrt(c[(5, 3)])
+        );
+    }
+    s
+}
+
+/// NMEA checksum: XOR of the bytes between `$` and `*`.
+fn nmea_checksum(body: &str) -> u8 {
+    body.bytes().fold(0, |a, b| a ^ b)
+}
+
+fn nmea_angle(deg: f64, width: usize) -> String {
+    let a = deg.abs();
+    let mut d = a.floor();
+    let mut m = (a - d) * 60.0;
+    if (m * 1e7).round() >= 60.0 * 1e7 {
+        d += 1.0;
+        m = 0.0;
+    }
+    format!("{:0width$}{:010.7}", d as i64, m, width = width)
+}
+
+/// One `$GPGGA` sentence of `f`.
+pub fn gga_sentence(f: &Fix) -> String {
+    let utc = f.t.add_seconds(-(gps_minus_utc_s(f.t) as f64));
+    let cs = (utc.nanos() as f64 / 1e7).round() as i64; // centiseconds
+    let (_, _, _, h, mi, s) = GpsTime::from_nanos(cs * 10_000_000).to_calendar();
+    let g: Geodetic = f.pos_m.to_geodetic();
+    let (lat, lon) = (g.lat_rad.to_degrees(), g.lon_rad.to_degrees());
+    let body = format!(
+        "GPGGA,{h:02}{mi:02}{s:05.2},{},{},{},{},2,{:02},{},{:.3},M,0.0,M,{},0000",
+        nmea_angle(lat, 2),
+        if lat >= 0.0 { 'N' } else { 'S' },
+        nmea_angle(lon, 3),
+        if lon >= 0.0 { 'E' } else { 'W' },
+        f.sats_used.min(99),
+        f.hdop.map_or(String::new(), |d| format!("{:.1}", d.min(99.9))),
+        g.h_m,
+        f.correction_age_s.map_or(String::new(), |a| format!("{a:.1}")),
+    );
+    format!("${body}*{:02X}", nmea_checksum(&body))
+}
+
+/// A GGA file: one sentence per fix, CRLF-terminated as NMEA 0183 requires.
+pub fn gga_file(fixes: &[Fix]) -> String {
+    fixes.iter().map(|f| gga_sentence(f) + "\r\n").collect()
+}
+
+/// One epoch of a `.pos` file.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PosRecord {
+    /// Epoch, GPS time.
+    pub t: GpsTime,
+    /// Position, ECEF, m.
+    pub pos_m: Ecef,
+    /// Velocity, ECEF axes, m/s, when the file has velocity columns.
+    pub vel_m_s: Option<Ecef>,
+}
+
+/// Why a `.pos` file could not be read; `line` is 1-based.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PosError {
+    /// A data line that does not parse.
+    #[error("line {line}: {reason}: {text:?}")]
+    Line {
+        /// Line.
+        line: usize,
+        /// What is wrong.
+        reason: &'static str,
+        /// The line.
+        text: String,
+    },
+    /// The column header names a form this reader does not know (UTC/JST time, d'" angles).
+    #[error("line {line}: unsupported .pos form ({what}); write GPST time with ECEF or degree coordinates")]
+    Unsupported {
+        /// Line.
+        line: usize,
+        /// What.
+        what: String,
+    },
+    /// No data lines.
+    #[error("no solution lines")]
+    Empty,
+}
+
+/// Read a `.pos` file: ECEF (`x-ecef(m)`) or geodetic degrees (`latitude(deg)`, ellipsoidal
+/// height), GPST as calendar (`yyyy/mm/dd hh:mm:ss.sss`) or week and seconds of week. The
+/// form is taken from the last `%` header line that names the columns (ECEF when none does).
+pub fn read_pos(text: &str) -> Result<Vec<PosRecord>, PosError> {
+    let mut geodetic = false;
+    let mut velocity = false;
+    let mut out = Vec::new();
+    for (i, raw) in text.lines().enumerate() {
+        let line = i + 1;
+        let l = raw.trim();
+        if l.is_empty() {
+            continue;
+        }
+        if let Some(h) = l.strip_prefix('%') {
+            if h.contains("x-ecef") || h.contains("latitude") {
+                if h.contains("UTC") || h.contains("JST") {
+                    return Err(PosError::Unsupported { line, what: "time not GPST".into() });
+                }
+                if h.contains("latitude(d'") {
+                    return Err(PosError::Unsupported { line, what: "latitude in d'\" form".into() });
+                }
+                geodetic = h.contains("latitude");
+                velocity = h.contains("vx-ecef") || h.contains("vn(m/s)");
+                if velocity && geodetic {
+                    // RTKLIB's geodetic velocity is ENU: not needed for truth.
+                    velocity = false;
+                }
+            }
+            continue;
+        }
+        let bad = |reason| PosError::Line { line, reason, text: raw.to_string() };
+        let tok: Vec<&str> = l.split_whitespace().collect();
+        if tok.len() < 5 {
+            return Err(bad("fewer than 5 columns"));
+        }
+        let t = if tok[0].contains('/') {
+            let d: Vec<&str> = tok[0].split('/').collect();
+            let hms: Vec<&str> = tok[1].split(':').collect();
+            if d.len() != 3 || hms.len() != 3 {
+                return Err(bad("time is not yyyy/mm/dd hh:mm:ss"));
+            }
+            let n = |s: &str| s.parse::<u32>().map_err(|_| bad("time is not yyyy/mm/dd hh:mm:ss"));
+            let y = d[0].parse::<i32>().map_err(|_| bad("bad year"))?;
+            let sec = hms[2].parse::<f64>().map_err(|_| bad("bad seconds"))?;
+            GpsTime::from_calendar(y, n(d[1])?, n(d[2])?, n(hms[0])?, n(hms[1])?, sec)
+        } else {
+            let w = tok[0].parse::<i64>().map_err(|_| bad("bad GPS week"))?;
+            let tow = tok[1].parse::<f64>().map_err(|_| bad("bad time of week"))?;
+            GpsTime::from_week_tow(w, tow)
+        };
+        let v = |k: usize| -> Result<f64, PosError> {
+            tok.get(k)
+                .and_then(|s| s.parse::<f64>().ok())
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| bad("bad coordinate"))
+        };
+        let pos_m = if geodetic {
+            Geodetic { lat_rad: v(2)?.to_radians(), lon_rad: v(3)?.to_radians(), h_m: v(4)? }.to_ecef()
+        } else {
+            Ecef::new(v(2)?, v(3)?, v(4)?)
+        };
+        // x y z Q ns + 6 sd + age + ratio = 13 columns after the time, then vx vy vz.
+        let vel_m_s =
+            if velocity && tok.len() >= 18 { Some(Ecef::new(v(15)?, v(16)?, v(17)?)) } else { None };
+        out.push(PosRecord { t, pos_m, vel_m_s });
+    }
+    if out.is_empty() {
+        return Err(PosError::Empty);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use estimator::filter::MeasurementCounts;
+    use nalgebra::Matrix6;
+
+    fn fix(t: GpsTime, pos: Ecef) -> Fix {
+        let mut cov = Matrix6::from_diagonal_element(0.04);
+        cov[(0, 1)] = -0.01;
+        cov[(1, 0)] = -0.01;
+        Fix {
+            t,
+            pos_m: pos,
+            vel_m_s: Ecef::new(1.5, -2.25, 0.125),
+            cov_pos_vel: cov,
+            counts: MeasurementCounts::default(),
+            sats_used: 9,
+            correction_age_s: Some(1.0),
+            hdop: Some(0.93),
+            nis: None,
+            reinit: false,
+        }
+    }
+
+    /// Our `.pos` is read back by our reader to its 0.1 mm precision, velocity included; the
+    /// sd columns are RTKLIB's signed roots.
+    #[test]
+    fn pos_round_trip() {
+        let t = GpsTime::from_calendar(2023, 1, 8, 10, 0, 1.0);
+        let p = Ecef::new(4157177.06580187, 671230.476590636, 4774767.03105544);
+        let text = pos_file(&[fix(t, p), fix(t.add_seconds(1.0), p)], &["program : dgnss".into()]);
+        let back = read_pos(&text).unwrap();
+        assert_eq!(back.len(), 2);
+        assert_eq!(back[0].t, t);
+        assert!((back[0].pos_m.0 - p.0).abs().max() < 5e-5);
+        let v = back[0].vel_m_s.unwrap();
+        assert!((v.x - 1.5).abs() < 1e-5 && (v.y + 2.25).abs() < 1e-5);
+        let line = text.lines().find(|l| !l.starts_with('%')).unwrap();
+        let tok: Vec<&str> = line.split_whitespace().collect();
+        assert_eq!(tok[0], "2023/01/08");
+        assert_eq!(tok[5], "4");
+        assert_eq!(tok[6], "9");
+        assert_eq!(tok[10], "-0.1000");
+    }
+
+    /// An RTKLIB geodetic `.pos` line (the form of its own sample output) in degrees.
+    #[test]
+    fn reads_rtklib_geodetic_form() {
+        let text = "%  GPST                  latitude(deg) longitude(deg)  height(m)   Q  ns   sdn(m)   sde(m)   sdu(m)  sdne(m)  sdeu(m)  sdun(m) age(s)  ratio\n\
+                    2023/01/08 10:00:00.000   48.780735783    9.171992250   320.0000   4   9   0.0100   0.0100   0.0100   0.0000   0.0000   0.0000   0.00    0.0\n";
+        let r = read_pos(text).unwrap();
+        let want = Ecef::new(4157177.06580187, 671230.476590636, 4774767.03105544);
+        assert!((r[0].pos_m.0 - want.0).norm() < 0.01, "{:?}", r[0].pos_m);
+        assert!(r[0].vel_m_s.is_none());
+        let utc = "%  UTC                  x-ecef(m)\n";
+        assert!(matches!(read_pos(utc), Err(PosError::Unsupported { line: 1, .. })));
+        assert!(matches!(read_pos("2023/01/08 10:00:00 1 2\n"), Err(PosError::Line { line: 1, .. })));
+        assert_eq!(read_pos("% only a header\n"), Err(PosError::Empty));
+    }
+
+    /// GGA: UTC 18 s behind GPS in 2023, ddmm.mmmmmmm, checksum per NMEA 0183 (XOR).
+    #[test]
+    fn gga_fields_and_checksum() {
+        let t = GpsTime::from_calendar(2023, 1, 8, 10, 0, 18.0);
+        let p = Geodetic { lat_rad: 48.5_f64.to_radians(), lon_rad: (-9.25_f64).to_radians(), h_m: 320.0 }
+            .to_ecef();
+        let s = gga_sentence(&fix(t, p));
+        let (body, cs) = s.trim_start_matches('$').split_once('*').unwrap();
+        assert_eq!(u8::from_str_radix(cs, 16).unwrap(), nmea_checksum(body));
+        let f: Vec<&str> = body.split(',').collect();
+        assert_eq!(f[1], "100000.00");
+        assert_eq!(f[2], "4830.0000000");
+        assert_eq!(f[3], "N");
+        assert_eq!(f[4], "00915.0000000");
+        assert_eq!(f[5], "W");
+        assert_eq!(f[6], "2");
+        assert_eq!(f[7], "09");
+        assert_eq!(f[8], "0.9");
+        assert!((f[9].parse::<f64>().unwrap() - 320.0).abs() < 1e-3);
+    }
+}
