@@ -6,7 +6,9 @@
 //! scenario's installation (lever arm, IMU grade) and the run's NP threshold γ, so every
 //! experiment compares both on identical data through [`run_rover`].
 
-use crate::pipeline::{run_rover, Dataset, PipelineError, RunRecords, RunSpec};
+use crate::pipeline::{
+    run_rover, run_rover_with, Dataset, PipelineError, ReplayOptions, Replayed, RunRecords, RunSpec,
+};
 use estimator::ddiff::{CorrectionErrorModel, DdCovariance};
 use estimator::filter::ins::replay::ImuReplay;
 use estimator::filter::ins::{InsConfig, InsFilter};
@@ -159,6 +161,16 @@ pub fn run_filters(
 ) -> Result<RunRecords, ExperimentError> {
     let mut fs = filters(prepared, opts)?;
     Ok(run_rover(&prepared.dataset, spec, &mut fs)?)
+}
+
+/// [`run_filters`], keeping every solution (for the solution files).
+pub fn run_filters_with_fixes(
+    prepared: &Prepared,
+    spec: &RunSpec,
+    opts: FilterOptions,
+) -> Result<Replayed, ExperimentError> {
+    let mut fs = filters(prepared, opts)?;
+    Ok(run_rover_with(&prepared.dataset, spec, &mut fs, ReplayOptions { keep_fixes: true })?)
 }
 
 /// The base warm-up excluded from statistics: the line-fit window L (seed §VI-A), at most

@@ -409,6 +409,16 @@ pub fn run_rover(
     spec: &RunSpec,
     filters: &mut [Box<dyn RoverFilter + Send>],
 ) -> Result<RunRecords, PipelineError> {
+    Ok(run_rover_with(data, spec, filters, ReplayOptions::default())?.records)
+}
+
+/// [`run_rover`] with the solutions kept when `options` ask for them.
+pub fn run_rover_with(
+    data: &Dataset,
+    spec: &RunSpec,
+    filters: &mut [Box<dyn RoverFilter + Send>],
+    options: ReplayOptions,
+) -> Result<Replayed, PipelineError> {
     let msgs = data
         .messages
         .get(&spec.kind)
@@ -423,7 +433,7 @@ pub fn run_rover(
         truth: Some(AntennaTruth { pos_m: ep.rover_antenna_pos_m, vel_m_s: Some(ep.rover_antenna_vel_m_s) }),
     });
     let setup = ReplaySetup { start: data.start, klobuchar: data.klobuchar, corrections: &data.corrections };
-    Ok(replay(&setup, inputs, publications, spec, filters, ReplayOptions::default())?.records)
+    replay(&setup, inputs, publications, spec, filters, options)
 }
 
 /// The chain behind every run, on simulated and recorded data alike: base publications

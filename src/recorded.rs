@@ -89,12 +89,18 @@ pub enum RecordedError {
         base_to: GpsTime,
     },
     /// The navigation files hold none of the satellites the rover observed.
-    #[error("{nav}: no ephemeris for any satellite the rover observed ({observed})")]
+    #[error(
+        "{nav}: no ephemeris valid between {from} and {to} for any satellite the rover observed ({observed})"
+    )]
     NoEphemerides {
         /// Navigation file(s).
         nav: String,
         /// Satellites observed.
         observed: String,
+        /// Rover first epoch.
+        from: GpsTime,
+        /// Rover last epoch.
+        to: GpsTime,
     },
     /// No base position given and none in the base header.
     #[error("{path}: no APPROX POSITION XYZ in the header; give --base-pos X,Y,Z")]
@@ -160,7 +166,7 @@ pub struct Recorded {
     pub publications: HashMap<CorrectionKind, Vec<(GpsTime, Vec<CorrectionMessage>)>>,
     /// The base's correction settings.
     pub corrections: CorrectionConfig,
-    /// Rover satellites without any ephemeris (they are dropped by the rover).
+    /// Rover satellites without an ephemeris valid in the rover's span (the rover drops them).
     pub unknown_satellites: Vec<SatId>,
     /// The base's sampling interval (median spacing of its epochs), s.
     pub base_interval_s: f64,
@@ -217,7 +223,12 @@ impl Recorded {
             klobuchar = klobuchar.or(f.iono);
             nav.extend(f.ephemerides);
         }
-        let with_eph: BTreeSet<SatId> = nav.iter().map(|e| e.sat).collect();
+        // A satellite counts as known when one of its sets is valid (fit interval) at the
+        // rover's first, middle or last epoch: a navigation file of another day names the
+        // same PRNs but helps nothing.
+        let probes = [r0, rover.epochs[rover.epochs.len() / 2].t, r1];
+        let with_eph: BTreeSet<SatId> =
+            nav.iter().filter(|e| probes.iter().any(|&t| e.is_within_fit(t))).map(|e| e.sat).collect();
         let observed: BTreeSet<SatId> =
             rover.epochs.iter().flat_map(|e| e.obs.iter().map(|o| o.sat)).collect();
         let unknown: Vec<SatId> = observed.difference(&with_eph).copied().collect();
@@ -225,6 +236,8 @@ impl Recorded {
             return Err(RecordedError::NoEphemerides {
                 nav: files.nav.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "),
                 observed: observed.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(" "),
+                from: r0,
+                to: r1,
             });
         }
         let (base_pos, base_pos_source) = match (files.base_pos, base.approx_position_m) {

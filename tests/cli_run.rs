@@ -1,8 +1,17 @@
 //! `dgnss run` end to end on a shortened copy of the default scenario: the table, the files,
-//! and `summary.json` with the documented keys (issue 8 interface).
+//! and `summary.json` with the documented keys (issue 8 interface); and `dgnss process` on
+//! recorded files: the round trip through `dgnss simulate`'s RINEX, the GEONET pair against
+//! its reference coordinate, and one-line errors on bad input.
 
-use std::path::PathBuf;
+mod common;
+
+use dgnss::solution_files::read_pos;
+use std::path::{Path, PathBuf};
 use std::process::Command;
+
+fn dgnss(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_dgnss")).args(args).output().unwrap()
+}
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("dgnss-cli-run-{}-{name}", std::process::id()));
@@ -76,5 +85,175 @@ fn run_bad_flags_are_one_line_exit_2() {
         assert_eq!(o.status.code(), Some(2), "{args:?}");
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+    }
+}
+
+/// One chain, no second implementation: `dgnss simulate` then `dgnss process` on its RINEX
+/// and IMU log gives, epoch by epoch, the solutions of `dgnss run` on the same scenario, PVA
+/// and INS, within 1 mm (the files carry the world's observables at their own resolution;
+/// the `.pos` format's 0.1 mm is what remains).
+#[test]
+fn process_on_simulated_rinex_reproduces_run() {
+    let dir = tmp("roundtrip");
+    let sc = short_scenario(&dir);
+    let (run_out, sim_out, proc_out) = (dir.join("run"), dir.join("sim"), dir.join("proc"));
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let o = dgnss(&["run", &s(&sc), "--out", &s(&run_out), "--quiet"]);
+    assert!(o.status.success(), "run: {}", String::from_utf8_lossy(&o.stderr));
+    let o = dgnss(&["simulate", &s(&sc), "--out", &s(&sim_out)]);
+    assert!(o.status.success(), "simulate: {}", String::from_utf8_lossy(&o.stderr));
+    let lever = "--lever-arm=0.4,0,-1.1";
+    assert!(dgnss::experiment::DEFAULT_SCENARIO_TOML.contains("antenna_lever_arm_m = [0.4, 0.0, -1.1]"));
+    let o = dgnss(&[
+        "process",
+        "--rover",
+        &s(&sim_out.join("rover.obs")),
+        "--base",
+        &s(&sim_out.join("base.obs")),
+        "--nav",
+        &s(&sim_out.join("brdc.nav")),
+        "--filter",
+        "pva,ins",
+        "--imu",
+        &s(&sim_out.join("imu.csv")),
+        lever,
+        "--out",
+        &s(&proc_out),
+        "--quiet",
+    ]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "process: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("from the base header's APPROX POSITION XYZ"), "{stdout}");
+    for f in ["pva", "ins"] {
+        let a = read_pos(&std::fs::read_to_string(run_out.join(format!("{f}.pos"))).unwrap()).unwrap();
+        let b = read_pos(&std::fs::read_to_string(proc_out.join(format!("{f}.pos"))).unwrap()).unwrap();
+        assert!(a.len() > 600, "{f}: only {} solutions", a.len());
+        assert_eq!(a.len(), b.len(), "{f}: run and process solved different epochs");
+        let worst = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| {
+                assert_eq!(x.t, y.t);
+                (x.pos_m.0 - y.pos_m.0).norm()
+            })
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-3, "{f}: run and process differ by {worst} m");
+        let nmea = std::fs::read_to_string(proc_out.join(format!("{f}.nmea"))).unwrap();
+        assert_eq!(nmea.lines().count(), b.len());
+        assert!(nmea.starts_with("$GPGGA,") && nmea.contains(",2,"), "{}", &nmea[..80.min(nmea.len())]);
+    }
+}
+
+/// GEONET 0759 (rover) / 3040 (base): real, static, 30 s, no Doppler, 3.3 km. Scored against
+/// the ambiguity-fixed reference of data/README.md; code-only DGNSS on a geodetic receiver is
+/// good to a few decimetres (RTKLIB DGPS on the same files: 0.35 m H mean, docs/findings.md).
+#[test]
+fn process_geonet_pair_against_reference_coordinate() {
+    let test = "process_geonet_pair_against_reference_coordinate";
+    let (Some(rover), Some(base), Some(nav)) = (
+        common::data_file(test, "rinex/07590920.05o"),
+        common::data_file(test, "rinex/30400920.05o"),
+        common::data_file(test, "rinex/07590920.05n"),
+    ) else {
+        return;
+    };
+    let out = tmp("geonet");
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let o = dgnss(&[
+        "process",
+        "--rover",
+        &s(&rover),
+        "--base",
+        &s(&base),
+        "--nav",
+        &s(&nav),
+        "--base-pos=-3978241.958,3382840.234,3649900.853",
+        "--truth=-3976219.1872,3382371.6049,3652511.1422",
+        "--out",
+        &s(&out),
+        "--quiet",
+    ]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    println!("{stdout}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let pva = &v["filters"]["pva"];
+    assert_eq!(pva["epochs_solved"], pva["epochs_expected"], "{pva}");
+    let h = pva["statistics"]["horizontal"]["mean_m"].as_f64().unwrap();
+    let vmax = pva["statistics"]["vertical"]["max_m"].as_f64().unwrap();
+    // Measured 0.28 m H mean, 1.56 m V max; 0.5 m and 2.5 m fail on any metre-level defect.
+    assert!(h < 0.5, "H mean {h} m");
+    assert!(vmax < 2.5, "V max {vmax} m");
+}
+
+/// Bad input: one line on stderr naming the file (and line where there is one), exit code 2,
+/// no panic.
+#[test]
+fn process_bad_input_is_one_line_error() {
+    let dir = tmp("bad");
+    let sc = short_scenario(&dir);
+    let sim = dir.join("sim");
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    assert!(dgnss(&["simulate", &s(&sc), "--out", &s(&sim)]).status.success());
+    let rover = std::fs::read_to_string(sim.join("rover.obs")).unwrap();
+    let base = std::fs::read_to_string(sim.join("base.obs")).unwrap();
+    // Cut two observation lines into the 100th epoch (every epoch has more than two satellites).
+    let lines: Vec<&str> = rover.lines().collect();
+    let epoch_100 = lines.iter().enumerate().filter(|(_, l)| l.starts_with(" 19  6 13")).nth(99).unwrap().0;
+    let truncated = dir.join("truncated.obs");
+    std::fs::write(&truncated, lines[..epoch_100 + 3].join("\n") + "\n").unwrap();
+    let no_header_end = dir.join("noend.obs");
+    std::fs::write(&no_header_end, base.replace("END OF HEADER", "COMMENT")).unwrap();
+    // The base a year earlier: epoch lines " 19  6 13" become " 18  6 13".
+    let year_early = dir.join("early.obs");
+    std::fs::write(
+        &year_early,
+        base.replace(" 19  6 13", " 18  6 13").replace("  2019     6    13", "  2018     6    13"),
+    )
+    .unwrap();
+    let nav = s(&sim.join("brdc.nav"));
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (vec![s(&truncated), s(&sim.join("base.obs")), nav.clone()], "truncated"),
+        (vec![s(&sim.join("rover.obs")), s(&no_header_end), nav.clone()], "END OF HEADER"),
+        (vec![s(&sim.join("rover.obs")), s(&year_early), nav.clone()], "do not overlap"),
+        (
+            vec![s(&sim.join("rover.obs")), s(&sim.join("base.obs")), s(&sim.join("missing.nav"))],
+            "missing.nav",
+        ),
+    ];
+    for (files, needle) in cases {
+        let o = dgnss(&[
+            "process",
+            "--rover",
+            &files[0],
+            "--base",
+            &files[1],
+            "--nav",
+            &files[2],
+            "--out",
+            &s(&dir.join("o")),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{needle}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{needle}: {err}");
+        assert!(err.contains(needle), "expected {needle:?} in {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    if let Some(other_day) = common::data_file("process_bad_input_is_one_line_error", "rinex/brdc1820.10n") {
+        let o = dgnss(&[
+            "process",
+            "--rover",
+            &s(&sim.join("rover.obs")),
+            "--base",
+            &s(&sim.join("base.obs")),
+            "--nav",
+            &s(&other_day),
+            "--out",
+            &s(&dir.join("o")),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains("no ephemeris valid"), "{err}");
     }
 }

@@ -689,6 +689,23 @@ impl Ctx<'_> {
                 ambiguity_cycles: amb,
             });
         }
+        for o in &mut obs {
+            quantize_observables(o);
+        }
         ObservationEpoch { receiver: role, t, obs }
     }
+}
+
+/// A receiver reports its observables at a finite resolution; this one at RINEX's (RINEX
+/// 2.11 Table A1 and 3.05 §5.7: F14.3 — 1 mm, 0.001 cycle, 0.001 Hz, 0.001 dB-Hz), so that
+/// the in-memory run and the RINEX files `dgnss simulate` writes carry the same numbers and
+/// `dgnss process` on those files reproduces `dgnss run` (the round trip).
+fn quantize_observables(o: &mut Observation) {
+    fn q(v: f64) -> f64 {
+        (v * 1e3).round() / 1e3
+    }
+    o.pseudorange_m = q(o.pseudorange_m);
+    o.doppler_hz = o.doppler_hz.map(q);
+    o.carrier_cycles = o.carrier_cycles.map(q);
+    o.cn0_dbhz = o.cn0_dbhz.map(q);
 }

@@ -2,7 +2,7 @@
 //! Table I, the SAE J2945/1 and sub-metre verdicts, `summary.json`, `epochs.csv` and figures.
 
 use super::CliError;
-use dgnss::experiment::{prepare, run_filters, warmup_s, FilterOptions, Prepared};
+use dgnss::experiment::{prepare, run_filters_with_fixes, warmup_s, FilterOptions, Prepared};
 use dgnss::output::{ensure_dir, write_atomic};
 use dgnss::pipeline::RunSpec;
 use dgnss::report::{summarize, table, write_epochs_csv, write_figures, FilterSummary};
@@ -84,7 +84,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
         estimator::ddiff::CorrectionErrorModel::none()
     };
     let opts = FilterOptions { gamma: args.gamma, covariance, correction_error };
-    let run = run_filters(&prepared, &spec, opts).map_err(CliError::msg)?;
+    let replayed = run_filters_with_fixes(&prepared, &spec, opts).map_err(CliError::msg)?;
+    let run = replayed.records;
     // The epochs whose correction comes from a full window: after L + ℓ (a correction issued
     // at t₀ ≥ L reaches the rover at t₀ + ℓ), as the claims and the latency sweep; a random
     // channel latency keeps L.
@@ -120,7 +121,23 @@ pub fn run(args: Args) -> Result<(), CliError> {
     write_atomic(&out.join("summary.json"), json.as_bytes()).map_err(CliError::msg)?;
     write_epochs_csv(&out.join("epochs.csv"), &run).map_err(CliError::msg)?;
     write_figures(&out, &run, warmup, &sc.name).map_err(CliError::msg)?;
-    println!("wrote {}/{{summary.json, epochs.csv, histogram_horizontal.png, trajectory.png, error_time.png}} in {:.1} s", out.display(), t0.elapsed().as_secs_f64());
+    let mut pos_names = Vec::new();
+    for (name, fixes) in run.filters.iter().zip(&replayed.fixes) {
+        let comments = vec![
+            format!("program   : dgnss {} run ({name})", env!("CARGO_PKG_VERSION")),
+            format!("scenario  : {} (seed {})", sc.name, sc.seed),
+        ];
+        let file = format!("{}.pos", name.to_lowercase());
+        write_atomic(&out.join(&file), dgnss::solution_files::pos_file(fixes, &comments).as_bytes())
+            .map_err(CliError::msg)?;
+        pos_names.push(file);
+    }
+    println!(
+        "wrote {}/{{summary.json, epochs.csv, {}, histogram_horizontal.png, trajectory.png, error_time.png}} in {:.1} s",
+        out.display(),
+        pos_names.join(", "),
+        t0.elapsed().as_secs_f64()
+    );
     Ok(())
 }
 
