@@ -118,7 +118,8 @@ fn errors_off_pseudorange_equals_estimator_model() {
 
 /// With every error off and a noiseless drifting clock, the Doppler equals the central
 /// difference of the pseudorange (−λD = dρ/dt) to 5 mm/s, and carrier phase × λ minus
-/// pseudorange is constant along each track (multiples of λ, no iono).
+/// pseudorange is constant along each track (multiples of λ, no iono) to the observables'
+/// resolution.
 #[test]
 fn errors_off_doppler_and_carrier_are_consistent_with_pseudorange() {
     let mut cfg = WorldConfig::with_defaults(2, start(), 120.0);
@@ -141,7 +142,9 @@ fn errors_off_doppler_and_carrier_are_consistent_with_pseudorange() {
                 assert!((rate - dop).abs() < 5e-3, "{}: dρ/dt {rate} vs −λD {dop}", o.sat);
                 let d0 = a.carrier_cycles.unwrap() * GPS_L1_WAVELENGTH_M - a.pseudorange_m;
                 let d1 = o.carrier_cycles.unwrap() * GPS_L1_WAVELENGTH_M - o.pseudorange_m;
-                assert!((d1 - d0).abs() < 1e-4, "{}: carrier − code changed by {}", o.sat, d1 - d0);
+                // The receivers report at RINEX resolution (1 mm, 0.001 cycle): each of the
+                // four terms is off by at most half a step, 2 × (0.5 + 0.5 × 0.19) mm.
+                assert!((d1 - d0).abs() < 1.2e-3, "{}: carrier − code changed by {}", o.sat, d1 - d0);
                 checked += 1;
             }
         }
