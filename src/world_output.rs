@@ -14,21 +14,34 @@
 //!   as documented in `sim::world` (pseudorange = broadcast-modelled range − c·d̂t^s + the
 //!   error columns);
 //! - `truth.csv`: rover at the GNSS rate at its signal-reception instant: `t_s, lat_deg,
-//!   lon_deg, h_m, x_m, y_m, z_m, vn_m_s, ve_m_s, vd_m_s, roll_deg, pitch_deg, yaw_deg`
-//!   (ZYX Euler angles of body → local NED);
+//!   lon_deg, h_m, x_m, y_m, z_m, vn_m_s, ve_m_s, vd_m_s, roll_deg, pitch_deg, yaw_deg` of the
+//!   trajectory's reference point (the IMU; ZYX Euler angles of body → local NED), then the
+//!   GNSS antenna (IMU point + lever arm), the point a receiver's fix — and a RINEX file's
+//!   `.pos` from other software — estimates: `ant_x_m, ant_y_m, ant_z_m` (ECEF),
+//!   `ant_lat_deg, ant_lon_deg, ant_h_m`, `ant_vn_m_s, ant_ve_m_s, ant_vd_m_s`;
 //! - `clocks.csv`: `t_s, base_bias_s, base_drift_s_s, rover_bias_s, rover_drift_s_s`;
 //! - `nav.json`: the broadcast Klobuchar coefficients and every broadcast set with the epoch
 //!   it became available (`available_t_s`);
 //! - `base.obs`, `rover.obs`, `brdc.nav`: the same observations and broadcast sets as RINEX
 //!   2.11 files (C1 L1 D1 S1; [`estimator::rinex::write`]) for other GNSS software;
+//! - `base.rnx`, `rover.rnx`, `brdc.rnx`: the same as RINEX 3.04 files (GPS C1C L1C D1C S1C;
+//!   marker types `GEODETIC` and `GROUND_CRAFT`). In all observation files LLI bit 0 marks the
+//!   first epoch of each track (a new carrier ambiguity). The base header's
+//!   `APPROX POSITION XYZ` is the surveyed base position (what a base operator writes); the
+//!   rover's is the rover's own standalone single-point fix from its first epochs
+//!   ([`estimator::dgnss::RoverReceiver::standalone_epoch`]: broadcast orbits, clocks,
+//!   Klobuchar and troposphere models; metres off), never the true position;
 //! - `imu.csv` / `imu_truth.csv` ([`write_imu`]): the rover IMU's output and its error-free
 //!   increments at the IMU rate, columns `sim::imu::IMU_CSV_HEADER` (interval-end time,
 //!   interval-average specific force and angular rate, body axes).
 
 use crate::output::{ensure_dir, write_atomic, OutputError};
 use estimator::atmosphere::KlobucharParams;
-use estimator::ephemeris::BroadcastEphemeris;
-use estimator::observation::ReceiverRole;
+use estimator::ddiff::NoiseModel;
+use estimator::dgnss::RoverReceiver;
+use estimator::ephemeris::{BroadcastEphemeris, EphemerisStore};
+use estimator::frames::Ecef;
+use estimator::observation::{ObservationEpoch, ReceiverRole};
 use estimator::sat::SatId;
 use estimator::time::GpsTime;
 use sim::receiver::role_name;
@@ -47,7 +60,10 @@ multipath_m,noise_m,rx_clock_m,iono_klobuchar_m,sisre_m,carrier_multipath_m,carr
 doppler_noise_hz,ambiguity_cycles";
 /// Column header of `truth.csv`.
 pub const TRUTH_HEADER: &str =
-    "t_s,lat_deg,lon_deg,h_m,x_m,y_m,z_m,vn_m_s,ve_m_s,vd_m_s,roll_deg,pitch_deg,yaw_deg";
+    "t_s,lat_deg,lon_deg,h_m,x_m,y_m,z_m,vn_m_s,ve_m_s,vd_m_s,roll_deg,pitch_deg,yaw_deg,\
+ant_x_m,ant_y_m,ant_z_m,ant_lat_deg,ant_lon_deg,ant_h_m,ant_vn_m_s,ant_ve_m_s,ant_vd_m_s";
+/// Rover epochs the header's standalone fix may use (the first that give a fix).
+const APPROX_FIX_EPOCHS: usize = 10;
 /// Column header of `clocks.csv`.
 pub const CLOCKS_HEADER: &str = "t_s,base_bias_s,base_drift_s_s,rover_bias_s,rover_drift_s_s";
 
@@ -159,9 +175,12 @@ impl Writers {
         let g = s.pos_m.to_geodetic();
         let v = g.ned_from_ecef_vector(&s.vel_m_s);
         let (roll, pitch, yaw) = euler_ned_rad(s);
+        let (ap, ag) = (e.rover_antenna_pos_m, e.rover_antenna_pos_m.to_geodetic());
+        let av = ag.ned_from_ecef_vector(&e.rover_antenna_vel_m_s);
         let _ = writeln!(
             self.truth,
-            "{t_s:.3},{:.9},{:.9},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4}",
+            "{t_s:.3},{:.9},{:.9},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},\
+             {:.4},{:.4},{:.4},{:.9},{:.9},{:.4},{:.4},{:.4},{:.4}",
             g.lat_rad.to_degrees(),
             g.lon_rad.to_degrees(),
             g.h_m,
@@ -173,7 +192,16 @@ impl Writers {
             v.z,
             roll.to_degrees(),
             pitch.to_degrees(),
-            yaw.to_degrees()
+            yaw.to_degrees(),
+            ap.x,
+            ap.y,
+            ap.z,
+            ag.lat_rad.to_degrees(),
+            ag.lon_rad.to_degrees(),
+            ag.h_m,
+            av.x,
+            av.y,
+            av.z
         );
         let _ = writeln!(
             self.clocks,
@@ -238,6 +266,34 @@ pub enum WriteError {
     Imu(#[from] sim::imu::ImuError),
 }
 
+/// The rover's own standalone single-point fix ([`RoverReceiver::standalone_epoch`], the
+/// receiver code every run uses) from its first epochs, for the RINEX header: the position
+/// after up to [`APPROX_FIX_EPOCHS`] epochs, once two of them gave a fix (the first fix
+/// starts from the Earth's centre; the second starts from the first). `None` if fewer did.
+fn rover_approx_position(
+    epochs: &[ObservationEpoch],
+    sets: &[BroadcastEphemeris],
+    klobuchar: &KlobucharParams,
+) -> Option<Ecef> {
+    let mut store = EphemerisStore::new();
+    for e in sets {
+        store.insert(e.clone());
+    }
+    let mut rx = RoverReceiver::new();
+    let mut fixes = 0;
+    for ep in epochs.iter().take(APPROX_FIX_EPOCHS) {
+        let before = rx.approx();
+        rx.standalone_epoch(ep, &store, klobuchar, &NoiseModel::default());
+        if rx.approx() != before {
+            fixes += 1;
+        }
+        if fixes >= 2 {
+            return Some(rx.approx().0);
+        }
+    }
+    None
+}
+
 /// Run `world` to the end and write its files into `dir` (created if needed).
 pub fn write_run(world: World, dir: &Path) -> Result<RunSummary, WriteError> {
     ensure_dir(dir)?;
@@ -246,7 +302,6 @@ pub fn write_run(world: World, dir: &Path) -> Result<RunSummary, WriteError> {
     let (seed, interval_s) = (world.config().seed, world.config().epoch_interval_s);
     let base_pos = world.config().base_site.to_ecef();
     let (mut base_epochs, mut rover_epochs) = (Vec::new(), Vec::new());
-    let mut rover_pos = None;
     let mut w = Writers {
         start,
         obs: format!("{OBSERVATIONS_HEADER}\n"),
@@ -263,7 +318,6 @@ pub fn write_run(world: World, dir: &Path) -> Result<RunSummary, WriteError> {
     let mut last_bias = 0.0;
     for e in world {
         w.add(&e);
-        rover_pos.get_or_insert(e.rover_antenna_pos_m);
         base_epochs.push(e.base.clone());
         rover_epochs.push(e.rover.clone());
         nav.extend(e.nav.iter().map(|n| (e.t.seconds_since(start), n.clone())));
@@ -292,27 +346,38 @@ pub fn write_run(world: World, dir: &Path) -> Result<RunSummary, WriteError> {
     };
     let nav_json =
         serde_json::to_string_pretty(&nav_out).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
-    use estimator::rinex::write::{write_nav, write_obs, ObsHeader};
+    use estimator::rinex::write::{write_nav, write_nav_v3, write_obs, write_obs_v3, ObsHeader};
     let comments = vec![
         format!("simulated by dgnss {}, seed {seed}", env!("CARGO_PKG_VERSION")),
         "truth of every observation: errors.csv, truth.csv".to_string(),
     ];
-    let header = |name: &str, pos| ObsHeader {
+    let header = |name: &str, marker_type: &str, pos| ObsHeader {
         marker_name: name.to_string(),
+        marker_type: marker_type.to_string(),
         approx_position_m: pos,
         interval_s,
         program: "dgnss".to_string(),
         comments: comments.clone(),
     };
-    let base_obs = write_obs(&header("BASE", base_pos), &base_epochs)?;
-    let rover_obs = write_obs(&header("ROVER", rover_pos.unwrap_or(base_pos)), &rover_epochs)?;
     let sets: Vec<BroadcastEphemeris> = nav.iter().map(|(_, e)| e.clone()).collect();
+    // Unknown (zeros, RINEX's "not given") if no epoch gave a fix.
+    let rover_pos = rover_approx_position(&rover_epochs, &sets, &klobuchar).unwrap_or_else(Ecef::zeros);
+    let (base_header, rover_header) =
+        (header("BASE", "GEODETIC", base_pos), header("ROVER", "GROUND_CRAFT", rover_pos));
+    let base_obs = write_obs(&base_header, &base_epochs)?;
+    let rover_obs = write_obs(&rover_header, &rover_epochs)?;
     let brdc = write_nav(Some(&klobuchar), &sets, "dgnss", &comments)?;
+    let base_rnx = write_obs_v3(&base_header, &base_epochs)?;
+    let rover_rnx = write_obs_v3(&rover_header, &rover_epochs)?;
+    let brdc_rnx = write_nav_v3(Some(&klobuchar), &sets, "dgnss", &comments)?;
     let mut files = Vec::new();
     for (name, body) in [
         ("base.obs", base_obs.as_bytes()),
         ("rover.obs", rover_obs.as_bytes()),
         ("brdc.nav", brdc.as_bytes()),
+        ("base.rnx", base_rnx.as_bytes()),
+        ("rover.rnx", rover_rnx.as_bytes()),
+        ("brdc.rnx", brdc_rnx.as_bytes()),
         ("observations.csv", w.obs.as_bytes()),
         ("errors.csv", w.err.as_bytes()),
         ("truth.csv", w.truth.as_bytes()),

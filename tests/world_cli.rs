@@ -22,9 +22,21 @@ fn simulate_writes_files_and_summary() {
     assert!(r.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&r.stderr));
     assert!(stdout.contains("31 epochs"), "{stdout}");
     assert!(stdout.contains("6000 samples at 200 Hz"), "{stdout}");
-    for f in
-        ["observations.csv", "errors.csv", "truth.csv", "clocks.csv", "nav.json", "imu.csv", "imu_truth.csv"]
-    {
+    for f in [
+        "observations.csv",
+        "errors.csv",
+        "truth.csv",
+        "clocks.csv",
+        "nav.json",
+        "imu.csv",
+        "imu_truth.csv",
+        "base.obs",
+        "rover.obs",
+        "brdc.nav",
+        "base.rnx",
+        "rover.rnx",
+        "brdc.rnx",
+    ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
     let _ = std::fs::remove_dir_all(&dir);

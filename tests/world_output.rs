@@ -7,6 +7,12 @@ use sim::constellation::nominal_ephemerides;
 use sim::trajectory::Static;
 use sim::world::{default_rover_site, World, WorldConfig};
 
+/// Bound on the standalone fix in the rover header vs the true antenna, m: broadcast orbit and
+/// clock (SISRE ~1 m), the Klobuchar residual of the world's ionosphere (a few m), multipath
+/// and noise, times a PDOP of ~2: ~10 m; 30 m leaves margin yet catches a wrong frame or a
+/// missing clock (km).
+const MAX_STANDALONE_FIX_ERROR_M: f64 = 30.0;
+
 #[test]
 fn simulate_files_have_documented_columns_and_consistent_rows() {
     let start = GpsTime::from_calendar(2026, 3, 20, 18, 0, 0.0);
@@ -48,7 +54,9 @@ fn simulate_files_have_documented_columns_and_consistent_rows() {
 /// real IGS files in rinex_obs_real.rs / rinex_nav_real.rs) give the simulated observations to
 /// the files' resolution (F14.3: 0.5 mm, 0.5 mcycle, 0.5 mHz) and broadcast sets whose
 /// satellite positions agree to < 1 mm (D19.12 keeps 12 significant digits: 5e-12 relative
-/// on √A ≈ 5154 √m is 0.3 mm on the radius).
+/// on √A ≈ 5154 √m is 0.3 mm on the radius). The RINEX 3.04 files read back identically to
+/// the 2.11 ones; the rover header holds its own fix, not the truth; `truth.csv` holds the
+/// antenna.
 #[test]
 fn rinex_files_round_trip_through_the_readers() {
     use estimator::observation::ReceiverRole;
@@ -67,10 +75,40 @@ fn rinex_files_round_trip_through_the_readers() {
     let rover = ObsFile::read(&dir.join("rover.obs"), ReceiverRole::Rover).unwrap();
     assert_eq!(base.marker_name.as_deref(), Some("BASE"));
     assert_eq!(base.obs_types, ["C1", "L1", "D1", "S1"]);
+    for (name, v2, role) in
+        [("base.rnx", &base, ReceiverRole::Base), ("rover.rnx", &rover, ReceiverRole::Rover)]
+    {
+        let v3 = ObsFile::read(&dir.join(name), role).unwrap();
+        assert_eq!(v3.version, 3.04);
+        assert_eq!(v3.obs_types, ["C1C", "L1C", "D1C", "S1C"]);
+        assert_eq!(v3.epochs, v2.epochs, "{name} and its RINEX 2.11 twin");
+        assert_eq!(v3.approx_position_m, v2.approx_position_m);
+    }
+    // First epoch of every track: LLI set (5 epochs of a static rover: the first only).
+    assert!(rover.epochs[0].obs.iter().all(|o| o.loss_of_lock));
+    assert!(rover.epochs[1..].iter().all(|e| e.obs.iter().all(|o| !o.loss_of_lock)));
+    let truth = std::fs::read_to_string(dir.join("truth.csv")).unwrap();
+    let truth_rows: Vec<Vec<f64>> =
+        truth.lines().skip(1).map(|l| l.split(',').map(|x| x.parse().unwrap()).collect()).collect();
+    let col = |name: &str| TRUTH_HEADER.split(',').position(|c| c == name).unwrap();
+    let (cx, cy, cz) = (col("ant_x_m"), col("ant_y_m"), col("ant_z_m"));
     let (mut n, mut worst) = (0usize, [0.0f64; 4]);
     let mut nav_sets = Vec::new();
     for (k, e) in make().enumerate() {
         nav_sets.extend(e.nav.iter().cloned());
+        let a = e.rover_antenna_pos_m;
+        let row = &truth_rows[k];
+        assert!(
+            (row[cx] - a.x).abs() + (row[cy] - a.y).abs() + (row[cz] - a.z).abs() < 2e-4,
+            "truth.csv antenna"
+        );
+        if k == 0 {
+            // The rover header: its own standalone fix (metres off), not the truth.
+            let p = rover.approx_position_m.expect("rover APPROX POSITION XYZ");
+            let off_m = (p.0 - a.0).norm();
+            println!("rover header position {off_m:.2} m from the true antenna");
+            assert!(off_m > 1e-2 && off_m < MAX_STANDALONE_FIX_ERROR_M, "{off_m}");
+        }
         for (sim_ep, file) in [(&e.base, &base), (&e.rover, &rover)] {
             let got = &file.epochs[k];
             assert_eq!(got.t, sim_ep.t);
@@ -99,6 +137,9 @@ fn rinex_files_round_trip_through_the_readers() {
     assert!(worst.iter().all(|w| *w <= 5.0e-4 + 1e-9), "round-trip differences {worst:?}");
 
     let nav = NavFile::read(&dir.join("brdc.nav")).unwrap();
+    let nav3 = NavFile::read(&dir.join("brdc.rnx")).unwrap();
+    assert_eq!(nav3.version, 3.04);
+    assert_eq!((&nav3.ephemerides, &nav3.iono), (&nav.ephemerides, &nav.iono), "brdc.rnx vs brdc.nav");
     assert!(
         nav.rejected.is_empty(),
         "screening rejected {:?}",

@@ -10,6 +10,8 @@
 //! - pseudorange  ρ = R + c(b − dt^s) + I + T + M + η_ρ;
 //! - carrier      Φ = (R + c(b − dt^s) − I + T + M_φ + η_φ)/λ + N, N an integer drawn
 //!   when the track starts (the phase grows with range, as the pseudorange, RINEX §5.2);
+//!   the first observation of every track carries `loss_of_lock` (LLI bit 0, RINEX 3.05
+//!   §5.3), since its ambiguity is new;
 //! - Doppler      D = −(Ṙ + c(ḃ − ḋt^s))/λ + η_D (positive when the satellite approaches).
 //!
 //! The time tag is the receiver-clock reading t_rx; the signal is received at GPS time
@@ -306,14 +308,17 @@ impl Receiver {
     }
 
     /// Integer ambiguity for a tracked satellite: kept along a continuous track, drawn anew
-    /// (uniform in ±10⁶ cycles) when a track starts; cleared when not tracked.
-    pub(crate) fn ambiguity(&mut self, sat: SatId, tracked: bool) -> i64 {
-        let Some(p) = self.pairs.get_mut(&sat) else { return 0 };
+    /// (uniform in ±10⁶ cycles) when a track starts; cleared when not tracked. The flag is
+    /// `true` when this epoch starts a new track (a new ambiguity): the carrier is not
+    /// continuous with any earlier observation of the satellite.
+    pub(crate) fn ambiguity(&mut self, sat: SatId, tracked: bool) -> (i64, bool) {
+        let Some(p) = self.pairs.get_mut(&sat) else { return (0, false) };
         if !tracked {
             p.ambiguity_cycles = None;
-            return 0;
+            return (0, false);
         }
-        *p.ambiguity_cycles.get_or_insert_with(|| p.amb_rng.random_range(-1_000_000..=1_000_000))
+        let new_track = p.ambiguity_cycles.is_none();
+        (*p.ambiguity_cycles.get_or_insert_with(|| p.amb_rng.random_range(-1_000_000..=1_000_000)), new_track)
     }
 }
 

@@ -33,7 +33,8 @@
 //! The rover's antenna is at `rover_antenna_lever_arm_b_m` (body axes) from the trajectory's
 //! reference point (the IMU); its velocity includes ω × lever arm.
 //!
-//! Limitations: GPS L1 C/A only; no cycle slips; the truth orbit carries the IODE-switchover jump (see
+//! Limitations: GPS L1 C/A only; no cycle slips within a track (a re-acquired satellite has a
+//! new ambiguity and its first observation sets `loss_of_lock`); the truth orbit carries the IODE-switchover jump (see
 //! `errors::orbit`).
 
 use crate::constellation::{load_ephemerides, ConstellationError};
@@ -642,7 +643,7 @@ impl Ctx<'_> {
             let Some(noise) = rx.draw_noise(sat, el, sw.noise) else { continue };
             let obstructed = heading.is_some_and(|h| el < self.cfg.obstruction.min_elevation_rad(az, h));
             let tracked = el >= mask_rad && !obstructed && noise.cn0_dbhz >= cn0_min;
-            let amb = rx.ambiguity(sat, tracked);
+            let (amb, new_track) = rx.ambiguity(sat, tracked);
             if !tracked {
                 continue;
             }
@@ -666,6 +667,9 @@ impl Ctx<'_> {
                 doppler_hz: Some(doppler_hz),
                 carrier_cycles: Some(carrier_cycles),
                 cn0_dbhz: Some(noise.cn0_dbhz),
+                // Within a track the carrier is continuous (no cycle slips); a new track has a
+                // new ambiguity, which a receiver flags with LLI bit 0 (RINEX 3.05 §5.3).
+                loss_of_lock: new_track,
             });
             ledger.push(LedgerEntry {
                 receiver: role,

@@ -193,6 +193,7 @@ struct Candidate<'a> {
     sat: SatId,
     pseudorange_m: f64,
     carrier_m: Option<f64>,
+    loss_of_lock: bool,
     eph: &'a BroadcastEphemeris,
     selected: bool,
 }
@@ -250,7 +251,7 @@ impl BaseStation {
         let Some(bank) = self.hatch.as_mut() else { return vec![0.0; cands.len()] };
         let mut per_sat: BTreeMap<SatId, f64> = BTreeMap::new();
         for (c, r) in cands.iter().zip(raw).filter(|(c, _)| c.selected) {
-            let out = bank.update(c.sat, t, c.pseudorange_m, c.carrier_m, r.iono_m);
+            let out = bank.update(c.sat, t, c.pseudorange_m, c.carrier_m, c.loss_of_lock, r.iono_m);
             per_sat.insert(c.sat, out.pseudorange_m - c.pseudorange_m);
         }
         bank.forget_stale(t);
@@ -296,6 +297,7 @@ impl BaseStation {
                 sat: o.sat,
                 pseudorange_m: o.pseudorange_m,
                 carrier_m,
+                loss_of_lock: o.loss_of_lock,
                 eph: sel,
                 selected: true,
             });
@@ -310,6 +312,7 @@ impl BaseStation {
                                 sat: o.sat,
                                 pseudorange_m: o.pseudorange_m,
                                 carrier_m,
+                                loss_of_lock: o.loss_of_lock,
                                 eph: old,
                                 selected: false,
                             });

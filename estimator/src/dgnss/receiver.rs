@@ -12,13 +12,18 @@
 //! rover clock minus the base clock (the corrections carry the base's), which only shifts the
 //! reception time by the base clock's microseconds: millimetres.
 //!
+//! Without corrections ([`RoverReceiver::standalone_epoch`]) the same iteration makes a
+//! standalone single-point fix from the broadcast models alone (for a RINEX header's
+//! approximate position).
+//!
 //! Limitations: GPS L1 only; an epoch whose fix fails keeps the previous guess.
 
-use super::rover::RoverCorrector;
-use super::IonoModel;
+use super::message::CorrectionKind;
+use super::rover::{CompensatedEpoch, CompensatedPseudorange, DropReason, RoverCorrector};
+use super::{IonoModel, StandardTroposphere, TropoModel};
 use crate::ddiff::{GnssEpoch, NoiseModel};
-use crate::ephemeris::EphemerisStore;
-use crate::frames::{Ecef, SPEED_OF_LIGHT_M_S};
+use crate::ephemeris::{transmit_state, EphemerisStore};
+use crate::frames::{azimuth_elevation, Ecef, SPEED_OF_LIGHT_M_S};
 use crate::lsq::{single_epoch_fix, LsqOptions};
 use crate::observation::ObservationEpoch;
 
@@ -63,10 +68,39 @@ impl RoverReceiver {
         iono: &impl IonoModel,
         noise: &NoiseModel,
     ) -> Option<GnssEpoch> {
+        self.iterate(obs, noise, |approx, clock_s| corrector.compensate(obs, ephs, iono, approx, clock_s))
+    }
+
+    /// The same processing without corrections (a standalone single-point fix): each
+    /// pseudorange is "corrected" by the broadcast models only, ĉ = Î + T̂ (Klobuchar `iono`
+    /// and the standard troposphere), with the satellite state of the ephemeris
+    /// [`EphemerisStore::select`] picks at the reception time. Errors left: broadcast orbit
+    /// and clock (~1–2 m), the model residuals of the atmosphere (metres), multipath and
+    /// noise, so the fix is good to a few metres: enough for an approximate position (a RINEX
+    /// header's `APPROX POSITION XYZ`, a first guess), not for navigation. Returns the epoch
+    /// the fix was made from; [`Self::approx`] then holds the fix.
+    pub fn standalone_epoch(
+        &mut self,
+        obs: &ObservationEpoch,
+        ephs: &EphemerisStore,
+        iono: &impl IonoModel,
+        noise: &NoiseModel,
+    ) -> Option<GnssEpoch> {
+        self.iterate(obs, noise, |approx, clock_s| standalone_compensate(obs, ephs, iono, approx, clock_s))
+    }
+
+    /// The reception-time iteration of the module documentation around `compensate`
+    /// (approximate position, receiver clock → compensated epoch).
+    fn iterate(
+        &mut self,
+        obs: &ObservationEpoch,
+        noise: &NoiseModel,
+        mut compensate: impl FnMut(&Ecef, f64) -> CompensatedEpoch,
+    ) -> Option<GnssEpoch> {
         let lsq = LsqOptions { initial_pos_m: Some(self.approx_pos_m), ..Default::default() };
         let mut epoch = None;
         for _ in 0..2 {
-            let comp = corrector.compensate(obs, ephs, iono, &self.approx_pos_m, self.clock_s);
+            let comp = compensate(&self.approx_pos_m, self.clock_s);
             let t_rx = obs.t.add_seconds(-self.clock_s);
             let ge = comp.to_gnss_epoch(obs, t_rx, noise);
             let Ok(fix) = single_epoch_fix(&ge, &lsq) else {
@@ -85,4 +119,50 @@ impl RoverReceiver {
         }
         epoch
     }
+}
+
+/// Standalone "compensation" of every pseudorange of `epoch` by the broadcast atmosphere
+/// models, in the form the corrected path produces (a [`CompensatedPseudorange`] with
+/// t0 = t, age 0, the selected ephemeris' IODE), so both share the fix.
+fn standalone_compensate(
+    epoch: &ObservationEpoch,
+    ephs: &EphemerisStore,
+    iono: &impl IonoModel,
+    rx_approx: &Ecef,
+    rx_clock_s: f64,
+) -> CompensatedEpoch {
+    let t_rx = epoch.t.add_seconds(-rx_clock_s);
+    let geo = rx_approx.to_geodetic();
+    let mut out = CompensatedEpoch::default();
+    for o in &epoch.obs {
+        let Ok(eph) = ephs.select(o.sat, t_rx) else {
+            out.dropped.push((o.sat, DropReason::NoMessage));
+            continue;
+        };
+        let ts = transmit_state(eph, t_rx, rx_approx);
+        let (az, el) = azimuth_elevation(&geo, rx_approx, &ts.sat.pos_m);
+        // Below the horizon of a first guess (the Earth's centre) the models are meaningless.
+        let c = if el > 0.0 {
+            iono.l1_delay_m(t_rx, &geo, az, el) + StandardTroposphere.slant_delay_m(t_rx, &geo, el)
+        } else {
+            0.0
+        };
+        out.measurements.push(CompensatedPseudorange {
+            sat: o.sat,
+            iode: eph.iode,
+            t: epoch.t,
+            pseudorange_m: o.pseudorange_m,
+            correction_m: c,
+            compensated_m: o.pseudorange_m - c,
+            age_s: 0.0,
+            t0: epoch.t,
+            kind: CorrectionKind::LineFit,
+            sat_pos_m: ts.sat.pos_m,
+            sat_vel_m_s: ts.sat.vel_m_s,
+            sat_clock_m: SPEED_OF_LIGHT_M_S * ts.sat.clock_s,
+            sat_clock_drift_m_s: SPEED_OF_LIGHT_M_S * ts.sat.clock_drift_s_s,
+            el_rad: el,
+        });
+    }
+    out
 }

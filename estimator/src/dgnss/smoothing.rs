@@ -62,15 +62,18 @@
 //! # Restarts
 //!
 //! The filter restarts (n = 1, ρ̄ = ρ) when
-//! * the carrier phase is missing (loss of lock), or the interval since the last update exceeds
-//!   the configured gap (the carrier is not known to be continuous across a gap);
+//! * the carrier phase is missing, or the interval since the last update exceeds the
+//!   configured gap (the carrier is not known to be continuous across a gap);
+//! * the receiver flags a loss of lock on the carrier since the previous observation
+//!   ([`crate::observation::Observation::loss_of_lock`], the RINEX LLI bit 0, RINEX 3.05 §5.3):
+//!   a cycle slip is possible, whatever its size;
 //! * the code-minus-carrier innovation |χ_k − χ̄_{k−1}| exceeds the slip threshold: a cycle slip
 //!   of many cycles, or a receiver clock jump seen by code and not by carrier.
 //!
-//! Limitations: a slip of a few cycles (≲ 1 m) is below the code noise and goes undetected;
-//! real receivers flag it with the loss-of-lock indicator, which the RINEX reader drops and the
-//! simulator never sets (it has no cycle slips). The smoothed code is returned for the epoch's
-//! time tag; nothing is predicted.
+//! Limitations: an *unflagged* slip of a few cycles (≲ 1 m) is below the code noise and goes
+//! undetected; real receivers flag slips with the loss-of-lock indicator, which the RINEX reader
+//! returns, and the simulator sets it only on the first epoch of a track (it has no slips within
+//! a track). The smoothed code is returned for the epoch's time tag; nothing is predicted.
 
 use crate::sat::SatId;
 use crate::time::GpsTime;
@@ -87,6 +90,8 @@ pub enum RestartReason {
     Gap,
     /// Code-minus-carrier innovation above the slip threshold.
     Slip,
+    /// The receiver flagged a loss of lock on the carrier (LLI bit 0).
+    LossOfLock,
 }
 
 /// Restart counters of a [`HatchBank`].
@@ -100,6 +105,8 @@ pub struct SmoothingCounters {
     pub gaps: u64,
     /// Restarts after a code-minus-carrier jump (cycle slip).
     pub slips: u64,
+    /// Restarts on the receiver's loss-of-lock flag.
+    pub loss_of_lock: u64,
 }
 
 /// One satellite's Hatch filter (see the module documentation).
@@ -163,15 +170,16 @@ impl HatchBank {
     }
 
     /// Update `sat` at `t` with code `pseudorange_m`, carrier `carrier_m` (λ·cycles, `None` if
-    /// not tracked) and the predicted L1 ionospheric delay `iono_m` (used only in the aided
-    /// variant). Epochs must come in time order per satellite; an epoch at or before the last
-    /// one restarts the filter as a gap.
+    /// not tracked), the receiver's loss-of-lock flag for that carrier and the predicted L1
+    /// ionospheric delay `iono_m` (used only in the aided variant). Epochs must come in time
+    /// order per satellite; an epoch at or before the last one restarts the filter as a gap.
     pub fn update(
         &mut self,
         sat: SatId,
         t: GpsTime,
         pseudorange_m: f64,
         carrier_m: Option<f64>,
+        loss_of_lock: bool,
         iono_m: f64,
     ) -> Smoothed {
         let cfg = self.config;
@@ -189,6 +197,8 @@ impl HatchBank {
                 let dt = t.seconds_since(f.t);
                 if !(dt > 0.0 && dt <= cfg.max_gap_s + 1e-6) {
                     Some(RestartReason::Gap)
+                } else if loss_of_lock {
+                    Some(RestartReason::LossOfLock)
                 } else if (chi - f.chi_m).abs() > cfg.slip_threshold_m {
                     Some(RestartReason::Slip)
                 } else {
@@ -203,6 +213,7 @@ impl HatchBank {
                     RestartReason::Gap => self.counters.gaps += 1,
                     RestartReason::Slip => self.counters.slips += 1,
                     RestartReason::NoCarrier => self.counters.no_carrier += 1,
+                    RestartReason::LossOfLock => self.counters.loss_of_lock += 1,
                 }
                 HatchFilter { t, chi_m: chi, n: 1 }
             }
@@ -260,6 +271,7 @@ mod tests {
                 t0.add_seconds(k as f64),
                 r + noise.sample(&mut rng),
                 Some(r + amb_m),
+                false,
                 0.0,
             );
             if k >= 1000 {
@@ -285,35 +297,39 @@ mod tests {
         let codes = [10.0, 12.0, 8.0, 11.0];
         let mut out = None;
         for (k, c) in codes.iter().enumerate() {
-            out = Some(bank.update(sat(), t0.add_seconds(k as f64), *c, Some(0.0), 0.0));
+            out = Some(bank.update(sat(), t0.add_seconds(k as f64), *c, Some(0.0), false, 0.0));
         }
         let o = out.unwrap();
         assert_eq!(o.n, 4);
         assert!((o.pseudorange_m - 10.25).abs() < 1e-12);
     }
 
-    /// A gap longer than the limit, a missing carrier and a code–carrier jump each restart the
+    /// A gap longer than the limit, a missing carrier, a code–carrier jump and a loss-of-lock flag each restart the
     /// filter (output = raw code) and are counted.
     #[test]
     fn gap_missing_carrier_and_slip_restart() {
         let mut bank = HatchBank::new(cfg(100.0, false));
         let t0 = GpsTime::from_calendar(2026, 3, 20, 18, 0, 0.0);
         for k in 0..50 {
-            bank.update(sat(), t0.add_seconds(k as f64), 5.0 + (k % 2) as f64, Some(0.0), 0.0);
+            bank.update(sat(), t0.add_seconds(k as f64), 5.0 + (k % 2) as f64, Some(0.0), false, 0.0);
         }
-        let o = bank.update(sat(), t0.add_seconds(49.0 + 11.0), 7.0, Some(0.0), 0.0);
+        let o = bank.update(sat(), t0.add_seconds(49.0 + 11.0), 7.0, Some(0.0), false, 0.0);
         assert_eq!(o.restart, Some(RestartReason::Gap));
         assert_eq!((o.pseudorange_m, o.n), (7.0, 1));
-        let o = bank.update(sat(), t0.add_seconds(61.0), 7.5, None, 0.0);
+        let o = bank.update(sat(), t0.add_seconds(61.0), 7.5, None, false, 0.0);
         assert_eq!(o.restart, Some(RestartReason::NoCarrier));
         assert_eq!(o.pseudorange_m, 7.5);
-        bank.update(sat(), t0.add_seconds(62.0), 7.0, Some(0.0), 0.0);
-        let o = bank.update(sat(), t0.add_seconds(63.0), 7.0, Some(-20.0 * 0.19), 0.0);
+        bank.update(sat(), t0.add_seconds(62.0), 7.0, Some(0.0), false, 0.0);
+        let o = bank.update(sat(), t0.add_seconds(63.0), 7.0, Some(-20.0 * 0.19), false, 0.0);
         assert_eq!(o.restart, None, "a 20-cycle slip (3.8 m) is below the threshold");
-        let o = bank.update(sat(), t0.add_seconds(64.0), 7.0, Some(-100.0 * 0.19), 0.0);
+        let o = bank.update(sat(), t0.add_seconds(64.0), 7.0, Some(-100.0 * 0.19), false, 0.0);
         assert_eq!(o.restart, Some(RestartReason::Slip));
+        // A flagged loss of lock restarts even when the carrier shows no jump at all.
+        let o = bank.update(sat(), t0.add_seconds(65.0), 8.0, Some(-100.0 * 0.19), true, 0.0);
+        assert_eq!(o.restart, Some(RestartReason::LossOfLock));
+        assert_eq!((o.pseudorange_m, o.n), (8.0, 1));
         let c = bank.counters();
-        assert_eq!((c.starts, c.gaps, c.no_carrier, c.slips), (2, 1, 1, 1));
+        assert_eq!((c.starts, c.gaps, c.no_carrier, c.slips, c.loss_of_lock), (2, 1, 1, 1, 1));
     }
 
     /// Code–carrier divergence: an ionospheric delay growing at İ biases the plain filter by
@@ -329,7 +345,14 @@ mod tests {
             for k in 0..2000 {
                 let i = 3.0 + rate * k as f64;
                 let r = 2.1e7 - 300.0 * k as f64;
-                let o = bank.update(sat(), t0.add_seconds(k as f64), r + i, Some(r - i), pred_fraction * i);
+                let o = bank.update(
+                    sat(),
+                    t0.add_seconds(k as f64),
+                    r + i,
+                    Some(r - i),
+                    false,
+                    pred_fraction * i,
+                );
                 last = o.pseudorange_m - (r + i);
             }
             last

@@ -148,6 +148,7 @@ impl Synth {
                 doppler_hz: None,
                 carrier_cycles,
                 cn0_dbhz: None,
+                loss_of_lock: false,
             });
         }
         ObservationEpoch { receiver: ReceiverRole::Base, t, obs }
