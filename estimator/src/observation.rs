@@ -36,8 +36,8 @@ pub struct Observation {
     /// Carrier-to-noise density, dB-Hz.
     pub cn0_dbhz: Option<f64>,
     /// Loss of lock on the carrier between the previous and this observation: a cycle slip
-    /// is possible, so carrier continuity must not be assumed (RINEX 3.05 §5.3 and Table A3,
-    /// LLI bit 0 of the phase observation; RINEX 2.11 §5.3). `false` when not flagged.
+    /// is possible, so carrier continuity must not be assumed (RINEX 3.05 Table A3,
+    /// LLI bit 0 of the phase observation; RINEX 2.11 Table A2). `false` when not flagged.
     #[serde(default)]
     pub loss_of_lock: bool,
 }

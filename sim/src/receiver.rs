@@ -11,7 +11,7 @@
 //! - carrier      Φ = (R + c(b − dt^s) − I + T + M_φ + η_φ)/λ + N, N an integer drawn
 //!   when the track starts (the phase grows with range, as the pseudorange, RINEX §5.2);
 //!   the first observation of every track carries `loss_of_lock` (LLI bit 0, RINEX 3.05
-//!   §5.3), since its ambiguity is new;
+//!   Table A3), since its ambiguity is new;
 //! - Doppler      D = −(Ṙ + c(ḃ − ḋt^s))/λ + η_D (positive when the satellite approaches).
 //!
 //! The time tag is the receiver-clock reading t_rx; the signal is received at GPS time

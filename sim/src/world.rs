@@ -34,8 +34,8 @@
 //! reference point (the IMU); its velocity includes ω × lever arm.
 //!
 //! Limitations: GPS L1 C/A only; no cycle slips within a track (a re-acquired satellite has a
-//! new ambiguity and its first observation sets `loss_of_lock`); the truth orbit carries the IODE-switchover jump (see
-//! `errors::orbit`).
+//! new ambiguity and its first observation sets `loss_of_lock`); the truth orbit carries the
+//! IODE-switchover jump (see `errors::orbit`).
 
 use crate::constellation::{load_ephemerides, ConstellationError};
 use crate::errors::iono::{IonoTruth, IonoTruthConfig};
@@ -668,7 +668,7 @@ impl Ctx<'_> {
                 carrier_cycles: Some(carrier_cycles),
                 cn0_dbhz: Some(noise.cn0_dbhz),
                 // Within a track the carrier is continuous (no cycle slips); a new track has a
-                // new ambiguity, which a receiver flags with LLI bit 0 (RINEX 3.05 §5.3).
+                // new ambiguity, which a receiver flags with LLI bit 0 (RINEX 3.05 Table A3).
                 loss_of_lock: new_track,
             });
             ledger.push(LedgerEntry {

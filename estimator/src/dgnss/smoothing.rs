@@ -65,7 +65,7 @@
 //! * the carrier phase is missing, or the interval since the last update exceeds the
 //!   configured gap (the carrier is not known to be continuous across a gap);
 //! * the receiver flags a loss of lock on the carrier since the previous observation
-//!   ([`crate::observation::Observation::loss_of_lock`], the RINEX LLI bit 0, RINEX 3.05 §5.3):
+//!   ([`crate::observation::Observation::loss_of_lock`], the RINEX LLI bit 0, RINEX 3.05 Table A3):
 //!   a cycle slip is possible, whatever its size;
 //! * the code-minus-carrier innovation |χ_k − χ̄_{k−1}| exceeds the slip threshold: a cycle slip
 //!   of many cycles, or a receiver clock jump seen by code and not by carrier.

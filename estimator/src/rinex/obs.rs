@@ -489,13 +489,13 @@ impl ObsFile {
                 }
                 "# / TYPES OF OBSERV" if !v3 => {
                     let sys = b' ';
-                    if !announced.contains_key(&sys) {
+                    if let std::collections::btree_map::Entry::Vacant(v) = announced.entry(sys) {
                         let n = int(l, 0, 6)
                             .ok()
                             .and_then(|n| usize::try_from(n).ok())
                             .filter(|&n| n <= MAX_OBS_TYPES)
                             .ok_or_else(|| bad(ln, "number of observation types", l, 0, 6))?;
-                        announced.insert(sys, (n, ln));
+                        v.insert((n, ln));
                     }
                     let n = announced[&sys].0;
                     let list = types.entry(sys).or_default();

@@ -435,9 +435,9 @@ mod tests {
         let obs: Vec<Observation> = (1..=14u8)
             .map(|prn| Observation {
                 sat: SatId::gps(prn).unwrap(),
-                pseudorange_m: 2.0e7 + prn as f64 * 1234.567_891,
+                pseudorange_m: 2.0e7 + prn as f64 * 1_234.567_891,
                 doppler_hz: (prn % 3 != 0).then_some(-1000.0 + prn as f64 * 1.0001),
-                carrier_cycles: (prn % 4 != 0).then_some(1.1e8 + prn as f64 * 0.125_3),
+                carrier_cycles: (prn % 4 != 0).then_some(1.1e8 + prn as f64 * 0.1253),
                 cn0_dbhz: (prn % 5 != 0).then_some(30.0 + prn as f64 * 1.07),
                 loss_of_lock: prn % 6 == 1,
             })
