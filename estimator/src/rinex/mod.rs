@@ -1,6 +1,6 @@
 //! RINEX readers: GPS navigation messages ([`nav`]), RINEX 2 and 3 observations ([`obs`]);
-//! RINEX 2.11 and 3.04 writers of both ([`write`](mod@write)); and, shared with the SP3 reader, the
-//! low-level pieces every fixed-column GNSS text format needs (gzip detection, Fortran
+//! RINEX 2.11 and 3.04 writers of both ([`write`](mod@write)); and, shared with the SP3
+//! reader, the low-level pieces every fixed-column GNSS text format needs (gzip detection, Fortran
 //! `D` exponents, byte-safe column slicing).
 //!
 //! Inputs are read as bytes and split into lines, so any byte sequence — truncated files,
