@@ -659,8 +659,31 @@ impl Ctx<'_> {
             let carrier_cycles = (g.range_m + clocks_m - iono_m + tropo_m + mp_carrier_m + noise.carrier_m)
                 / lambda
                 + amb as f64;
+            // The carrier's rate carries the atmosphere's: dT/dt − dI/dt (phase advance of the
+            // ionosphere), from the true models along the satellite's and the receiver's
+            // tracks over ±0.5 s (Misra & Enge §5.3–5.4). Up to ~1 cm/s below 10° elevation.
+            let atmosphere_rate_m_s = if sw.iono || sw.tropo {
+                let h = 0.5;
+                let slant = |dt: f64| {
+                    let sat = eph.state_at(t_true.add_seconds(dt)).pos_m;
+                    let here = Ecef(pos_m.0 + vel_m_s.0 * dt);
+                    let g_here = here.to_geodetic();
+                    let (az_h, el_h) = azimuth_elevation(&g_here, &here, &sat);
+                    let i = if sw.iono {
+                        self.iono.delay(t_true.add_seconds(dt), &g_here, az_h, el_h).slant_m
+                    } else {
+                        0.0
+                    };
+                    let tr = if sw.tropo { self.tropo.delay(&g_here, el_h).slant_m } else { 0.0 };
+                    tr - i
+                };
+                (slant(h) - slant(-h)) / (2.0 * h)
+            } else {
+                0.0
+            };
             let doppler_hz =
-                -(g.range_rate_m_s + c * (drift_s_s - g.sat_clock_drift_s_s)) / lambda + noise.doppler_hz;
+                -(g.range_rate_m_s + atmosphere_rate_m_s + c * (drift_s_s - g.sat_clock_drift_s_s)) / lambda
+                    + noise.doppler_hz;
             obs.push(Observation {
                 sat,
                 pseudorange_m,

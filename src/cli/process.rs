@@ -11,10 +11,12 @@ use dgnss::recorded::{read_imu_csv, score_fixes, BasePositionSource, Recorded, R
 use dgnss::report::{summarize, table, write_epochs_csv, write_figures};
 use dgnss::solution_files::{gga_file, pos_file};
 use dgnss::truth::Truth;
-use estimator::dgnss::CorrectionKind;
+use estimator::dgnss::config::RawCorrectionConfig;
+use estimator::dgnss::{CorrectionConfig, CorrectionKind};
 use estimator::filter::ins::replay::ImuReplay;
 use estimator::filter::ins::InsFilter;
 use estimator::filter::pva::PvaFilter;
+use estimator::filter::settings::{FilterSettings, RawFilterSettings};
 use estimator::filter::RoverFilter;
 use estimator::frames::{Body, Ecef};
 use sim::channel::{ChannelConfig, LatencyModel};
@@ -56,8 +58,9 @@ pub struct Args {
     /// Filters to run: pva, ins (ins needs --imu).
     #[arg(long, value_delimiter = ',', default_value = "pva")]
     pub filter: Vec<String>,
-    /// Scenario file whose [filter] and [corrections] sections set the filters' assumptions and
-    /// the base's correction settings (default: the built-in scenario's).
+    /// TOML file whose [filter] and [corrections] sections (as in a scenario file; other
+    /// sections are ignored, so a scenario file works too) set the filters' assumptions and
+    /// the correction settings; default: the built-in scenario's.
     #[arg(long)]
     pub settings: Option<PathBuf>,
     /// Epochs before this many seconds from the first rover epoch are left out of the
@@ -110,7 +113,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
     if want_ins && (args.imu.is_none() || args.lever_arm.is_none()) {
         return Err(CliError("--filter ins needs --imu FILE and --lever-arm F,R,D".into()));
     }
-    let sc = load_scenario(args.settings.as_deref()).map_err(CliError::msg)?.scenario;
+    let (filter_settings, correction_settings) = settings(args.settings.as_deref())?;
     let truth = args.truth.as_deref().map(Truth::from_arg).transpose().map_err(CliError::msg)?;
     let talk = !args.quiet && std::io::stderr().is_terminal();
     let files = RecordedFiles {
@@ -119,7 +122,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         nav: args.nav.clone(),
         base_pos: args.base_pos,
     };
-    let rec = Recorded::load(&files, sc.corrections.clone()).map_err(CliError::msg)?;
+    let rec = Recorded::load(&files, correction_settings.clone()).map_err(CliError::msg)?;
     let start = rec.start();
     let duration_s = rec.rover[rec.rover.len() - 1].t.seconds_since(start);
     let source = match rec.base_pos_source {
@@ -149,7 +152,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         println!("note: no ephemeris for {} (dropped)", s.join(" "));
     }
 
-    let settings = &sc.filter;
+    let settings = &filter_settings;
     let mut filters: Vec<Box<dyn RoverFilter + Send>> = Vec::new();
     // A filter restarts after a gap longer than its max_gap_s; for a receiver logging more
     // sparsely (30 s), the limit follows the rover's own interval (2.5 epochs, as the base).
@@ -177,7 +180,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         seed: 0,
         outliers: None,
         noise: settings.noise(),
-        max_age_s: max_age_for_latency_s(sc.corrections.max_age_s, args.latency),
+        max_age_s: max_age_for_latency_s(correction_settings.max_age_s, args.latency),
     };
     if talk {
         eprintln!("processing {} rover epochs...", rec.rover.len());
@@ -201,7 +204,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         written.push(pos);
         written.push(nmea);
     }
-    let warmup = args.warmup.unwrap_or_else(|| warmup_for_s(&sc.corrections, duration_s)) + args.latency;
+    let warmup = args.warmup.unwrap_or_else(|| warmup_for_s(&correction_settings, duration_s)) + args.latency;
     let expected = rec.rover.iter().filter(|e| e.t.seconds_since(start) > warmup).count();
     let mut filters_json = serde_json::Map::new();
     for (name, fixes) in names.iter().zip(&out.fixes) {
@@ -271,4 +274,23 @@ pub fn run(args: Args) -> Result<(), CliError> {
     }
     println!("  took  {:.2} s", t0.elapsed().as_secs_f64());
     Ok(())
+}
+
+/// The `[filter]` and `[corrections]` sections of `path` (other sections ignored), or the
+/// built-in scenario's.
+fn settings(path: Option<&std::path::Path>) -> Result<(FilterSettings, CorrectionConfig), CliError> {
+    let Some(path) = path else {
+        let sc = load_scenario(None).map_err(CliError::msg)?.scenario;
+        return Ok((sc.filter, sc.corrections));
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| CliError(format!("{}: {e}", path.display())))?;
+    let table: toml::Table = text.parse().map_err(|e| CliError(format!("{}: {e}", path.display())))?;
+    let section =
+        |name: &str| table.get(name).cloned().unwrap_or_else(|| toml::Value::Table(Default::default()));
+    let bad = |name: &str, e: &dyn std::fmt::Display| CliError(format!("{}: [{name}]: {e}", path.display()));
+    let raw_f: RawFilterSettings = section("filter").try_into().map_err(|e| bad("filter", &e))?;
+    let raw_c: RawCorrectionConfig = section("corrections").try_into().map_err(|e| bad("corrections", &e))?;
+    let f = FilterSettings::try_from(raw_f).map_err(|e| bad("filter", &e))?;
+    let c = CorrectionConfig::try_from(raw_c).map_err(|e| bad("corrections", &e))?;
+    Ok((f, c))
 }

@@ -61,6 +61,10 @@ pub struct RawCorrectionConfig {
     /// On by default: the curvature of the slant delay of satellites rising or setting below
     /// ~25° is what a straight line extrapolates worst (tests/corrections_world.rs).
     pub tropo_model: bool,
+    /// The rover subtracts the rate of its Klobuchar model Î from its Doppler range rate (the
+    /// carrier sees −dI/dt: [`super::rover`]); the troposphere's rate is modelled with
+    /// `tropo_model`. Off only for a world without ionosphere (error-free scenarios).
+    pub iono_rate_model: bool,
 }
 
 impl Default for RawCorrectionConfig {
@@ -79,6 +83,7 @@ impl Default for RawCorrectionConfig {
             smoothing_iono_aided: true,
             smoothing_slip_threshold_m: 10.0,
             tropo_model: true,
+            iono_rate_model: true,
         }
     }
 }
@@ -110,8 +115,11 @@ pub struct CorrectionConfig {
     pub smoothing_iono_aided: bool,
     /// Slip threshold of the smoothing filter, m (> 0).
     pub smoothing_slip_threshold_m: f64,
-    /// Remove the standard troposphere from the line-fit d̃ (the rover adds it back).
+    /// Remove the standard troposphere from the line-fit d̃ (the rover adds it back), and
+    /// model its rate in the rover's Doppler.
     pub tropo_model: bool,
+    /// Model the Klobuchar rate in the rover's Doppler.
+    pub iono_rate_model: bool,
 }
 
 impl CorrectionConfig {
@@ -200,6 +208,7 @@ impl TryFrom<RawCorrectionConfig> for CorrectionConfig {
             smoothing_iono_aided: r.smoothing_iono_aided,
             smoothing_slip_threshold_m: positive("smoothing_slip_threshold_m", r.smoothing_slip_threshold_m)?,
             tropo_model: r.tropo_model,
+            iono_rate_model: r.iono_rate_model,
         })
     }
 }

@@ -162,6 +162,8 @@ fn standalone_compensate(
             sat_clock_m: SPEED_OF_LIGHT_M_S * ts.sat.clock_s,
             sat_clock_drift_m_s: SPEED_OF_LIGHT_M_S * ts.sat.clock_drift_s_s,
             el_rad: el,
+            // A first guess for the fix only: its range rates are not used.
+            atmosphere_rate_m_s: 0.0,
         });
     }
     out

@@ -254,12 +254,61 @@ pub struct CompensatedPseudorange {
     pub sat_clock_drift_m_s: f64,
     /// Elevation at `rx_approx`, rad.
     pub el_rad: f64,
+    /// Modelled rate of the atmosphere along the carrier, d(T̂ − Î)/dt, m/s
+    /// ([`AtmosphereRates`]); removed from the Doppler range rate.
+    #[serde(default)]
+    pub atmosphere_rate_m_s: f64,
+}
+
+/// The atmosphere in the Doppler. A receiver's Doppler is the rate of its carrier phase,
+/// and the carrier carries the troposphere T and the ionosphere with the opposite sign of
+/// the code (phase advance): −λD = ρ̇ + c(ḃ_r − ḃˢ) + dT/dt − dI/dt (Misra & Enge, *Global
+/// Positioning System*, 2nd ed., §5.3–5.4; Kaplan & Hegarty, *Understanding GPS/GNSS*, 3rd
+/// ed., §8.4). The slant delays change as the satellite rises or sets: a standard
+/// troposphere of 2.4 m zenith changes by ≈ 5 mm/s at 10° elevation, a 5 m Klobuchar delay by
+/// ≈ 1 mm/s. Between satellites these rates do not cancel, and a Doppler weighted at cm/s
+/// turns mm/s into a velocity bias the filter integrates into decimetres (measured on the
+/// Spirent hardware-simulator files: docs/findings.md). The rover removes the rate of its
+/// own models, by a central difference of each model over ±[`RATE_STEP_S`] along the
+/// satellite's track.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct AtmosphereRates {
+    /// Model the standard troposphere's rate.
+    pub tropo: bool,
+    /// Model the Klobuchar ionosphere's rate.
+    pub iono: bool,
+}
+
+/// Half step of the central difference of the atmosphere models, s.
+pub const RATE_STEP_S: f64 = 0.5;
+
+impl AtmosphereRates {
+    /// d(T̂ − Î)/dt along the carrier for the satellite of `ts` seen from `rx` at `t`, m/s.
+    /// The receiver is taken as fixed over the ±0.5 s step: its motion changes the elevation
+    /// by v/ρ ≈ 30 m/s / 2·10⁷ m, 1 % of a satellite's own rate.
+    pub fn phase_rate_m_s(&self, t: GpsTime, rx: &Ecef, ts: &TransmitState, iono: &impl IonoModel) -> f64 {
+        if !self.tropo && !self.iono {
+            return 0.0;
+        }
+        let geo = rx.to_geodetic();
+        let h = RATE_STEP_S;
+        let delay = |dt: f64| {
+            let sat = Ecef(ts.sat.pos_m.0 + ts.sat.vel_m_s.0 * dt);
+            let (az, el) = azimuth_elevation(&geo, rx, &sat);
+            let tt = t.add_seconds(dt);
+            let tropo = if self.tropo { StandardTroposphere.slant_delay_m(tt, &geo, el) } else { 0.0 };
+            let iono = if self.iono { iono.l1_delay_m(tt, &geo, az, el) } else { 0.0 };
+            tropo - iono
+        };
+        (delay(h) - delay(-h)) / (2.0 * h)
+    }
 }
 
 impl CompensatedPseudorange {
     /// The rover filters' input ([`CompensatedMeasurement`], seed eq. 10 with the satellite
-    /// clock removed): pseudorange Δρ + c·t̂ˢ, range rate −λ·D + c·ḃˢ from the epoch's
-    /// Doppler (RINEX sign; the satellite clock drift does not cancel between satellites),
+    /// clock removed): pseudorange Δρ + c·t̂ˢ, range rate −λ·D + c·ḃˢ − d(T̂ − Î)/dt from the
+    /// epoch's Doppler (RINEX sign; the satellite clock drift and the atmosphere's rate do not
+    /// cancel between satellites, [`AtmosphereRates`]),
     /// satellite position/velocity of the correction's IODE, white-noise sigmas from `noise`.
     /// `obs` must be this satellite's observation.
     pub fn to_measurement(&self, obs: &Observation, noise: &NoiseModel) -> CompensatedMeasurement {
@@ -267,7 +316,9 @@ impl CompensatedPseudorange {
         CompensatedMeasurement {
             sat: self.sat,
             pseudorange_m: self.compensated_m + self.sat_clock_m,
-            range_rate_m_s: obs.range_rate_m_s().map(|r| r + self.sat_clock_drift_m_s),
+            range_rate_m_s: obs
+                .range_rate_m_s()
+                .map(|r| r + self.sat_clock_drift_m_s - self.atmosphere_rate_m_s),
             sat_pos_m: self.sat_pos_m,
             sat_vel_m_s: self.sat_vel_m_s,
             el_rad: self.el_rad,
@@ -298,6 +349,7 @@ impl CompensatedEpoch {
 pub struct RoverCorrector {
     max_age_s: f64,
     max_extrapolation_ratio: f64,
+    rates: AtmosphereRates,
     store: CorrectionStore,
     counts: DropCounts,
 }
@@ -321,6 +373,7 @@ impl RoverCorrector {
             max_extrapolation_ratio: DEFAULT_MAX_EXTRAPOLATION_RATIO,
             store: CorrectionStore::new(),
             counts: DropCounts::default(),
+            rates: AtmosphereRates::default(),
         }
     }
 
@@ -329,6 +382,22 @@ impl RoverCorrector {
     pub fn with_max_extrapolation_ratio(mut self, ratio: f64) -> Self {
         self.max_extrapolation_ratio = ratio;
         self
+    }
+
+    /// Which atmosphere models' rates the rover removes from its Doppler (see
+    /// [`AtmosphereRates`]); both off by default.
+    pub fn with_atmosphere_rates(mut self, rates: AtmosphereRates) -> Self {
+        self.rates = rates;
+        self
+    }
+
+    /// The atmosphere-rate models of a correction configuration: troposphere with
+    /// `tropo_model`, ionosphere with `iono_rate_model`.
+    pub fn with_rates_of(self, config: &super::CorrectionConfig) -> Self {
+        self.with_atmosphere_rates(AtmosphereRates {
+            tropo: config.tropo_model,
+            iono: config.iono_rate_model,
+        })
     }
 
     /// Receive a delivered message.
@@ -370,6 +439,7 @@ impl RoverCorrector {
                 .and_then(|m| reconstruct(m, t_rx, ephs, iono, rx_approx).map(|c| (*m, c)));
             match res {
                 Ok((m, (c, ts, el))) => {
+                    let atmosphere_rate_m_s = self.rates.phase_rate_m_s(t_rx, rx_approx, &ts, iono);
                     self.counts.used += 1;
                     out.measurements.push(CompensatedPseudorange {
                         sat: o.sat,
@@ -386,6 +456,7 @@ impl RoverCorrector {
                         sat_clock_m: SPEED_OF_LIGHT_M_S * ts.sat.clock_s,
                         sat_clock_drift_m_s: SPEED_OF_LIGHT_M_S * ts.sat.clock_drift_s_s,
                         el_rad: el,
+                        atmosphere_rate_m_s,
                     });
                 }
                 Err(r) => {
