@@ -175,3 +175,86 @@ fn rinex_files_round_trip_through_the_readers() {
     assert!(worst_m < 1e-3, "broadcast sets differ by {worst_m} m after the round trip");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Environment variable naming a Python interpreter that has georinex (an independent RINEX
+/// reader); `.ci/run` installs one (`scripts/rinex_independent_check.requirements.txt`).
+const CHECK_PYTHON_VAR: &str = "DGNSS_RINEX_CHECK_PYTHON";
+
+/// Every RINEX file `dgnss simulate` writes (observations 2.11 and 3.04, navigation 2.11 and
+/// 3.04) read by an independent reader (georinex, via `scripts/rinex_independent_check.py`)
+/// gives what the project's readers give: epochs, first/last epoch, the satellites and
+/// observables of the first epoch, each satellite's IODEs and √A.
+#[test]
+fn independent_reader_agrees_with_ours() {
+    use estimator::observation::ReceiverRole;
+    use estimator::rinex::{nav::NavFile, obs::ObsFile};
+    let Some(python) = std::env::var_os(CHECK_PYTHON_VAR) else {
+        println!("SKIPPED: {CHECK_PYTHON_VAR} not set (no independent RINEX reader installed)");
+        return;
+    };
+    let start = GpsTime::from_calendar(2026, 3, 20, 18, 0, 0.0);
+    let store = nominal_ephemerides(start, 60.0).unwrap();
+    let cfg = WorldConfig::with_defaults(3, start, 60.0);
+    let traj = Box::new(Static::new(start.add_seconds(-1.0), 62.0, default_rover_site(), 1.0));
+    let world = World::new(cfg, store, traj).unwrap();
+    let dir = std::env::temp_dir().join(format!("dgnss-independent-{}", std::process::id()));
+    write_run(world, &dir).unwrap();
+    let obs_files = ["base.obs", "rover.obs", "base.rnx", "rover.rnx"];
+    let nav_files = ["brdc.nav", "brdc.rnx"];
+    let paths: Vec<String> =
+        obs_files.iter().chain(&nav_files).map(|f| dir.join(f).to_str().unwrap().to_string()).collect();
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/rinex_independent_check.py");
+    let out = std::process::Command::new(python).arg(script).args(&paths).output().unwrap();
+    assert!(out.status.success(), "independent reader failed: {}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for (f, p) in obs_files.iter().zip(&paths) {
+        let theirs = &v[p];
+        let ours = ObsFile::read(std::path::Path::new(p), ReceiverRole::Rover).unwrap();
+        assert_eq!(theirs["epochs"].as_u64().unwrap() as usize, ours.epochs.len(), "{f}: epochs");
+        let iso = |t: GpsTime| {
+            let (y, mo, d, h, mi, s) = t.to_calendar();
+            format!("{y:04}-{mo:02}-{d:02}T{h:02}:{mi:02}:{:02}", s.floor() as u32)
+        };
+        assert_eq!(theirs["first"], iso(ours.epochs[0].t), "{f}: first epoch");
+        assert_eq!(theirs["last"], iso(ours.epochs[ours.epochs.len() - 1].t), "{f}: last epoch");
+        let first = &ours.epochs[0];
+        let sats: Vec<String> = first.obs.iter().map(|o| o.sat.to_string()).collect();
+        let their_sats: Vec<String> =
+            theirs["sats"].as_array().unwrap().iter().map(|s| s.as_str().unwrap().to_string()).collect();
+        assert_eq!(their_sats, sats, "{f}: satellites of the first epoch");
+        for o in &first.obs {
+            let t = &theirs["values"][o.sat.to_string()];
+            let close = |a: f64, key: &str| {
+                let b = t[key].as_f64().unwrap_or(f64::NAN);
+                assert!((a - b).abs() < 1e-6, "{f} {} {key}: ours {a}, theirs {b}", o.sat);
+            };
+            close(o.pseudorange_m, "C1");
+            close(o.carrier_cycles.unwrap(), "L1");
+            close(o.doppler_hz.unwrap(), "D1");
+            close(o.cn0_dbhz.unwrap(), "S1");
+        }
+    }
+    for (f, p) in nav_files.iter().zip(&paths[obs_files.len()..]) {
+        let ours = NavFile::read(std::path::Path::new(p)).unwrap();
+        let theirs = v[p]["sats"].as_object().unwrap();
+        let mut by_sat: std::collections::BTreeMap<String, Vec<(u16, f64)>> = Default::default();
+        for e in &ours.ephemerides {
+            by_sat.entry(e.sat.to_string()).or_default().push((e.iode, e.sqrt_a_sqrt_m));
+        }
+        assert_eq!(theirs.len(), by_sat.len(), "{f}: satellites");
+        for (sat, sets) in &by_sat {
+            let t = &theirs[sat];
+            let mut iode: Vec<u64> = sets.iter().map(|s| s.0 as u64).collect();
+            iode.sort_unstable();
+            let their_iode: Vec<u64> =
+                t["iode"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect();
+            assert_eq!(their_iode, iode, "{f} {sat}: IODEs");
+            for (_, a) in sets {
+                let hit =
+                    t["sqrtA"].as_array().unwrap().iter().any(|b| (b.as_f64().unwrap() - a).abs() < 1e-9 * a);
+                assert!(hit, "{f} {sat}: sqrt(A) {a} not in the independent reading");
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
