@@ -95,13 +95,14 @@ pub struct BasePublisher {
     ephs: EphemerisStore,
     klobuchar: KlobucharParams,
     kind: CorrectionKind,
+    only: Option<CorrectionKind>,
 }
 
 /// What one base epoch published, per kind (both empty between publications).
 pub type Published = [(CorrectionKind, Vec<CorrectionMessage>); 2];
 
 impl BasePublisher {
-    /// A base at its surveyed `pos_m` with `corrections`.
+    /// A base at its surveyed `pos_m` with `corrections`, publishing both kinds.
     pub fn new(
         pos_m: Ecef,
         corrections: CorrectionConfig,
@@ -111,7 +112,14 @@ impl BasePublisher {
         let kind = corrections.kind;
         let base = BaseStation::new(pos_m, corrections)
             .map_err(|e| PipelineError::Base { t, message: e.to_string() })?;
-        Ok(Self { base, ephs: EphemerisStore::new(), klobuchar, kind })
+        Ok(Self { base, ephs: EphemerisStore::new(), klobuchar, kind, only: None })
+    }
+
+    /// Publish only `kind` (the other stays empty): a run that uses one kind need not fit
+    /// the other.
+    pub fn only(mut self, kind: CorrectionKind) -> Self {
+        self.only = Some(kind);
+        self
     }
 
     /// Take the navigation records `nav` first received now, process `obs`, return what was
@@ -135,7 +143,7 @@ impl BasePublisher {
         let mut out: Published = [(CorrectionKind::LineFit, Vec::new()), (CorrectionKind::Rtcm, Vec::new())];
         let mut own = Some(report.messages);
         for (k, msgs) in out.iter_mut() {
-            if !published {
+            if !published || self.only.is_some_and(|o| o != *k) {
                 continue;
             }
             *msgs = if *k == kind { own.take().unwrap_or_default() } else { self.base.build_messages(*k) };

@@ -200,7 +200,12 @@ fn read_obs(path: &Path, role: ReceiverRole) -> Result<ObsFile, RecordedError> {
 
 impl Recorded {
     /// Read the files, check that they fit together, run the base station over its epochs.
-    pub fn load(files: &RecordedFiles, corrections: CorrectionConfig) -> Result<Recorded, RecordedError> {
+    /// Only `kind` is published, or both kinds when `None`.
+    pub fn load(
+        files: &RecordedFiles,
+        corrections: CorrectionConfig,
+        kind: Option<CorrectionKind>,
+    ) -> Result<Recorded, RecordedError> {
         let rover = read_obs(&files.rover, ReceiverRole::Rover)?;
         let base = read_obs(&files.base, ReceiverRole::Base)?;
         let (r0, r1) = (rover.epochs[0].t, rover.epochs[rover.epochs.len() - 1].t);
@@ -258,6 +263,9 @@ impl Recorded {
         let klobuchar_in_file = klobuchar.is_some();
         let klobuchar = klobuchar.unwrap_or(KlobucharParams { alpha: [0.0; 4], beta: [0.0; 4] });
         let mut publisher = BasePublisher::new(base_pos, corrections.clone(), klobuchar, b0)?;
+        if let Some(k) = kind {
+            publisher = publisher.only(k);
+        }
         let mut publications: HashMap<CorrectionKind, Vec<(GpsTime, Vec<CorrectionMessage>)>> =
             HashMap::new();
         for (k, ep) in base.epochs.iter().enumerate() {

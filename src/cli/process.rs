@@ -122,7 +122,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
         nav: args.nav.clone(),
         base_pos: args.base_pos,
     };
-    let rec = Recorded::load(&files, correction_settings.clone()).map_err(CliError::msg)?;
+    let rec =
+        Recorded::load(&files, correction_settings.clone(), Some(args.corrections)).map_err(CliError::msg)?;
     let start = rec.start();
     let duration_s = rec.rover[rec.rover.len() - 1].t.seconds_since(start);
     let source = match rec.base_pos_source {

@@ -501,11 +501,10 @@ impl BaseStation {
                     }),
                 CorrectionKind::Rtcm => {
                     let rw = self.config.rtcm_rate_window_s;
-                    let recent = w
-                        .samples
-                        .iter()
-                        .filter(|s| t0.seconds_since(s.t) <= rw + TIME_EPS_S)
-                        .map(|s| (s.t.seconds_since(t0), s.c_m));
+                    // The samples are time ordered: skip to the rate window instead of testing
+                    // every sample of the line-fit window.
+                    let from = w.samples.partition_point(|s| t0.seconds_since(s.t) > rw + TIME_EPS_S);
+                    let recent = w.samples.range(from..).map(|s| (s.t.seconds_since(t0), s.c_m));
                     let latest = w.samples.back().map(|s| s.c_m);
                     fit_line(recent).zip(latest).map(|(f, prc)| CorrectionMessage {
                         sat: *sat,
