@@ -8,6 +8,7 @@
 pub mod experiment;
 pub mod experiments;
 pub mod metrics;
+pub mod motion;
 pub mod output;
 pub mod pipeline;
 pub mod plot;

@@ -3,6 +3,7 @@
 //! Result<(), CliError>`, plus one variant in [`Command`] and one arm in [`dispatch`].
 
 pub mod check;
+pub mod imu_from_motion;
 pub mod merge;
 pub mod outliers;
 pub mod process;
@@ -58,6 +59,9 @@ pub enum Command {
     Process(process::Args),
     /// Combine shard directories of one sweep into what a single run writes.
     Merge(merge::Args),
+    /// Synthesise an error-free IMU record (the simulator's IMU model) from a recorded
+    /// vehicle motion (Spirent SimGEN motion log), for `process --imu`.
+    ImuFromMotion(imu_from_motion::Args),
 }
 
 /// A command failure, reported as one line.
@@ -86,6 +90,7 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
         Command::Outliers(a) => outliers::run(a),
         Command::Merge(a) => merge::run(a),
         Command::Process(a) => process::run(a),
+        Command::ImuFromMotion(a) => imu_from_motion::run(a),
     }
 }
 

@@ -3,12 +3,14 @@
 //! Every trajectory implements [`Trajectory`]: the GNSS world asks it for the antenna state at
 //! each epoch and the IMU model asks it for the inertial truth at 200 Hz. [`Static`] (a
 //! parked rover, the earlier phase's case) lives here; the street route with U-turns and
-//! stops lives in its own module.
+//! stops lives in its own module, and [`sampled`] interpolates a recorded motion (e.g. a
+//! hardware simulator's motion log) between its samples.
 //!
 //! Frames: position, velocity and acceleration of the IMU reference point in ECEF;
 //! attitude as the rotation body (forward-right-down) → ECEF; angular rate of the body with
 //! respect to ECEF expressed in body axes.
 
+pub mod sampled;
 pub mod street;
 
 use estimator::frames::{earth_rate_ecef_rad_s, gravity_ecef_m_s2, Body, Ecef, Geodetic};
