@@ -15,7 +15,7 @@
 //! w.r.t. the Earth), `Heading`, `Elevation`, `Bank` (rad: yaw, pitch, roll of the body
 //! w.r.t. local NED), `Ant1_Pos_X/Y/Z` (the antenna; the INSTINCT file has it at the body
 //! point on every row, so the lever arm is zero; [`MotionLog::antenna_offset_max_m`] reports
-//! it). Not used, and why (measured on the INSTINCT file, `docs/findings.md`):
+//! it). Not used, and why (measured on the INSTINCT file):
 //! - `Acc_*` (rounded to 0.01 m/s²; every fourth row departs from dV/dt by up to 0.2 m/s²)
 //!   and `Jerk_*` (rounded to 0.1 m/s³): the interpolant derives the acceleration from the
 //!   velocities instead;
@@ -26,6 +26,11 @@
 //!   central difference with the velocity's turn rate to 5e-5 rad/s; and it is garbage
 //!   (10–115 rad/s) on four rows around most ±π wraps of the heading. So the attitude is
 //!   interpolated from the angles; `Ang-acc_*` likewise.
+//!
+//! Checks on the INSTINCT file: integrated by the estimator's strapdown mechanization from the
+//! true initial state, the 100 Hz record reproduces the logged positions to 40 µm after
+//! 600 s; its ω_eb^b (Earth rate removed) agrees with `Ang-vel_X/Y` to 2e-7 rad/s RMS and with
+//! `Ang-vel_Z` to the 4e-3 rad/s RMS above.
 
 use estimator::frames::{Ecef, Geodetic};
 use estimator::time::GpsTime;
@@ -55,8 +60,19 @@ pub struct MotionLog {
 
 /// Columns read, in the order of [`MotionLog`]'s use.
 const COLUMNS: [&str; 13] = [
-    "Time_ms", "Pos_X", "Pos_Y", "Pos_Z", "Vel_X", "Vel_Y", "Vel_Z", "Heading", "Elevation", "Bank",
-    "Ant1_Pos_X", "Ant1_Pos_Y", "Ant1_Pos_Z",
+    "Time_ms",
+    "Pos_X",
+    "Pos_Y",
+    "Pos_Z",
+    "Vel_X",
+    "Vel_Y",
+    "Vel_Z",
+    "Heading",
+    "Elevation",
+    "Bank",
+    "Ant1_Pos_X",
+    "Ant1_Pos_Y",
+    "Ant1_Pos_Z",
 ];
 
 /// Read a Spirent motion log (plain or gzip); `start` is the GPS time of `Time_ms` = 0.
@@ -165,7 +181,8 @@ mod tests {
         let header = "Time_ms,Pos_X,Pos_Y,Pos_Z,Vel_X,Vel_Y,Vel_Z,Lat,Long,Height,Heading,Elevation,Bank,\
                       Ant1_Pos_X,Ant1_Pos_Y,Ant1_Pos_Z";
         let row = |ms: u32, x: f64| format!("{ms},{x},2,3,0.1,0,0,0.8,0.1,300,0.5,0.01,0.02,{x},2,3.5");
-        let text = format!("3,2,100,1,GDOP, 1.0\n{header}\n{}\n{}\n{}\n", row(0, 1.0), row(100, 1.1), row(200, 1.2));
+        let text =
+            format!("3,2,100,1,GDOP, 1.0\n{header}\n{}\n{}\n{}\n", row(0, 1.0), row(100, 1.1), row(200, 1.2));
         std::fs::write(&p, &text).unwrap();
         let start = GpsTime::from_week_tow(2244, 36000.0);
         let log = read_spirent_motion(&p, start).unwrap();

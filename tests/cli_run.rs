@@ -1,7 +1,8 @@
 //! `dgnss run` end to end on a shortened copy of the default scenario: the table, the files,
 //! and `summary.json` with the documented keys (issue 8 interface); and `dgnss process` on
 //! recorded files: the round trip through `dgnss simulate`'s RINEX, the GEONET pair against
-//! its reference coordinate, and one-line errors on bad input.
+//! its reference coordinate, the Spirent drive against its truth (PVA and, with an IMU record
+//! synthesised by `dgnss imu-from-motion`, the INS), and one-line errors on bad input.
 
 mod common;
 
@@ -185,6 +186,73 @@ fn process_geonet_pair_against_reference_coordinate() {
     // Measured 0.28 m H mean, 1.56 m V max; 0.5 m and 2.5 m fail on any metre-level defect.
     assert!(h < 0.5, "H mean {h} m");
     assert!(vmax < 2.5, "V max {vmax} m");
+}
+
+/// Spirent SimGEN (UniStuttgart-INS/INSTINCT): dynamic rover and static base, no noise, no
+/// multipath. The PVA, and the INS fed an error-free IMU record synthesised from the
+/// simulator's motion log (`dgnss imu-from-motion`), must be within 2 cm H and V of the
+/// truth (issue 15 item 4), mean and max over the analysed epochs.
+#[test]
+fn process_spirent_pva_and_ins_within_2cm() {
+    let test = "process_spirent_pva_and_ins_within_2cm";
+    let (Some(rover), Some(base), Some(nav), Some(truth), Some(motion)) = (
+        common::data_file(test, "spirent/Rover-dynamic_MO_Spirent.obs.gz"),
+        common::data_file(test, "spirent/Base-static_MO_Spirent.obs.gz"),
+        common::data_file(test, "spirent/RINEX_GN_Spirent.23N"),
+        common::data_file(test, "spirent/Rover-dynamic_PVA_Spirent.csv.gz"),
+        common::data_file(test, "spirent/Rover-dynamic_motion_Spirent.csv.gz"),
+    ) else {
+        return;
+    };
+    let dir = tmp("spirent");
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let imu = dir.join("imu.csv");
+    let o = dgnss(&["imu-from-motion", "--motion", &s(&motion), "--start", "2244:36000", "--out", &s(&imu)]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "imu-from-motion: {}", String::from_utf8_lossy(&o.stderr));
+    println!("{stdout}");
+    // Ant1 is the body point on every row of the motion log: lever arm 0.
+    assert!(stdout.contains("antenna within 0.0000 m of the body point"), "{stdout}");
+    let settings = Path::new(env!("CARGO_MANIFEST_DIR")).join("settings/spirent-noise-free.toml");
+    let out = dir.join("out");
+    let o = dgnss(&[
+        "process",
+        "--settings",
+        &s(&settings),
+        "--rover",
+        &s(&rover),
+        "--base",
+        &s(&base),
+        "--nav",
+        &s(&nav),
+        "--base-pos=4157177.06580187,671230.476590636,4774767.03105544",
+        "--truth",
+        &s(&truth),
+        "--filter",
+        "pva,ins",
+        "--imu",
+        &s(&imu),
+        "--lever-arm=0,0,0",
+        "--out",
+        &s(&out),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "process: {}", String::from_utf8_lossy(&o.stderr));
+    println!("{}", String::from_utf8_lossy(&o.stdout));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    for f in ["pva", "ins"] {
+        let fs = &v["filters"][f];
+        assert_eq!(fs["epochs_solved"], fs["epochs_expected"], "{f}: {fs}");
+        for axis in ["horizontal", "vertical"] {
+            let st = &fs["statistics"][axis];
+            let (mean, max) = (st["mean_m"].as_f64().unwrap(), st["max_m"].as_f64().unwrap());
+            println!("{f} {axis}: mean {mean:.4} m, max {max:.4} m");
+            // Measured: PVA H 0.002/0.002, V 0.012/0.014; INS H 0.014/0.015, V 0.006/0.008 (mean/max).
+            assert!(mean < 0.02 && max < 0.02, "{f} {axis}: mean {mean} m, max {max} m");
+        }
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// Bad input: one line on stderr naming the file (and line where there is one), exit code 2,

@@ -36,8 +36,8 @@ pub struct Args {
 pub fn run(a: Args) -> Result<(), CliError> {
     let start = parse_gps_time(&a.start).map_err(|m| CliError(format!("--start: {m}")))?;
     let log = read_spirent_motion(&a.motion, start).map_err(CliError::msg)?;
-    let traj = SampledTrajectory::new(&log.samples)
-        .map_err(|e| CliError(format!("{}: {e}", a.motion.display())))?;
+    let traj =
+        SampledTrajectory::new(&log.samples).map_err(|e| CliError(format!("{}: {e}", a.motion.display())))?;
     let n_est = traj.duration_s() * a.rate_hz;
     if !(n_est <= MAX_SAMPLES) {
         return Err(CliError(format!(

@@ -11,7 +11,7 @@
 //! one-sided at the ends). A recorded acceleration is deliberately not used: the Spirent
 //! motion files round it to 0.01 m/s² and every fourth row departs from dV/dt by up to
 //! 0.2 m/s², while position (0.1 mm) and velocity (0.1 mm/s) agree with each other to their
-//! rounding (`docs/findings.md`). Because the curve is pinned to the samples, the IMU
+//! rounding (measured in the root package's `dgnss::motion` docs). Because the curve is pinned to the samples, the IMU
 //! increments integrate back to the sampled positions and velocities at every sample time
 //! whatever the interpolant does between them.
 //!
@@ -234,11 +234,8 @@ impl SampledTrajectory {
         let (droll, dpitch, dyaw) = (e.dy.x, e.dy.y, e.dy.z);
         let (sr, cr) = roll.sin_cos();
         let (sp, cp) = pitch.sin_cos();
-        let omega_nb_b = Vector3::new(
-            droll - dyaw * sp,
-            dpitch * cr + dyaw * cp * sr,
-            -dpitch * sr + dyaw * cp * cr,
-        );
+        let omega_nb_b =
+            Vector3::new(droll - dyaw * sp, dpitch * cr + dyaw * cp * sr, -dpitch * sr + dyaw * cp * cr);
         let c_nb = Rotation3::from_euler_angles(roll, pitch, yaw);
         let c_eb = Rotation3::from_matrix_unchecked(c_ne.transpose() * c_nb.matrix());
         let omega_eb_b = omega_nb_b + c_nb.transpose() * omega_en_n;
@@ -286,7 +283,9 @@ mod tests {
                 let tau = t0_s + k as f64 * dt_s;
                 let s = traj.state_at_offset(tau);
                 let c_ne = s.pos_m.to_geodetic().rot_ned_from_ecef();
-                let c_nb = Rotation3::from_matrix_unchecked(c_ne * s.att_ecef_from_body.to_rotation_matrix().matrix());
+                let c_nb = Rotation3::from_matrix_unchecked(
+                    c_ne * s.att_ecef_from_body.to_rotation_matrix().matrix(),
+                );
                 let (roll_rad, pitch_rad, yaw_rad) = c_nb.euler_angles();
                 MotionSample {
                     t: traj.start().add_seconds(tau),
@@ -307,12 +306,22 @@ mod tests {
 
     #[test]
     fn quintic_hermite_meets_its_end_conditions() {
-        let k0 = Knot { y: Vector3::new(1.0, -2.0, 3.0), dy: Vector3::new(0.5, 0.1, -1.0), ddy: Vector3::new(2.0, 0.0, 1.0) };
-        let k1 = Knot { y: Vector3::new(1.7, -1.0, 2.0), dy: Vector3::new(-0.3, 0.2, 0.4), ddy: Vector3::new(-1.0, 3.0, 0.5) };
+        let k0 = Knot {
+            y: Vector3::new(1.0, -2.0, 3.0),
+            dy: Vector3::new(0.5, 0.1, -1.0),
+            ddy: Vector3::new(2.0, 0.0, 1.0),
+        };
+        let k1 = Knot {
+            y: Vector3::new(1.7, -1.0, 2.0),
+            dy: Vector3::new(-0.3, 0.2, 0.4),
+            ddy: Vector3::new(-1.0, 3.0, 0.5),
+        };
         let h = 0.37;
         for (s, k) in [(0.0, &k0), (1.0, &k1)] {
             let q = quintic(&k0, &k1, h, s);
-            assert!((q.y - k.y).norm() < 1e-14 && (q.dy - k.dy).norm() < 1e-13 && (q.ddy - k.ddy).norm() < 1e-11);
+            assert!(
+                (q.y - k.y).norm() < 1e-14 && (q.dy - k.dy).norm() < 1e-13 && (q.ddy - k.ddy).norm() < 1e-11
+            );
         }
         // A quadratic (here: constant acceleration) is reproduced exactly inside.
         let a = Vector3::new(0.3, -0.2, 0.1);
@@ -333,7 +342,8 @@ mod tests {
             assert!((st.pos_m.0 - s.pos_m.0).norm() < 1e-8, "{}", (st.pos_m.0 - s.pos_m.0).norm());
             assert!((st.vel_m_s.0 - s.vel_m_s.0).norm() < 1e-9);
             let c_ne = st.pos_m.to_geodetic().rot_ned_from_ecef();
-            let c_nb = Rotation3::from_matrix_unchecked(c_ne * st.att_ecef_from_body.to_rotation_matrix().matrix());
+            let c_nb =
+                Rotation3::from_matrix_unchecked(c_ne * st.att_ecef_from_body.to_rotation_matrix().matrix());
             let want = Rotation3::from_euler_angles(s.roll_rad, s.pitch_rad, s.yaw_rad);
             let e = (c_nb.matrix() - want.matrix()).norm();
             assert!(e < 1e-9, "{e} at {}", s.t);
@@ -349,8 +359,11 @@ mod tests {
         let dt = 1e-3;
         for k in 0..200 {
             let tau = 0.1 * k as f64 + if k % 2 == 0 { 0.03 } else { 0.07 };
-            let (a, m, b) =
-                (traj.state_at_offset_s(tau - dt), traj.state_at_offset_s(tau), traj.state_at_offset_s(tau + dt));
+            let (a, m, b) = (
+                traj.state_at_offset_s(tau - dt),
+                traj.state_at_offset_s(tau),
+                traj.state_at_offset_s(tau + dt),
+            );
             let v_fd = (b.pos_m.0 - a.pos_m.0) / (2.0 * dt);
             assert!((v_fd - m.vel_m_s.0).norm() < 3e-6, "v {}", (v_fd - m.vel_m_s.0).norm());
             let a_fd = (b.vel_m_s.0 - a.vel_m_s.0) / (2.0 * dt);
@@ -358,7 +371,11 @@ mod tests {
             // C_eb(τ−dt)ᵀ C_eb(τ+dt) = exp([ω (2 dt)×]) to first order.
             let rel = a.att_ecef_from_body.inverse() * b.att_ecef_from_body;
             let w_fd = rel.scaled_axis() / (2.0 * dt);
-            assert!((w_fd - m.omega_eb_b_rad_s.0).norm() < 1e-7, "w {}", (w_fd - m.omega_eb_b_rad_s.0).norm());
+            assert!(
+                (w_fd - m.omega_eb_b_rad_s.0).norm() < 1e-7,
+                "w {}",
+                (w_fd - m.omega_eb_b_rad_s.0).norm()
+            );
         }
     }
 
@@ -393,7 +410,10 @@ mod tests {
         assert!(n > 5000, "only {n} points checked");
         let (rms_f, rms_w) = ((sum_f2 / n as f64).sqrt(), (sum_w2 / n as f64).sqrt());
         println!("f max {worst_f} rms {rms_f} m/s², ω max {worst_w} rms {rms_w} rad/s over {n} points");
-        assert!(worst_f < 0.04 && worst_w < 4e-3 && rms_f < 2e-3 && rms_w < 2e-4, "f {worst_f} m/s², ω {worst_w} rad/s");
+        assert!(
+            worst_f < 0.04 && worst_w < 4e-3 && rms_f < 2e-3 && rms_w < 2e-4,
+            "f {worst_f} m/s², ω {worst_w} rad/s"
+        );
     }
 
     #[test]
@@ -415,7 +435,10 @@ mod tests {
         assert!(matches!(SampledTrajectory::new(&bad), Err(SampledError::NotIncreasing { index: 3, .. })));
         let mut bad = samples.clone();
         bad[1].vel_m_s.0.x = f64::NAN;
-        assert!(matches!(SampledTrajectory::new(&bad), Err(SampledError::NotFinite { index: 1, field: "vel_m_s" })));
+        assert!(matches!(
+            SampledTrajectory::new(&bad),
+            Err(SampledError::NotFinite { index: 1, field: "vel_m_s" })
+        ));
         bad = samples;
         bad[0].pitch_rad = 2.0;
         assert!(matches!(SampledTrajectory::new(&bad), Err(SampledError::PitchOutOfRange { index: 0, .. })));
