@@ -249,6 +249,9 @@ fn process_spirent_pva_and_ins_within_2cm() {
             let (mean, max) = (st["mean_m"].as_f64().unwrap(), st["max_m"].as_f64().unwrap());
             println!("{f} {axis}: mean {mean:.4} m, max {max:.4} m");
             // Measured: PVA H 0.002/0.002, V 0.012/0.014; INS H 0.014/0.015, V 0.006/0.008 (mean/max).
+            // The INS's 14 mm is a constant NED offset pulled in by the Doppler, not the IMU record
+            // (free-inertial from the true start it stays within 40 µm of the truth over 600 s):
+            // with doppler_sigma_m_s = 0.1 instead of 0.02 both filters reach ≤ 1 mm H, ≤ 3 mm V.
             assert!(mean < 0.02 && max < 0.02, "{f} {axis}: mean {mean} m, max {max} m");
         }
     }

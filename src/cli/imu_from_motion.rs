@@ -39,7 +39,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let traj =
         SampledTrajectory::new(&log.samples).map_err(|e| CliError(format!("{}: {e}", a.motion.display())))?;
     let n_est = traj.duration_s() * a.rate_hz;
-    if !(n_est <= MAX_SAMPLES) {
+    if !n_est.is_finite() || n_est > MAX_SAMPLES {
         return Err(CliError(format!(
             "--rate-hz {} over {:.0} s makes {n_est:.3e} samples, more than {MAX_SAMPLES:.1e}",
             a.rate_hz,
