@@ -328,3 +328,96 @@ fn process_bad_input_is_one_line_error() {
         assert!(err.contains("no ephemeris valid"), "{err}");
     }
 }
+
+/// A 30 s base with a 1 s rover, the case the seed's line fit is made for: the base file of
+/// a simulated run thinned to every 30th epoch still corrects every rover epoch, about as
+/// well as the 1 s base (H mean against the antenna truth: see the bound below).
+#[test]
+fn process_thirty_second_base_with_one_second_rover() {
+    let dir = tmp("sparse-base");
+    let sc = short_scenario(&dir);
+    let sim = dir.join("sim");
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    assert!(dgnss(&["simulate", &s(&sc), "--out", &s(&sim)]).status.success());
+    // Thin the RINEX 2.11 base: keep the header and the epochs whose second of the minute
+    // is 0 or 30 (epoch line: " yy mm dd hh mm ss.sssssss  flag n sats").
+    let base = std::fs::read_to_string(sim.join("base.obs")).unwrap();
+    let (header, body) = base.split_at(base.find("END OF HEADER").unwrap());
+    let body = &body[body.find('\n').unwrap() + 1..];
+    let mut thinned = String::from(header);
+    thinned.push_str("END OF HEADER\n");
+    let mut keep = false;
+    for l in body.lines() {
+        if l.len() > 26 && l.as_bytes()[0] == b' ' && l[1..3].trim().parse::<u32>().is_ok() && &l[3..4] == " "
+        {
+            let sec: f64 = l[15..26].trim().parse().unwrap();
+            keep = (sec.round() as u32) % 30 == 0;
+        }
+        if keep {
+            thinned.push_str(l);
+            thinned.push('\n');
+        }
+    }
+    let sparse = dir.join("base30.obs");
+    std::fs::write(
+        &sparse,
+        thinned.replace(
+            "     1.000                                                  INTERVAL",
+            "    30.000                                                  INTERVAL",
+        ),
+    )
+    .unwrap();
+    // The antenna truth of truth.csv as GPS week / time of week (the scenario starts at
+    // 2019-06-13 18:00:00 GPS = week 2057, 410400 s).
+    let truth_csv = std::fs::read_to_string(sim.join("truth.csv")).unwrap();
+    let mut lines = truth_csv.lines();
+    let cols: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| cols.iter().position(|c| *c == n).unwrap();
+    let (ct, cx, cy, cz) = (col("t_s"), col("ant_x_m"), col("ant_y_m"), col("ant_z_m"));
+    let mut truth = String::from("gps_week,tow_s,x_m,y_m,z_m\n");
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        let t: f64 = f[ct].parse().unwrap();
+        truth.push_str(&format!("2057,{},{},{},{}\n", 410_400.0 + t, f[cx], f[cy], f[cz]));
+    }
+    let truth_path = dir.join("truth_week_tow.csv");
+    std::fs::write(&truth_path, truth).unwrap();
+    let run = |base: &Path, out: &str| {
+        let o = dgnss(&[
+            "process",
+            "--rover",
+            &s(&sim.join("rover.obs")),
+            "--base",
+            &s(base),
+            "--nav",
+            &s(&sim.join("brdc.nav")),
+            "--truth",
+            &s(&truth_path),
+            "--out",
+            &s(&dir.join(out)),
+            "--quiet",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let stdout = String::from_utf8_lossy(&o.stdout).to_string();
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join(out).join("summary.json")).unwrap())
+                .unwrap();
+        (stdout, v)
+    };
+    let (stdout, sparse_v) = run(&sparse, "sparse");
+    assert!(stdout.contains("the base samples every 30 s"), "{stdout}");
+    assert_eq!(sparse_v["base_interval_s"].as_f64(), Some(30.0));
+    let (_, dense_v) = run(&sim.join("base.obs"), "dense");
+    let pva = |v: &serde_json::Value| v["filters"]["pva"].clone();
+    let (a, b) = (pva(&sparse_v), pva(&dense_v));
+    assert_eq!(
+        a["epochs_solved"], a["epochs_expected"],
+        "every analysed rover epoch solved with a 30 s base: {a}"
+    );
+    let h = |p: &serde_json::Value| p["statistics"]["horizontal"]["mean_m"].as_f64().unwrap();
+    println!("PVA H mean: 30 s base {:.3} m, 1 s base {:.3} m", h(&a), h(&b));
+    // Measured 0.35 vs 0.25 m on this 700 s run: ~17 samples per 500 s window average the base's
+    // multipath and noise less than 500 do, and each line is extrapolated up to 30 s. Sub-metre
+    // with margin, and within 2x of the 1 s base, fails on a base that restarts its fits.
+    assert!(h(&a) < 1.0 && h(&a) < 2.0 * h(&b), "30 s base {:.3} m vs 1 s base {:.3} m", h(&a), h(&b));
+}
