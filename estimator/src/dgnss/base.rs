@@ -51,7 +51,7 @@
 //! IODE policy as the line fit.
 
 use super::config::CorrectionConfig;
-use super::fit::fit_line;
+use super::fit::{fit_line, LineFit};
 use super::message::{CorrectionKind, CorrectionMessage};
 use super::smoothing::{HatchBank, HatchConfig, SmoothingCounters};
 use super::{DgnssError, IonoModel, StandardTroposphere, TropoModel};
@@ -143,12 +143,123 @@ struct WindowSample {
     d_m: f64,
 }
 
+/// A satellite's line-fit window with the least-squares sums kept as samples enter and
+/// leave, so each publication's fit is O(1) instead of three passes over ~500 samples
+/// (the running-sums form of the normal equations, Press et al., *Numerical Recipes*, 3rd ed.,
+/// §15.2). The sums are taken about a reference sample (time and value) to keep the
+/// cancellation in Σx² − n·x̄² small, and recomputed from the samples, about the oldest one,
+/// every [`RESUM_EVERY`] removals so rounding cannot accumulate.
 #[derive(Debug, Clone, Default)]
 struct FitWindow {
     samples: VecDeque<WindowSample>,
+    sums: FitSums,
+    removals: usize,
+}
+
+/// Σ over the window of x = t − t_ref, y = d − d_ref and their products.
+#[derive(Debug, Clone, Copy, Default)]
+struct FitSums {
+    t_ref: Option<GpsTime>,
+    d_ref: f64,
+    n: usize,
+    sx: f64,
+    sy: f64,
+    sxx: f64,
+    sxy: f64,
+    syy: f64,
+}
+
+/// Removals between exact recomputations of the sums.
+const RESUM_EVERY: usize = 256;
+
+impl FitSums {
+    fn about(first: &WindowSample) -> Self {
+        Self { t_ref: Some(first.t), d_ref: first.d_m, ..Self::default() }
+    }
+    fn xy(&self, s: &WindowSample) -> (f64, f64) {
+        let t_ref = self.t_ref.unwrap_or(s.t);
+        (s.t.seconds_since(t_ref), s.d_m - self.d_ref)
+    }
+    fn add(&mut self, s: &WindowSample, sign: f64) {
+        let (x, y) = self.xy(s);
+        if sign > 0.0 {
+            self.n += 1;
+        } else {
+            self.n -= 1;
+        }
+        self.sx += sign * x;
+        self.sy += sign * y;
+        self.sxx += sign * x * x;
+        self.sxy += sign * x * y;
+        self.syy += sign * y * y;
+    }
 }
 
 impl FitWindow {
+    fn push(&mut self, s: WindowSample) {
+        if self.samples.is_empty() {
+            self.sums = FitSums::about(&s);
+        }
+        self.sums.add(&s, 1.0);
+        self.samples.push_back(s);
+    }
+
+    fn pop_front(&mut self) {
+        if let Some(s) = self.samples.pop_front() {
+            self.sums.add(&s, -1.0);
+            self.removals += 1;
+            if self.removals >= RESUM_EVERY {
+                self.resum();
+            }
+        }
+    }
+
+    fn resum(&mut self) {
+        self.removals = 0;
+        self.sums = self.samples.front().map(FitSums::about).unwrap_or_default();
+        for s in &self.samples {
+            self.sums.add(s, 1.0);
+        }
+    }
+
+    /// The least-squares line through the window's d samples, referred to its newest sample
+    /// `t0` (as [`fit_line`] over (t − t0, d)): None with fewer than two distinct times.
+    fn fit_at_newest(&self) -> Option<LineFit> {
+        let (front, back) = (self.samples.front()?, self.samples.back()?);
+        let z = &self.sums;
+        if z.n < 2 {
+            return None;
+        }
+        let nf = z.n as f64;
+        let (xm, ym) = (z.sx / nf, z.sy / nf);
+        let sxx = z.sxx - nf * xm * xm;
+        if sxx <= 1e-12 * z.sxx.max(1.0) {
+            return None;
+        }
+        let sxy = z.sxy - nf * xm * ym;
+        let syy = z.syy - nf * ym * ym;
+        let b = sxy / sxx;
+        let x0 = z.xy(back).0;
+        let a = z.d_ref + ym + b * (x0 - xm);
+        let ssr = (syy - b * sxy).max(0.0);
+        let (sigma2, rms) = if z.n > 2 {
+            let s2 = ssr / (nf - 2.0);
+            (s2, s2.sqrt())
+        } else {
+            (0.0, 0.0)
+        };
+        let xm0 = xm - x0;
+        Some(LineFit {
+            a,
+            b,
+            sigma_a: (sigma2 * (1.0 / nf + xm0 * xm0 / sxx)).sqrt(),
+            sigma_b: (sigma2 / sxx).sqrt(),
+            residual_rms: rms,
+            n: z.n,
+            span: back.t.seconds_since(front.t),
+        })
+    }
+
     fn last_t(&self) -> Option<GpsTime> {
         self.samples.back().map(|s| s.t)
     }
@@ -160,7 +271,7 @@ impl FitWindow {
     }
     fn trim(&mut self, t: GpsTime, window_s: f64) {
         while self.samples.front().is_some_and(|s| t.seconds_since(s.t) > window_s + TIME_EPS_S) {
-            self.samples.pop_front();
+            self.pop_front();
         }
     }
 }
@@ -429,7 +540,7 @@ impl BaseStation {
             self.counters.iode_windows_opened += 1;
             FitWindow::default()
         });
-        window.samples.push_back(WindowSample { t, c_m: s.c_m, d_m: s.d_m });
+        window.push(WindowSample { t, c_m: s.c_m, d_m: s.d_m });
         window.trim(t, self.config.window_s);
     }
 
@@ -486,19 +597,18 @@ impl BaseStation {
                 continue;
             }
             let msg = match kind {
-                CorrectionKind::LineFit => fit_line(w.samples.iter().map(|s| (s.t.seconds_since(t0), s.d_m)))
-                    .map(|f| CorrectionMessage {
-                        sat: *sat,
-                        iode,
-                        t0,
-                        a_m: f.a,
-                        b_m_s: f.b,
-                        window_s: f.span,
-                        n_samples: f.n as u32,
-                        residual_rms_m: f.residual_rms,
-                        kind,
-                        tropo_modelled: self.config.tropo_model,
-                    }),
+                CorrectionKind::LineFit => w.fit_at_newest().map(|f| CorrectionMessage {
+                    sat: *sat,
+                    iode,
+                    t0,
+                    a_m: f.a,
+                    b_m_s: f.b,
+                    window_s: f.span,
+                    n_samples: f.n as u32,
+                    residual_rms_m: f.residual_rms,
+                    kind,
+                    tropo_modelled: self.config.tropo_model,
+                }),
                 CorrectionKind::Rtcm => {
                     let rw = self.config.rtcm_rate_window_s;
                     // The samples are time ordered: skip to the rate window instead of testing
@@ -583,5 +693,41 @@ fn median(mut v: Vec<f64>) -> f64 {
         v[n / 2]
     } else {
         0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+#[cfg(test)]
+mod fit_window_tests {
+    use super::*;
+
+    /// The running sums give the two-pass fit of `fit_line` over the same samples, through
+    /// thousands of pushes and removals (resums included), with a realistic receiver-clock
+    /// ramp of 1.5 km over the window in the values.
+    #[test]
+    fn running_sums_match_the_two_pass_fit() {
+        let t0 = GpsTime::from_week_tow(2057, 410_400.0);
+        let mut w = FitWindow::default();
+        for k in 0..3000 {
+            let t = t0.add_seconds(k as f64);
+            let d = 2.0e5 + 3.0 * k as f64 + 0.4 * (k as f64 / 37.0).sin() + 1e-3 * ((k * 7919) % 13) as f64;
+            w.push(WindowSample { t, c_m: d, d_m: d });
+            w.trim(t, 500.0);
+            if (k > 0 && k % 97 == 0) || k == 2999 {
+                let newest = w.last_t().unwrap();
+                let want = fit_line(w.samples.iter().map(|s| (s.t.seconds_since(newest), s.d_m))).unwrap();
+                let got = w.fit_at_newest().unwrap();
+                assert_eq!(got.n, want.n);
+                assert_eq!(got.span, want.span);
+                assert!((got.a - want.a).abs() < 1e-7, "k {k}: a {} vs {}", got.a, want.a);
+                assert!((got.b - want.b).abs() < 1e-10, "k {k}: b {} vs {}", got.b, want.b);
+                assert!((got.residual_rms - want.residual_rms).abs() < 1e-6, "k {k}");
+                assert!(
+                    (got.sigma_a - want.sigma_a).abs() < 1e-7 && (got.sigma_b - want.sigma_b).abs() < 1e-9
+                );
+            }
+        }
+        let mut one = FitWindow::default();
+        one.push(WindowSample { t: t0, c_m: 1.0, d_m: 1.0 });
+        assert!(one.fit_at_newest().is_none());
     }
 }
