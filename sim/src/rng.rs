@@ -58,6 +58,14 @@ pub fn stream(seed: u64, id: &str) -> ChaCha8Rng {
     ChaCha8Rng::from_seed(stream_key(seed, id))
 }
 
+/// Seed of the `index`-th run (Monte Carlo trial, sweep job) of a scenario: derived from the
+/// scenario seed and the index, never drawn from a shared generator, so runs give the same
+/// data in any order and on any number of threads.
+pub fn run_seed(seed: u64, index: u64) -> u64 {
+    let key = stream_key(seed, &format!("run/{index}"));
+    u64::from_le_bytes([key[0], key[1], key[2], key[3], key[4], key[5], key[6], key[7]])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -99,12 +107,4 @@ mod tests {
         assert_ne!(a[0], other.random::<u64>());
         assert_ne!(a[0], other_seed.random::<u64>());
     }
-}
-
-/// Seed of the `index`-th run (Monte Carlo trial, sweep job) of a scenario: derived from the
-/// scenario seed and the index, never drawn from a shared generator, so runs give the same
-/// data in any order and on any number of threads.
-pub fn run_seed(seed: u64, index: u64) -> u64 {
-    let key = stream_key(seed, &format!("run/{index}"));
-    u64::from_le_bytes([key[0], key[1], key[2], key[3], key[4], key[5], key[6], key[7]])
 }

@@ -617,6 +617,7 @@ mod tests {
     /// rate r and pitch rate q in body axes, f = u̇ x̂ + ω_eb × v^b + C_be(2Ω×v − g). Feeds the
     /// leveller with `accel_n`/`gyro_bias`-corrupted samples and the truth speed/heading plus
     /// `sigma_v` GNSS noise at every second; returns (level result, truth roll, truth pitch).
+    #[allow(clippy::too_many_arguments)] // a test driver: each argument is one knob of the scenario
     fn drive(
         udot: f64,
         r: f64,
