@@ -238,3 +238,54 @@ fn latency_beyond_the_scenario_is_a_clear_error() {
     assert!(err.contains("latency 400 s leaves no epoch to analyse"), "{err}");
     assert!(!out.join("latency.csv").exists());
 }
+
+/// `scripts/slurm-sweep.sh` end to end with an `sbatch` stand-in on PATH
+/// (`scripts/sbatch-local.sh`: each array task, then the dependent merge, run locally as
+/// Slurm would): the merged output is byte-identical to a single-machine run.
+#[test]
+fn slurm_job_array_and_merge_equal_a_single_machine_run() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let sc = short_scenario("slurm", 900.0);
+    let grid = ["--from", "0", "--to", "300", "--step", "100"];
+    let single = tmp("slurm-single");
+    let mut args = vec!["sweep-latency", s(&sc)];
+    args.extend(grid);
+    args.extend(["--quiet", "--out", s(&single)]);
+    assert_ok(&dgnss(&args));
+
+    let bin = tmp("slurm-bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    std::fs::copy(root.join("scripts/sbatch-local.sh"), bin.join("sbatch")).unwrap();
+    let state = tmp("slurm-state");
+    let out = tmp("slurm-out");
+    let path = format!("{}:{}", bin.display(), std::env::var("PATH").unwrap_or_default());
+    let mut cmd = Command::new("bash");
+    cmd.arg(root.join("scripts/slurm-sweep.sh"))
+        .args(["3", s(&out), "--", "sweep-latency", s(&sc)])
+        .args(grid);
+    let o = cmd
+        .env("PATH", path)
+        .env("DGNSS", env!("CARGO_BIN_EXE_dgnss"))
+        .env("SBATCH_LOCAL_STATE", &state)
+        .env("CPUS", "1")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "slurm-sweep.sh: {}{stdout}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        stdout.contains("submitted shards as job array 1001 (1-3) and the merge as job 1002"),
+        "{stdout}"
+    );
+    for k in 1..=3 {
+        assert!(out.join(format!("shard-{k}")).is_dir(), "shard {k} missing");
+    }
+    assert!(
+        state.join("1001.ok").exists() && state.join("1002.ok").exists(),
+        "a job failed: see {}",
+        out.join("logs").display()
+    );
+    assert_same_files(&single, &out, &LATENCY_FILES);
+    for d in [single, bin, state, out] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
