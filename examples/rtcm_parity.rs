@@ -1,6 +1,6 @@
 //! Diagnostic (an example: it prints and asserts nothing about the outcome): why the RTCM-style baseline matches the line fit in PVA position
 //! when the base smooths its code, although the line fit's aged corrections are far better
-//! against the truth (tests/corrections_world.rs). Hypothesis: the PVA filter's
+//! against the truth (tests/acceptance/corrections_world.rs). Hypothesis: the PVA filter's
 //! per-satellite multipath states absorb the slowly drifting error of an aged correction.
 //! Test: the same seeds, ℓ = 500 s, the default PVA and one whose multipath states are held
 //! near zero (σ₀ = 1 cm), both correction kinds. Prints the table; asserts nothing about the

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Read RINEX observation and navigation files with an independent reader (georinex,
-https://github.com/geospace-code/georinex) and print what `tests/world_output.rs` compares
+https://github.com/geospace-code/georinex) and print what `tests/cli/world_output.rs` compares
 with the project's own readers, as one JSON object on stdout.
 
 Usage: rinex_independent_check.py OBS_OR_NAV_FILE...

@@ -99,7 +99,7 @@ pub struct CompensatedMeasurement {
 /// almost the same window (seed §VI-A: L = 500 s) extrapolated over the same age: it
 /// changes over the time the window needs to renew, and a filter that treated it as white
 /// would average it away (measured: white inflation of R left the NEES optimistic and made
-/// the NIS conservative, `tests/prop_consistency.rs` module docs).
+/// the NIS conservative, `tests/properties/prop_consistency.rs` module docs).
 ///
 /// Off by default ([`CorrectionErrorModel::none`], the seed's model): a per-satellite bias of
 /// σ_c ≈ 1 m at large ℓ leaves the double differences less to say about position, so the

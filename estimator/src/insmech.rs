@@ -38,7 +38,7 @@
 //! For the first step of a run (no previous increments) the coning and sculling terms are
 //! omitted; [`propagate`] is that single-sample step, [`Strapdown`] keeps the previous
 //! increments. With exact increments of a car trajectory the scheme reproduces an 1800 s
-//! route to millimetres (see the root `tests/free_inertial.rs`).
+//! route to millimetres (see the root `tests/acceptance/free_inertial.rs`).
 //!
 //! Limitations: no vibration-rectification terms beyond the two-sample level (not needed for
 //! a 200 Hz car IMU); no size-effect or g-sensitivity compensation.

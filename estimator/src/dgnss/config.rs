@@ -59,7 +59,7 @@ pub struct RawCorrectionConfig {
     /// [`super::StandardTroposphere`]) from d̃, like Î, so the line carries only the residual
     /// T − T̂; the rover adds T̂ for its own position. Off: T stays in the line (seed eq. 6).
     /// On by default: the curvature of the slant delay of satellites rising or setting below
-    /// ~25° is what a straight line extrapolates worst (tests/corrections_world.rs).
+    /// ~25° is what a straight line extrapolates worst (tests/acceptance/corrections_world.rs).
     pub tropo_model: bool,
     /// The rover subtracts the rate of its Klobuchar model Î from its Doppler range rate (the
     /// carrier sees −dI/dt: [`super::rover`]); the troposphere's rate is modelled with

@@ -39,22 +39,22 @@
 //!
 //! # Measured trade-off (why it is the default: `smoothing_tau_s` = 100 s, aided)
 //!
-//! On the default simulated world (tests/corrections_world.rs, 2400 s static base, τ = 100 s,
+//! On the default simulated world (tests/acceptance/corrections_world.rs, 2400 s static base, τ = 100 s,
 //! aided, with the default troposphere model, against the seed's raw code): the
 //! worst-satellite e_c mean + 1σ at ℓ = 500 s is 0.90 vs 1.43 m (1.11 m smoothed without
 //! the troposphere model: the seed's Fig. 2a bound of 1 m needs both; RTCM-style 2.24 vs
 //! 7.74 m), the truth RMS of ĉ(k; k) is 0.185 vs 0.205 m, and the base multipath variance
 //! left in ĉ(t; t) is 0.67 vs 0.84 of the input. The divergence the rover's raw code does
 //! not share is 0.06 m RMS (aided; 0.11 m plain, multipath off) with the world's ionosphere,
-//! whose variation was checked against real dual-frequency data (tests/iono_real.rs). On the
-//! product chain (tests/claims.rs, 16 seeds, default vs seed's corrections in separate runs)
+//! whose variation was checked against real dual-frequency data (tests/validation/iono_real.rs). On the
+//! product chain (tests/acceptance/claims.rs, 16 seeds, default vs seed's corrections in separate runs)
 //! the GNSS/INS mean horizontal error is 0.349 vs 0.362 m at ℓ = 0 and 0.442 vs 0.499 m at
 //! ℓ = 500 s; PVA 0.837 vs 0.837 m and 0.759 vs 0.793 m (smoothing without the troposphere
 //! model: INS 0.352 / 0.458, PVA 0.838 / 0.776 m). τ = 300 s is worse (its divergence grows
 //! to 0.14 m RMS; multipath ratio 0.74 and INS 0.373 m at ℓ = 0, measured on the default
 //! drive before the troposphere model became the default). The price: smoothing helps the
 //! RTCM-style baseline most, and in the position domain it then matches the line fit up to
-//! 500 s (tests/claims.rs, `line_fit_better_than_rtcm_style_with_smoothed_base_code`). An
+//! 500 s (tests/acceptance/claims.rs, `line_fit_better_than_rtcm_style_with_smoothed_base_code`). An
 //! earlier world whose ionosphere residual changed 5–10× faster than the real one made the
 //! divergence 0.23 m and smoothing a loss; that world is gone. On the real GEONET base (30 s)
 //! the fit residual falls from 0.23 to 0.095 m.

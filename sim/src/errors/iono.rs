@@ -30,7 +30,7 @@
 //! pierce-point offset (up to ~1000 km at 15° elevation) makes the residual of low satellites
 //! several times larger than at zenith and its time variation (the gradient's) several times
 //! faster, which no ionosphere shows. The earlier model did that; on GEONET base 3040
-//! (dual-frequency real data, `tests/iono_real.rs`) the line-fit extrapolation error that the
+//! (dual-frequency real data, `tests/validation/iono_real.rs`) the line-fit extrapolation error that the
 //! real ionosphere residual adds at ℓ = 500 s is 0.03–0.09 m per satellite, and the old world
 //! gave 0.2–1.0 m. Local gradients are emergent: σ_V/L per axis from V, ≈ 2πσ_W/(λ√2) from W,
 //! together ≈ 1 mm/km, within the 1–4 mm/km of mid-latitude quiet days (Wanninger 1993).

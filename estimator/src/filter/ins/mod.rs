@@ -98,7 +98,7 @@
 //!
 //! Limitations: under persistent §IX-A outliers near the gate (μ ≈ 10–12 m at γ = 5) the
 //! filter can still lock onto an outlier-biased state in which the residual test rejects
-//! good rows as often as bad ones (measured in `tests/ins_street.rs`); no carrier phase;
+//! good rows as often as bad ones (measured in `tests/acceptance/ins_street.rs`); no carrier phase;
 //! constraints at the GNSS epoch only (1 Hz), not at the IMU rate; no
 //! scale-factor/misalignment states; IMU samples must end at the GNSS epoch (the simulator
 //! aligns them), a residual offset up to `max_imu_lag_s` is bridged by extrapolating the

@@ -2,7 +2,7 @@
 //! by the strapdown mechanization itself from designed body-frame kinematics (so an
 //! error-free IMU has exactly zero mechanization error), GNSS from eight fixed "satellites"
 //! 20 000 km away. The end-to-end tests on the simulator's street route live in the root
-//! `tests/ins_*.rs`.
+//! `tests/acceptance/ins_street.rs`.
 
 use super::*;
 use crate::ddiff::CompensatedMeasurement;

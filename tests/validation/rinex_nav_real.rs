@@ -2,7 +2,7 @@
 //! parses, header values are read, and the known-corrupt PRN01 record of 2010-07-02 is
 //! rejected while every other PRN01 record of that day is kept.
 
-mod common;
+use crate::common;
 
 use estimator::ephemeris::EphemerisStore;
 use estimator::rinex::nav::{NavFile, RejectReason};

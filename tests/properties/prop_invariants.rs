@@ -14,7 +14,7 @@
 //! outliers (two satellites per epoch, μ ∈ [0, 20] m) on or off. Each run lasts ℓ + 150 s:
 //! the invariants do not need the scenario's 1800 s, only epochs after the corrections arrive.
 
-mod support;
+use crate::support;
 
 use dgnss::pipeline::{run_rover, RunSpec};
 use estimator::ddiff::{DdKind, GnssEpoch};

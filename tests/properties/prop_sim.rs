@@ -14,7 +14,7 @@
 //! [`DURATION_S`] s (the properties concern every epoch's draws, not long-run statistics, so
 //! the scenario's 1800 s are not needed).
 
-mod support;
+use crate::support;
 
 use proptest::prelude::*;
 use proptest::test_runner::RngSeed;

@@ -9,7 +9,7 @@
 //! broadcast models only (ρ + c·t̂ˢ − R − Klobuchar − troposphere): DGNSS removes the
 //! common-mode orbit, clock and atmosphere errors.
 
-mod common;
+use crate::common;
 
 use estimator::atmosphere::tropo_slant_delay_m;
 use estimator::dgnss::{

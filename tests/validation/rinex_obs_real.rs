@@ -5,7 +5,7 @@
 //! within the unmodelled errors (measured: worst per-epoch spread 1.5–1.8 m on GEONET, 0.06 m
 //! on the noiseless Spirent base).
 
-mod common;
+use crate::common;
 
 use estimator::atmosphere::{klobuchar_l1_delay_m, tropo_slant_delay_m};
 use estimator::ephemeris::transmit_state;

@@ -4,7 +4,7 @@
 //! available yet). Analysis after the 500 s base warm-up (1300 epochs, seed §VI-A). Run with
 //! `--nocapture` to see the Table I figures.
 
-mod pva_support;
+use crate::pva_support;
 
 use dgnss::metrics::ErrorStats;
 use dgnss::pipeline::EpochRecord;

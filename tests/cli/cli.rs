@@ -1,5 +1,6 @@
 //! The `dgnss` binary: `check`, `sky` and error reporting (one line, exit code 2).
 
+use crate::common::absent;
 use estimator::rinex::nav::NavFile;
 use estimator::time::GpsTime;
 use std::path::PathBuf;
@@ -23,15 +24,6 @@ fn stderr(o: &Output) -> String {
 
 fn shared(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data").join(rel)
-}
-
-/// Absent reference data: a failure under `DGNSS_REQUIRE_SHARED_DATA` (set by `.ci/run`), else
-/// a printed skip (`tests/common::absent`, which this binary does not link).
-fn absent(why: &str) {
-    if std::env::var_os("DGNSS_REQUIRE_SHARED_DATA").is_some() {
-        panic!("{why} (DGNSS_REQUIRE_SHARED_DATA is set: reference data are required)");
-    }
-    println!("SKIPPED: {why}");
 }
 
 #[test]

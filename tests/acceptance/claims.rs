@@ -14,7 +14,7 @@
 //! Runs per seed: line-fit corrections at ℓ ∈ [`LINE_FIT_LATENCIES_S`] for both filters; the
 //! RTCM-style baseline at ℓ ∈ [`RTCM_LATENCIES_S`] for the PVA filter only (the comparison of
 //! correction kinds needs one filter; PVA has no inertial smoothing that could hide a
-//! correction error). CI cost, measured (`time cargo test --release --test claims --
+//! correction error). CI cost, measured (`time cargo test --release --test acceptance claims:: --
 //! --include-ignored`): 142 s CPU for the 16 seeds (≈ 9 s per seed: one simulation, four
 //! runs of both filters, three PVA runs); 5 min 23 s wall on this 2-core machine while other builds kept
 //! the load at 7–8.
@@ -35,10 +35,10 @@
 //! acceleration), the correction error e_c (eq. 40) and the epochs without a GNSS update are
 //! printed by the tests themselves.
 //!
-//! Run: `cargo test --release --test claims -- --include-ignored --nocapture` (prints every
+//! Run: `cargo test --release --test acceptance claims:: -- --include-ignored --nocapture` (prints every
 //! measured value, also for the ignored claims).
 
-mod support;
+use crate::support;
 
 use dgnss::experiment::{warmup_s, Prepared};
 use dgnss::experiments::ec_per_satellite;
@@ -495,7 +495,7 @@ fn line_fit_corrections_better_than_rtcm_style_baseline_at_latency_120s_and_more
 /// removes the code noise that made the RTCM-style 30 s range-rate fit poor, and in the
 /// position domain the two kinds are then equal within the seed spread up to 500 s.
 #[test]
-#[ignore = "fails on honest data: with the default carrier-smoothed base code the RTCM-style baseline is as good as the line fit in PVA position: seed-mean H 0.370 vs 0.369 m at 120 s (line fit better in 8/16 seeds), 0.378 vs 0.417 (300 s, 13/16), 0.459 vs 0.461 (500 s, 10/16) after issue 14's filter fixes (before: 0.853 vs 0.853, 0.782 vs 0.831, 0.759 vs 0.769); in the corrections domain the line fit stays far better, also between satellites (truth RMS of the aged correction about each epoch's satellite mean 0.35 vs 0.96 m at 500 s, tests/corrections_world.rs), yet the PVA position hardly shows it. Partly diagnosed (examples/rtcm_parity.rs, seeds 9000-9007, l = 500 s): with the PVA's multipath states held at 1 cm the line fit's advantage grows from 0.02 m (0.834 vs 0.856 m mean H) to 0.12 m (0.934 vs 1.052 m), so the per-satellite multipath states absorb much of the RTCM-style extrapolation error"]
+#[ignore = "fails on honest data: with the default carrier-smoothed base code the RTCM-style baseline is as good as the line fit in PVA position: seed-mean H 0.370 vs 0.369 m at 120 s (line fit better in 8/16 seeds), 0.378 vs 0.417 (300 s, 13/16), 0.459 vs 0.461 (500 s, 10/16) after issue 14's filter fixes (before: 0.853 vs 0.853, 0.782 vs 0.831, 0.759 vs 0.769); in the corrections domain the line fit stays far better, also between satellites (truth RMS of the aged correction about each epoch's satellite mean 0.35 vs 0.96 m at 500 s, tests/acceptance/corrections_world.rs), yet the PVA position hardly shows it. Partly diagnosed (examples/rtcm_parity.rs, seeds 9000-9007, l = 500 s): with the PVA's multipath states held at 1 cm the line fit's advantage grows from 0.02 m (0.834 vs 0.856 m mean H) to 0.12 m (0.934 vs 1.052 m), so the per-satellite multipath states absorb much of the RTCM-style extrapolation error"]
 fn line_fit_better_than_rtcm_style_with_smoothed_base_code() {
     let (ok, msgs) = line_fit_beats_rtcm(false);
     assert!(ok, "{msgs:#?}");

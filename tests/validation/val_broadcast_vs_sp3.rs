@@ -7,7 +7,7 @@
 //! not corrected here, so part of the measured error is that offset (mostly radial).
 //! Expected (shared/data/README.md and published SIS URE studies): 3-D RMS 1.4–1.9 m.
 
-mod common;
+use crate::common;
 
 use estimator::ephemeris::EphemerisStore;
 use estimator::rinex::nav::NavFile;

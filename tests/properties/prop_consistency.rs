@@ -34,7 +34,7 @@
 //! Without the correction-error states it fails (measured: INS position + velocity NEES
 //! 1.22 per dof at ℓ = 136 s, bound 1.18; in the ℓ = 500 s anchor of [`consistency_grid`]
 //! INS position 2.30, bound 1.56). Measured wall time: 32 s on the shared 2 cores
-//! (`time cargo test --release --test prop_consistency`). The two-sided band, the fraction
+//! (`time cargo test --release --test properties prop_consistency::`). The two-sided band, the fraction
 //! criterion and the NIS of both filters are the ignored test, with the measured values and
 //! the reasons in its ignore text. Parked, the GNSS/INS never leaves alignment (no heading
 //! without motion), so it has no filter epochs there; nothing is asserted for it.

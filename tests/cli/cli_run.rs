@@ -4,7 +4,7 @@
 //! its reference coordinate, the Spirent drive against its truth (PVA and, with an IMU record
 //! synthesised by `dgnss imu-from-motion`, the INS), and one-line errors on bad input.
 
-mod common;
+use crate::common;
 
 use dgnss::solution_files::read_pos;
 use std::path::{Path, PathBuf};

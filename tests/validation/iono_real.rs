@@ -10,7 +10,7 @@
 //! (I − Klobuchar at the base) checks that the simulated ionosphere is neither a toy-smooth nor
 //! an unrealistically rough one.
 
-mod common;
+use crate::common;
 
 use estimator::atmosphere::{geometry_free_l1_iono_m, klobuchar_l1_delay_m};
 use estimator::ephemeris::transmit_state;
