@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # A stand-in for Slurm's `sbatch`, for testing scripts/slurm-sweep.sh end to end on one
-# machine (tests/experiments_cli.rs puts it on PATH as `sbatch`). It runs each job at once and
+# machine (tests/cli/experiments_cli.rs puts it on PATH as `sbatch`). It runs each job at once and
 # to completion, as Slurm would once resources are free: a job array (`--array=A-B`) runs its
 # tasks one after another with SLURM_ARRAY_TASK_ID set, output to `--output` (`%a` = task id,
 # `%j` = job id); `--dependency=afterok:ID` runs only if job ID succeeded (every task of an
