@@ -33,7 +33,7 @@ fn main() {
             let u = ts.los_sat_to_rx.0;
             let kap = range_rate_factor(&u, &ts.sat.pos_m, &ts.sat.vel_m_s);
             let model = kap * u.dot(&(-ts.sat.vel_m_s.0));
-            let atm = rates.phase_rate_m_s(ep.t, &rx, &ts, &iono);
+            let atm = rates.phase_rate_m_s(ep.t, &rx, &ts.sat.pos_m, &ts.sat.vel_m_s, &iono);
             let meas = o.range_rate_m_s().unwrap() + SPEED_OF_LIGHT_M_S * ts.sat.clock_drift_s_s - atm;
             let (az, el) = estimator::frames::azimuth_elevation(&geo, &rx, &ts.sat.pos_m);
             res.push((o.sat.to_string(), meas - model, el.to_degrees(), atm));

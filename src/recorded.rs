@@ -62,16 +62,6 @@ pub enum RecordedError {
         /// File.
         path: PathBuf,
     },
-    /// Epoch time tags that do not increase.
-    #[error("{path}: epoch {index} at {t} is not after the previous epoch")]
-    OutOfOrder {
-        /// File.
-        path: PathBuf,
-        /// 0-based epoch index.
-        index: usize,
-        /// Its time tag.
-        t: GpsTime,
-    },
     /// Base and rover do not overlap in time.
     #[error("{rover} ({rover_from} – {rover_to}) and base {base} ({base_from} – {base_to}) do not overlap in time")]
     NoOverlap {
@@ -187,13 +177,9 @@ pub fn median_interval_s(epochs: &[ObservationEpoch]) -> f64 {
 fn read_obs(path: &Path, role: ReceiverRole) -> Result<ObsFile, RecordedError> {
     let f = ObsFile::read(path, role)
         .map_err(|e| RecordedError::Obs { path: path.to_path_buf(), message: e.to_string() })?;
+    // Out-of-order epochs are the reader's error (`ObsError::EpochOutOfOrder`, with the line).
     if f.epochs.is_empty() {
         return Err(RecordedError::NoEpochs { path: path.to_path_buf() });
-    }
-    for (i, w) in f.epochs.windows(2).enumerate() {
-        if w[1].t <= w[0].t {
-            return Err(RecordedError::OutOfOrder { path: path.to_path_buf(), index: i + 1, t: w[1].t });
-        }
     }
     Ok(f)
 }

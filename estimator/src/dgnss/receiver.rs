@@ -68,7 +68,14 @@ impl RoverReceiver {
         iono: &impl IonoModel,
         noise: &NoiseModel,
     ) -> Option<GnssEpoch> {
-        self.iterate(obs, noise, |approx, clock_s| corrector.compensate(obs, ephs, iono, approx, clock_s))
+        let t_tag = obs.t;
+        let comp = self
+            .iterate(obs, noise, |approx, clock_s| corrector.compensate(obs, ephs, iono, approx, clock_s));
+        comp.map(|(mut comp, approx, clock_s)| {
+            let t_rx = t_tag.add_seconds(-clock_s);
+            corrector.apply_atmosphere_rates(&mut comp, t_rx, &approx, iono);
+            comp.to_gnss_epoch(obs, t_rx, noise)
+        })
     }
 
     /// The same processing without corrections (a standalone single-point fix): each
@@ -86,33 +93,34 @@ impl RoverReceiver {
         iono: &impl IonoModel,
         noise: &NoiseModel,
     ) -> Option<GnssEpoch> {
-        self.iterate(obs, noise, |approx, clock_s| standalone_compensate(obs, ephs, iono, approx, clock_s))
+        let comp = self
+            .iterate(obs, noise, |approx, clock_s| standalone_compensate(obs, ephs, iono, approx, clock_s));
+        comp.map(|(comp, _, clock_s)| comp.to_gnss_epoch(obs, obs.t.add_seconds(-clock_s), noise))
     }
 
     /// The reception-time iteration of the module documentation around `compensate`
-    /// (approximate position, receiver clock → compensated epoch).
+    /// (approximate position, receiver clock → compensated epoch). Returns the last
+    /// compensated epoch with the position and clock it was compensated with.
     fn iterate(
         &mut self,
         obs: &ObservationEpoch,
         noise: &NoiseModel,
         mut compensate: impl FnMut(&Ecef, f64) -> CompensatedEpoch,
-    ) -> Option<GnssEpoch> {
+    ) -> Option<(CompensatedEpoch, Ecef, f64)> {
         let lsq = LsqOptions { initial_pos_m: Some(self.approx_pos_m), ..Default::default() };
         let mut epoch = None;
         for _ in 0..2 {
-            let comp = compensate(&self.approx_pos_m, self.clock_s);
-            let t_rx = obs.t.add_seconds(-self.clock_s);
-            let ge = comp.to_gnss_epoch(obs, t_rx, noise);
-            let Ok(fix) = single_epoch_fix(&ge, &lsq) else {
-                epoch = Some(ge);
-                break;
-            };
+            let (approx, clock_s) = (self.approx_pos_m, self.clock_s);
+            let comp = compensate(&approx, clock_s);
+            let ge = comp.to_gnss_epoch(obs, obs.t.add_seconds(-clock_s), noise);
+            let fix = single_epoch_fix(&ge, &lsq);
+            epoch = Some((comp, approx, clock_s));
+            let Ok(fix) = fix else { break };
             let new_clock_s = fix.clock_m / SPEED_OF_LIGHT_M_S;
             let converged = (new_clock_s - self.clock_s).abs() < CLOCK_TOLERANCE_S
                 && (fix.pos_m.0 - self.approx_pos_m.0).norm() < POSITION_TOLERANCE_M;
             self.approx_pos_m = fix.pos_m;
             self.clock_s = new_clock_s;
-            epoch = Some(ge);
             if converged {
                 break;
             }

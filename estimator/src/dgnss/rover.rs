@@ -283,17 +283,25 @@ pub struct AtmosphereRates {
 pub const RATE_STEP_S: f64 = 0.5;
 
 impl AtmosphereRates {
-    /// d(T̂ − Î)/dt along the carrier for the satellite of `ts` seen from `rx` at `t`, m/s.
-    /// The receiver is taken as fixed over the ±0.5 s step: its motion changes the elevation
-    /// by v/ρ ≈ 30 m/s / 2·10⁷ m, 1 % of a satellite's own rate.
-    pub fn phase_rate_m_s(&self, t: GpsTime, rx: &Ecef, ts: &TransmitState, iono: &impl IonoModel) -> f64 {
+    /// d(T̂ − Î)/dt along the carrier for a satellite at `sat_pos_m` moving at `sat_vel_m_s`
+    /// (ECEF) seen from `rx` at `t`, m/s. The receiver is taken as fixed over the ±0.5 s
+    /// step: its motion changes the elevation by v/ρ ≈ 30 m/s / 2·10⁷ m, 1 % of a
+    /// satellite's own rate.
+    pub fn phase_rate_m_s(
+        &self,
+        t: GpsTime,
+        rx: &Ecef,
+        sat_pos_m: &Ecef,
+        sat_vel_m_s: &Ecef,
+        iono: &impl IonoModel,
+    ) -> f64 {
         if !self.tropo && !self.iono {
             return 0.0;
         }
         let geo = rx.to_geodetic();
         let h = RATE_STEP_S;
         let delay = |dt: f64| {
-            let sat = Ecef(ts.sat.pos_m.0 + ts.sat.vel_m_s.0 * dt);
+            let sat = Ecef(sat_pos_m.0 + sat_vel_m_s.0 * dt);
             let (az, el) = azimuth_elevation(&geo, rx, &sat);
             let tt = t.add_seconds(dt);
             let tropo = if self.tropo { StandardTroposphere.slant_delay_m(tt, &geo, el) } else { 0.0 };
@@ -417,7 +425,25 @@ impl RoverCorrector {
         self.counts
     }
 
-    /// Compensate every pseudorange of `epoch` that has a usable correction.
+    /// Set each measurement's modelled atmosphere rate ([`AtmosphereRates`] of this
+    /// corrector) for a receiver at `rx_approx` receiving at `t_rx`. Kept apart from
+    /// [`Self::compensate`] because the receiver compensates each epoch up to twice while it
+    /// iterates its reception time, and needs the rates only on the epoch it keeps.
+    pub fn apply_atmosphere_rates(
+        &self,
+        comp: &mut CompensatedEpoch,
+        t_rx: GpsTime,
+        rx_approx: &Ecef,
+        iono: &impl IonoModel,
+    ) {
+        for m in &mut comp.measurements {
+            m.atmosphere_rate_m_s =
+                self.rates.phase_rate_m_s(t_rx, rx_approx, &m.sat_pos_m, &m.sat_vel_m_s, iono);
+        }
+    }
+
+    /// Compensate every pseudorange of `epoch` that has a usable correction (without the
+    /// atmosphere rates of the Doppler: [`Self::apply_atmosphere_rates`]).
     /// `rx_approx` is the rover's approximate position (for Î and the light time) and
     /// `rx_clock_s` its receiver clock estimate (0 if unknown): the satellite state is
     /// evaluated at the reception time t_tag − t̂_r (an error δt moves the satellite by
@@ -439,7 +465,6 @@ impl RoverCorrector {
                 .and_then(|m| reconstruct(m, t_rx, ephs, iono, rx_approx).map(|c| (*m, c)));
             match res {
                 Ok((m, (c, ts, el))) => {
-                    let atmosphere_rate_m_s = self.rates.phase_rate_m_s(t_rx, rx_approx, &ts, iono);
                     self.counts.used += 1;
                     out.measurements.push(CompensatedPseudorange {
                         sat: o.sat,
@@ -456,7 +481,8 @@ impl RoverCorrector {
                         sat_clock_m: SPEED_OF_LIGHT_M_S * ts.sat.clock_s,
                         sat_clock_drift_m_s: SPEED_OF_LIGHT_M_S * ts.sat.clock_drift_s_s,
                         el_rad: el,
-                        atmosphere_rate_m_s,
+                        // Set by `apply_atmosphere_rates` on the epoch the receiver keeps.
+                        atmosphere_rate_m_s: 0.0,
                     });
                 }
                 Err(r) => {
