@@ -259,16 +259,21 @@ fn base_monitor_aged_correction_error() {
             }
         }
         let mut line = format!("seed {seed}:");
+        let mut between = format!("seed {seed} between satellites:");
         for l in [0.0, 60.0, 120.0, 250.0, 500.0] {
             let (mut ss, mut res2, mut n) = (0.0, 0.0, 0usize);
+            // Per epoch: (e_mon, residual²) of every satellite with a message of age ℓ.
+            let mut per_epoch: BTreeMap<GpsTime, Vec<(f64, f64)>> = BTreeMap::new();
             for (&(sat, iode, t), &d) in samples.range(..) {
                 if t.seconds_since(data.start) < 500.0 + l {
                     continue;
                 }
                 let Some(m) = msgs.get(&(sat, iode, t.add_seconds(-l))) else { continue };
-                ss += (d - m.linear_part_m(t)).powi(2);
+                let e = d - m.linear_part_m(t);
+                ss += e.powi(2);
                 res2 += m.residual_rms_m.powi(2);
                 n += 1;
+                per_epoch.entry(t).or_default().push((e, m.residual_rms_m.powi(2)));
             }
             let (v, r) = (ss / n as f64, res2 / n as f64);
             line += &format!(
@@ -277,8 +282,26 @@ fn base_monitor_aged_correction_error() {
                 r.sqrt(),
                 (v - r).max(0.0).sqrt()
             );
+            // The part a double difference sees: e_mon about the epoch's satellite mean. For
+            // independent per-satellite errors E(e − ē)² = σ²(1 − 1/n), hence the n/(n − 1).
+            let (mut sb, mut rb, mut nb) = (0.0, 0.0, 0usize);
+            for es in per_epoch.values().filter(|es| es.len() >= 2) {
+                let k = es.len() as f64;
+                let mean = es.iter().map(|x| x.0).sum::<f64>() / k;
+                sb += es.iter().map(|x| (x.0 - mean).powi(2)).sum::<f64>() / (k - 1.0) * k;
+                rb += es.iter().map(|x| x.1).sum::<f64>();
+                nb += es.len();
+            }
+            let (vb, rb) = (sb / nb as f64, rb / nb as f64);
+            between += &format!(
+                " ℓ={l}: e_mon {:.3}, aged {:.3} m ({:.4} m²)",
+                vb.sqrt(),
+                (vb - rb).max(0.0).sqrt(),
+                (vb - rb).max(0.0)
+            );
         }
         println!("{line}");
+        println!("{between}");
     }
 }
 

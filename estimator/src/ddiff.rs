@@ -113,11 +113,14 @@ pub struct CompensatedMeasurement {
 /// against later measurements): e_mon(k, ℓ) = d̃(k) − (a + b·ℓ) of the message published at
 /// k − ℓ, d̃ the base's raw correction sample (eq. 7). Var e_mon(ℓ) minus the fit's residual
 /// variance (the base's own multipath + noise, carried as `residual_rms_m` in every message)
-/// is the aged-correction error variance: 0.0225, 0.089, 0.170, 0.393, 1.037 m² at ℓ = 0,
-/// 60, 120, 250, 500 s on the default drive (three seeds, line fit, L = 500 s;
-/// `cargo run --release --example dd_error_budget monitor`). The law fits them within
-/// 2%: σ₀ = 0.15 m, q = 9.8·10⁻⁴ m²/s, k = 0.00145 m/s. τ_c = L = 500 s, the time over
-/// which the fit window is renewed. (The base's e_c of seed eq. 40, fresh minus aged fit,
+/// is the aged-correction error variance. A double difference sees only its part that
+/// differs between satellites (a part common to all satellites, such as the base clock's
+/// extrapolation error, cancels), so the monitor statistic is taken about each epoch's
+/// satellite mean, rescaled by n/(n − 1) for n satellites; the law σ₀² + q·ℓ + (k·ℓ)² is
+/// fitted to it at ℓ = 0, 60, 120, 250, 500 s (three seeds of the default drive, line fit,
+/// L = 500 s; `cargo run --release --example dd_error_budget monitor` prints both
+/// statistics; the figures and the fit are in `docs/findings.md`). τ_c = L = 500 s, the time
+/// over which the fit window is renewed. (The base's e_c of seed eq. 40, fresh minus aged fit,
 /// overestimates the aged error: it contains the fresh fit's own error too.)
 ///
 /// Limitations: the parameters belong to the base's receiver, antenna and fit window; a
@@ -147,10 +150,10 @@ impl Default for CorrectionErrorModel {
 }
 
 impl CorrectionErrorModel {
-    /// The base station's own monitor statistics of the default drive: σ₀ = 0.15 m,
-    /// q = 9.8·10⁻⁴ m²/s, k = 0.00145 m/s, τ_c = 500 s (see the type's docs).
+    /// The base station's own between-satellite monitor statistics of the default drive:
+    /// σ₀ = 0.118 m, q = 5.49·10⁻⁴ m²/s, k = 9.47·10⁻⁴ m/s, τ_c = 500 s (see the type's docs).
     pub fn base_monitor() -> Self {
-        Self { sigma0_m: 0.15, random_walk_m2_s: 9.8e-4, growth_m_s: 0.00145, tau_s: 500.0 }
+        Self { sigma0_m: 0.118, random_walk_m2_s: 5.49e-4, growth_m_s: 9.47e-4, tau_s: 500.0 }
     }
 
     /// No correction error (the seed's model): the filters allocate no correction-error

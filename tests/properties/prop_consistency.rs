@@ -428,7 +428,7 @@ fn ins_on_route_and_pva_parked_monte_carlo_average_nees_not_above_95pct_chi2_ban
 }
 
 #[test]
-#[ignore = "fails on honest data, measured (6 runs x 6 variations, with the correction-error states): PVA NEES pos/dof 1.06-2.49 on the route (optimistic: the Singer model, sigma_a = 1 m/s^2, does not cover U-turns and braking) and 0.38-0.81 parked (conservative: a parked car is more benign than the model; seed V-A1: no single PVA parameter set fits all times); INS NEES pos/dof 0.68, 0.81 inside, 0.40 at l = 309 s / mask 17.8 deg below the band [0.57, 1.56] (conservative: the multipath law 0.4 m * sqrt(1 + 1/sin^2 el) overbounds high satellites by up to 1.8x, see examples/dd_error_budget.rs); NIS/row PVA 0.68-0.88, INS 0.93-0.96 (band [0.98, 1.02]): conservative for the same reason"]
+#[ignore = "fails on honest data, conservatively, measured after the base-monitor refit (6 runs x 6 variations, with the correction-error states): PVA NEES pos/dof 0.48-0.87 (inside only at l = 9 s / mask 23 deg), pos+vel 0.69-0.92, NIS/row 0.68-0.83 against [0.96, 1.04]: the PVA predicts more innovation variance than it meets, whatever the multipath prior, the Singer level or the age law (docs/findings.md, issue 14 item 5), not yet diagnosed; INS NEES pos 0.58-0.78 and pos+vel 0.78-0.91 (inside in 2 of 3 route variations), NIS/row 0.93-0.95 (band [0.98, 1.02]): the multipath law 0.4 m * sqrt(1 + 1/sin^2 el) overbounds high satellites (sigma_M0 = 0.3 gives 0.99)"]
 fn both_filters_monte_carlo_average_nees_and_nis_inside_two_sided_95pct_chi2_band() {
     let (ok, lines) = report(&variations(), Scope::TwoSided);
     assert!(ok, "{lines:#?}");
