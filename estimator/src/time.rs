@@ -10,6 +10,16 @@
 //! files carry the continuous week. [`resolve_week_10bit`] maps a 10-bit week to the
 //! continuous week nearest a reference time.
 //!
+//! Supported span: [`GpsTime::SUPPORTED_START`] (the GPS epoch, week 0) to
+//! [`GpsTime::SUPPORTED_END`] (2100-01-01 00:00:00 GPS, inside week [`MAX_WEEK`]), exclusive.
+//! The nanosecond count itself would reach 2272, but the leap-second table, the 10-bit week
+//! resolution and the calendar parsing are only meaningful near the present; the fallible
+//! constructors ([`GpsTime::try_from_week_tow`], [`GpsTime::try_from_calendar`],
+//! [`GpsTime::try_from_utc_calendar`]) return a [`TimeError`] outside it instead of wrapping
+//! (a week of 2³² times 604 800 s overflows the nanosecond count into 1964). Week rollover:
+//! every week here is continuous; a broadcast 10-bit week goes through
+//! [`resolve_week_10bit`] first.
+//!
 //! UTC appears only in output formats that require it (NMEA 0183 GGA): [`gps_minus_utc_s`]
 //! holds the leap seconds announced by IERS Bulletin C up to 2017-01-01 (GPS − UTC = 18 s;
 //! none announced since, Bulletin C 72, 2026).
@@ -24,6 +34,49 @@ const NS_PER_WEEK: i64 = 604_800 * NS_PER_S;
 /// Days from 0000-03-01 (proleptic Gregorian, civil-from-days algorithm) to 1980-01-06.
 const GPS_EPOCH_DAYS_FROM_CE: i64 = days_from_civil(1980, 1, 6);
 
+/// Last continuous GPS week (partly) inside the supported span: week 6260 starts on
+/// 2099-12-27, and [`GpsTime::SUPPORTED_END`] is 2100-01-01 00:00:00.
+pub const MAX_WEEK: i64 = 6260;
+
+/// A time this crate cannot represent or that is not a valid date.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TimeError {
+    /// Week number outside 0..=[`MAX_WEEK`].
+    #[error("GPS week {week} is outside the supported weeks 0..={MAX_WEEK} (1980-01-06 to 2099-12-31)")]
+    WeekOutOfRange {
+        /// The week as given.
+        week: i64,
+    },
+    /// Time of week outside [0, 604800) s.
+    #[error("time of week {tow_s} s is outside [0, 604800)")]
+    TowOutOfRange {
+        /// The time of week as given, s.
+        tow_s: f64,
+    },
+    /// A calendar field outside its range, or a day the month does not have.
+    #[error("{year:04}-{month:02}-{day:02} {hour:02}:{minute:02}:{second} is not a valid date and time")]
+    InvalidDate {
+        /// Year.
+        year: i32,
+        /// Month.
+        month: u32,
+        /// Day.
+        day: u32,
+        /// Hour.
+        hour: u32,
+        /// Minute.
+        minute: u32,
+        /// Second.
+        second: f64,
+    },
+    /// A valid date outside the supported span.
+    #[error("year {year} is outside the supported span 1980-01-06 to 2099-12-31 (GPS time)")]
+    OutOfSpan {
+        /// Year.
+        year: i32,
+    },
+}
+
 /// An instant of GPS system time, integer nanoseconds since 1980-01-06 00:00:00 GPS.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub struct GpsTime {
@@ -33,6 +86,92 @@ pub struct GpsTime {
 impl GpsTime {
     /// The GPS epoch, 1980-01-06 00:00:00.
     pub const EPOCH: GpsTime = GpsTime { ns: 0 };
+
+    /// First supported instant (inclusive): the GPS epoch.
+    pub const SUPPORTED_START: GpsTime = GpsTime { ns: 0 };
+    /// End of the supported span (exclusive): 2100-01-01 00:00:00 GPS.
+    pub const SUPPORTED_END: GpsTime =
+        GpsTime { ns: (days_from_civil(2100, 1, 1) - GPS_EPOCH_DAYS_FROM_CE) * 86_400 * NS_PER_S };
+
+    /// Whether `self` is inside [[`Self::SUPPORTED_START`], [`Self::SUPPORTED_END`]).
+    pub fn is_supported(self) -> bool {
+        (Self::SUPPORTED_START..Self::SUPPORTED_END).contains(&self)
+    }
+
+    /// From continuous week and time of week, checked: week in 0..=[`MAX_WEEK`], time of week
+    /// in [0, 604800) s and the instant inside the supported span.
+    pub fn try_from_week_tow(week: i64, tow_s: f64) -> Result<Self, TimeError> {
+        if !(0..=MAX_WEEK).contains(&week) {
+            return Err(TimeError::WeekOutOfRange { week });
+        }
+        if !(tow_s.is_finite() && (0.0..SECONDS_PER_WEEK).contains(&tow_s)) {
+            return Err(TimeError::TowOutOfRange { tow_s });
+        }
+        let t = Self::from_week_tow(week, tow_s);
+        if !t.is_supported() {
+            return Err(TimeError::WeekOutOfRange { week });
+        }
+        Ok(t)
+    }
+
+    /// From a GPS calendar date and time, checked: month, day (the month's own length), hour,
+    /// minute and second (in [0, 60): GPS time has no leap second) in range, and the instant
+    /// inside the supported span.
+    pub fn try_from_calendar(
+        year: i32,
+        month: u32,
+        day: u32,
+        hour: u32,
+        minute: u32,
+        second: f64,
+    ) -> Result<Self, TimeError> {
+        let bad = TimeError::InvalidDate { year, month, day, hour, minute, second };
+        if !(1..=12).contains(&month)
+            || !(1..=31).contains(&day)
+            || hour >= 24
+            || minute >= 60
+            || !(second.is_finite() && (0.0..60.0).contains(&second))
+        {
+            return Err(bad);
+        }
+        if !(1980..=2099).contains(&year) {
+            return Err(TimeError::OutOfSpan { year });
+        }
+        let t = Self::from_calendar(year, month, day, hour, minute, second);
+        // 2019-02-30 would silently roll over into March.
+        if t.to_calendar().2 != day {
+            return Err(bad);
+        }
+        if !t.is_supported() {
+            return Err(TimeError::OutOfSpan { year });
+        }
+        Ok(t)
+    }
+
+    /// From a UTC calendar date and time (as written with a trailing `Z`): the GPS instant
+    /// GPS = UTC + (GPS − UTC), checked as [`Self::try_from_calendar`], with the same IERS
+    /// table as [`gps_minus_utc_s`] looked up by the UTC date. A leap second 23:59:60 cannot
+    /// be written (second < 60).
+    pub fn try_from_utc_calendar(
+        year: i32,
+        month: u32,
+        day: u32,
+        hour: u32,
+        minute: u32,
+        second: f64,
+    ) -> Result<Self, TimeError> {
+        let utc_as_gps = Self::try_from_calendar(year, month, day, hour, minute, second)?;
+        let n = LEAP_STEPS
+            .iter()
+            .rev()
+            .find(|&&((y, m, d), _)| utc_as_gps >= GpsTime::from_calendar(y, m, d, 0, 0, 0.0))
+            .map_or(0, |&(_, n)| n);
+        let t = utc_as_gps.add_seconds(n as f64);
+        if !t.is_supported() {
+            return Err(TimeError::OutOfSpan { year });
+        }
+        Ok(t)
+    }
 
     /// From integer nanoseconds since the GPS epoch.
     pub const fn from_nanos(ns: i64) -> Self {
@@ -248,6 +387,67 @@ mod tests {
             assert_eq!(t0.seconds_since(GpsTime::from_nanos(t0.nanos() + k * NS_PER_S)), -(k as f64));
         }
         assert_eq!(t0.add_seconds(0.25).seconds_since(t0), 0.25);
+    }
+
+    /// Issue 18 item 4: week 15251 (year 2272) and week 2³² used to wrap silently (1687, 1964).
+    #[test]
+    fn unrepresentable_weeks_are_rejected() {
+        assert_eq!(GpsTime::try_from_week_tow(15_251, 0.0), Err(TimeError::WeekOutOfRange { week: 15_251 }));
+        assert_eq!(
+            GpsTime::try_from_week_tow(4_294_967_296, 0.0),
+            Err(TimeError::WeekOutOfRange { week: 4_294_967_296 })
+        );
+        assert!(GpsTime::try_from_week_tow(-1, 0.0).is_err());
+        assert!(GpsTime::try_from_week_tow(2057, 604_800.0).is_err());
+        assert!(GpsTime::try_from_week_tow(2057, f64::NAN).is_err());
+        assert_eq!(GpsTime::try_from_week_tow(0, 0.0), Ok(GpsTime::EPOCH));
+        // Week 6260 starts 2099-12-27: its first five days are in, the sixth is 2100.
+        assert!(GpsTime::try_from_week_tow(MAX_WEEK, 4.0 * 86_400.0).is_ok());
+        assert!(GpsTime::try_from_week_tow(MAX_WEEK, 5.0 * 86_400.0).is_err());
+        let last = GpsTime::SUPPORTED_END.add_seconds(-1.0).to_calendar();
+        assert_eq!((last.0, last.1, last.2), (2099, 12, 31));
+    }
+
+    #[test]
+    fn checked_calendar() {
+        let t = GpsTime::try_from_calendar(2019, 6, 13, 18, 0, 0.0).unwrap();
+        assert_eq!(t, GpsTime::from_calendar(2019, 6, 13, 18, 0, 0.0));
+        assert!(matches!(
+            GpsTime::try_from_calendar(2019, 2, 30, 0, 0, 0.0),
+            Err(TimeError::InvalidDate { .. })
+        ));
+        assert!(matches!(
+            GpsTime::try_from_calendar(2019, 6, 13, 24, 0, 0.0),
+            Err(TimeError::InvalidDate { .. })
+        ));
+        assert!(matches!(
+            GpsTime::try_from_calendar(2019, 6, 13, 0, 0, 60.0),
+            Err(TimeError::InvalidDate { .. })
+        ));
+        assert_eq!(
+            GpsTime::try_from_calendar(1979, 12, 31, 0, 0, 0.0),
+            Err(TimeError::OutOfSpan { year: 1979 })
+        );
+        assert_eq!(
+            GpsTime::try_from_calendar(2100, 1, 1, 0, 0, 0.0),
+            Err(TimeError::OutOfSpan { year: 2100 })
+        );
+        // 1980-01-01 is a valid date before the GPS epoch (1980-01-06).
+        assert!(GpsTime::try_from_calendar(1980, 1, 1, 0, 0, 0.0).is_err());
+    }
+
+    /// 2019-06-13T18:00:00Z is 18 s later in GPS time; across the 2016-12-31 step the offset
+    /// changes from 17 to 18 s.
+    #[test]
+    fn utc_calendar_adds_the_leap_seconds() {
+        let utc = GpsTime::try_from_utc_calendar(2019, 6, 13, 18, 0, 0.0).unwrap();
+        assert_eq!(utc.seconds_since(GpsTime::from_calendar(2019, 6, 13, 18, 0, 0.0)), 18.0);
+        let before = GpsTime::try_from_utc_calendar(2016, 12, 31, 23, 59, 59.0).unwrap();
+        let after = GpsTime::try_from_utc_calendar(2017, 1, 1, 0, 0, 0.0).unwrap();
+        // One UTC second apart, plus the inserted leap second.
+        assert_eq!(after.seconds_since(before), 2.0);
+        assert_eq!(before, GpsTime::from_calendar(2017, 1, 1, 0, 0, 16.0));
+        assert_eq!(GpsTime::try_from_utc_calendar(1980, 1, 6, 0, 0, 0.0), Ok(GpsTime::EPOCH));
     }
 
     #[test]
