@@ -88,3 +88,122 @@ fn rinex3_header_klobuchar_values() {
     assert_eq!(io.alpha, [4.6566e-09, 1.4901e-08, -5.9605e-08, -1.1921e-07]);
     assert_eq!(io.beta, [8.1920e+04, 9.8304e+04, -6.5536e+04, -5.2429e+05]);
 }
+
+/// Records of `sat` (RINEX 2, `%2d` PRN) in file order: (0-based first line, toe s of week,
+/// healthy).
+fn v2_records(text: &str, prn: u32) -> Vec<(usize, f64, bool)> {
+    let lines: Vec<&str> = text.lines().collect();
+    let header_end = lines.iter().position(|l| l.contains("END OF HEADER")).expect("header") + 1;
+    let field = |l: &str, k: usize| -> f64 {
+        l.get(3 + 19 * k..3 + 19 * (k + 1)).unwrap_or("").trim().replace('D', "E").parse().unwrap_or(f64::NAN)
+    };
+    (header_end..lines.len())
+        .step_by(8)
+        .filter(|&i| lines[i].get(0..2).and_then(|s| s.trim().parse::<u32>().ok()) == Some(prn))
+        .map(|i| (i, field(lines[i + 3], 0), field(lines[i + 6], 1) == 0.0))
+        .collect()
+}
+
+/// `text` with field `k` (0-based) of line `i` of the file replaced by `f(value)`.
+fn mutate(text: &str, i: usize, k: usize, f: impl Fn(f64) -> f64) -> String {
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let l = &lines[i];
+    let (a, b) = (3 + 19 * k, 3 + 19 * (k + 1));
+    let v: f64 = l[a..b].trim().replace('D', "E").parse().unwrap();
+    let new = format!("{:>19}", format!("{:.11E}", f(v)));
+    lines[i] = format!("{}{}{}", &l[..a], new, &l[b..]);
+    lines.join("\n") + "\n"
+}
+
+/// Issue 18 item 10: consecutive records of a satellite are compared at the handover. The
+/// real files raise no warning and reject nothing for it; a corrupted i0 digit (26 km), Crs
+/// (+300 m) or M0 (+1.5 µrad, a 40 m along-track shift that the 100 m midpoint check lets
+/// through) rejects the record, naming the satellite, its neighbours and the jumps.
+#[test]
+fn handover_jumps_flag_corrupted_records_and_not_real_ones() {
+    let test = "handover_jumps_flag_corrupted_records_and_not_real_ones";
+    for rel in [
+        "rinex/brdc1820.10n",
+        "rinex/brdc1830.10n",
+        "rinex/brdc1180.21n",
+        "rinex/07590920.05n",
+        "rinex/30400920.05n",
+        "rinex/ESBC00DNK_R_20201770000_01D_MN.rnx.gz",
+    ] {
+        let Some(path) = common::data_file(test, rel) else { return };
+        let nav = NavFile::read(&path).unwrap();
+        // The distribution behind HANDOVER_JUMP_TOLERANCE_M (docs/findings.md): every pair of
+        // consecutive healthy sets of a satellite, the later t_oe inside the earlier fit.
+        let mut jumps: Vec<f64> = Vec::new();
+        let mut sets: Vec<&estimator::ephemeris::BroadcastEphemeris> =
+            nav.ephemerides.iter().filter(|e| e.is_healthy()).collect();
+        sets.sort_by(|a, b| a.sat.cmp(&b.sat).then(a.toe.cmp(&b.toe)));
+        sets.dedup_by(|b, a| a.sat == b.sat && a.toe == b.toe);
+        for w in sets.windows(2) {
+            let dt_s = w[1].toe.seconds_since(w[0].toe);
+            if w[0].sat == w[1].sat && dt_s <= 0.5 * w[0].fit_interval_s {
+                jumps.push((w[0].state_at(w[1].toe).pos_m.0 - w[1].state_at(w[1].toe).pos_m.0).norm());
+            }
+        }
+        jumps.sort_by(f64::total_cmp);
+        let q = |p: f64| jumps[((jumps.len() - 1) as f64 * p).round() as usize];
+        println!(
+            "{rel}: {} handovers, jump median {:.2} m, p95 {:.2} m, p99 {:.2} m, max {:.2} m",
+            jumps.len(),
+            q(0.5),
+            q(0.95),
+            q(0.99),
+            q(1.0)
+        );
+        assert!(q(1.0) < estimator::rinex::nav::HANDOVER_JUMP_TOLERANCE_M, "{rel}");
+        assert!(nav.handover_jumps.is_empty(), "{rel}: {:?}", nav.handover_jumps);
+        assert!(
+            !nav.rejected.iter().any(|r| matches!(r.reason, RejectReason::HandoverJumps { .. })),
+            "{rel}: {:?}",
+            nav.rejected
+        );
+    }
+    let Some(path) = common::data_file(test, "rinex/brdc1820.10n") else { return };
+    let text = std::fs::read_to_string(&path).unwrap();
+    let recs = v2_records(&text, 3);
+    // A healthy G03 record with a healthy record 2 h before and after it.
+    let k = (1..recs.len() - 1)
+        .find(|&k| {
+            let (p, r, n) = (recs[k - 1], recs[k], recs[k + 1]);
+            p.2 && r.2
+                && n.2
+                && (0.0..=7200.0).contains(&(r.1 - p.1))
+                && (0.0..=7200.0).contains(&(n.1 - r.1))
+        })
+        .expect("a G03 record with both neighbours");
+    let line = recs[k].0;
+    let g03 = SatId::gps(3).unwrap();
+    // i0 (orbit line 4, field 0) +1e-3 rad: one digit, ≈ 26 km; Crs (orbit line 1, field 1)
+    // +300 m; M0 (orbit line 1, field 3) +1.5e-6 rad ≈ 40 m along track.
+    for (what, mutated) in [
+        ("i0", mutate(&text, line + 4, 0, |v| v + 1e-3)),
+        ("Crs", mutate(&text, line + 1, 1, |v| v + 300.0)),
+        ("M0", mutate(&text, line + 1, 3, |v| v + 1.5e-6)),
+    ] {
+        let nav = NavFile::parse(mutated.as_bytes()).unwrap();
+        let r = nav.rejected.iter().find(|r| r.line == line + 1).unwrap_or_else(|| {
+            panic!("{what}: record at line {} not rejected: {:?}", line + 1, nav.rejected)
+        });
+        assert_eq!(r.sat, g03);
+        let text = r.reason.to_string();
+        println!("{what}: {text}");
+        match &r.reason {
+            RejectReason::HandoverJumps { jumps_m, .. } => {
+                assert!(jumps_m.iter().all(|&j| j > 30.0), "{what}: {jumps_m:?}")
+            }
+            // Hundreds of metres and more are also beyond the midpoint neighbour check's 100 m.
+            RejectReason::InconsistentWithNeighbours { .. } => assert_ne!(what, "M0"),
+            other => panic!("{what}: {other:?}"),
+        }
+        assert!(
+            nav.handover_jumps.is_empty(),
+            "{what}: the neighbours stay unflagged: {:?}",
+            nav.handover_jumps
+        );
+    }
+}

@@ -33,6 +33,13 @@
 //!    record whose position or clock disagrees with *both* neighbours by more than
 //!    [`NEIGHBOUR_POSITION_TOLERANCE_M`] / [`NEIGHBOUR_CLOCK_TOLERANCE_M`] is rejected: one bad
 //!    upload cannot condemn a good record, because a good record always has its other neighbour.
+//! 3. *Jump at the handover* — the same both-neighbours rule at the metre level: consecutive
+//!    healthy records of a satellite are compared where the later one takes over (its t_oe,
+//!    still inside the earlier one's fit interval), position from both. A jump above
+//!    [`HANDOVER_JUMP_TOLERANCE_M`] is listed in [`NavFile::handover_jumps`] (a warning naming
+//!    satellite, epoch and size); a record that jumps against both its previous and its next
+//!    record is rejected like (2). A corrupted digit of i0 moved G03 by 26 km and Cus/Crs/Crc/Cuc
+//!    changes by up to 0.7 km, all below the 100 m of (2) at the midpoint or not caught by it.
 //!
 //! # Limitations
 //! GPS LNAV only (no CNAV, no RINEX 4 `> EPH` blocks); unhealthy records are kept (the
@@ -66,6 +73,14 @@ pub const NEIGHBOUR_POSITION_TOLERANCE_M: f64 = 100.0;
 /// reasoning as [`NEIGHBOUR_POSITION_TOLERANCE_M`]: consecutive clock uploads agree to a few
 /// ns (≈ 1 m); a corrupted a_f0 is off by µs to ms.
 pub const NEIGHBOUR_CLOCK_TOLERANCE_M: f64 = 100.0;
+/// Largest accepted orbit jump where one record takes over from the previous one, m. Both
+/// records are fits to the control segment's predictions of the same orbit, so at the
+/// handover they differ by the change of the prediction error between two uploads, metres:
+/// the GPS SPS Performance Standard (2008, §3.4) bounds the signal-in-space URE at 7.8 m
+/// (95 %), and the largest jump in the six real files of `../shared/data/rinex` (2005–2021,
+/// ~1200 handovers) is 7.0 m (docs/findings.md). 15 m is about twice both, and twenty times
+/// below the 0.3–26 km of the corrupted coefficients that went through unflagged.
+pub const HANDOVER_JUMP_TOLERANCE_M: f64 = 15.0;
 /// The transmission-time value RINEX 3 uses for "unknown".
 const TTR_UNKNOWN_S: f64 = 0.9e9;
 
@@ -88,6 +103,36 @@ pub struct NavFile {
     /// real-time and archive files do contain (IGS mail 5749 on corrupted brdc records).
     /// A file none of whose records can be read is an error instead.
     pub unreadable: Vec<UnreadableRecord>,
+    /// Orbit jumps above [`HANDOVER_JUMP_TOLERANCE_M`] between consecutive accepted records
+    /// of a satellite that did not reject either record (one-sided: the file's first or last
+    /// record, or a neighbour out of the fit interval) — warnings, in satellite/time order.
+    pub handover_jumps: Vec<HandoverJump>,
+}
+
+/// A jump of a satellite's broadcast orbit where one accepted record takes over from the
+/// previous one (screening step 3 of the module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HandoverJump {
+    /// Satellite.
+    pub sat: SatId,
+    /// The handover: the later record's t_oe.
+    pub at: GpsTime,
+    /// 1-based first line of the later record.
+    pub line: usize,
+    /// 1-based first line of the earlier record.
+    pub previous_line: usize,
+    /// 3-D position difference of the two records at `at`, m.
+    pub jump_m: f64,
+}
+
+impl fmt::Display for HandoverJump {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} record at line {} (t_oe {}): orbit jumps {:.1} m from the record at line {} (tolerance {} m)",
+            self.sat, self.line, self.at, self.jump_m, self.previous_line, HANDOVER_JUMP_TOLERANCE_M
+        )
+    }
 }
 
 /// A GPS record of the file that could not be parsed, and why.
@@ -139,6 +184,14 @@ pub enum RejectReason {
         /// Clock difference with each neighbour, c·Δt, m.
         clock_diff_m: [f64; 2],
     },
+    /// Its orbit jumps at both handovers: from the previous record at its own t_oe, and to
+    /// the next record at the next t_oe (screening step 3).
+    HandoverJumps {
+        /// File lines of the previous and the next record.
+        neighbour_lines: [usize; 2],
+        /// The two jumps, m.
+        jumps_m: [f64; 2],
+    },
 }
 
 impl fmt::Display for RejectReason {
@@ -151,6 +204,11 @@ impl fmt::Display for RejectReason {
                 f,
                 "disagrees with the records at lines {} and {}: position {:.1} m / {:.1} m, clock {:.1} m / {:.1} m",
                 neighbour_lines[0], neighbour_lines[1], position_diff_m[0], position_diff_m[1], clock_diff_m[0], clock_diff_m[1]
+            ),
+            RejectReason::HandoverJumps { neighbour_lines, jumps_m } => write!(
+                f,
+                "orbit jumps {:.1} m from the record at line {} and {:.1} m to the record at line {} at the handovers (tolerance {} m)",
+                jumps_m[0], neighbour_lines[0], jumps_m[1], neighbour_lines[1], HANDOVER_JUMP_TOLERANCE_M
             ),
         }
     }
@@ -480,7 +538,9 @@ impl NavFile {
                 None => kept.push((ln, e)),
             }
         }
-        let inconsistent = cross_check(&kept);
+        let mut inconsistent = cross_check(&kept);
+        let (jumping, handover_jumps) = handover_check(&kept, &inconsistent);
+        inconsistent.extend(jumping);
         let mut ephemerides = Vec::with_capacity(kept.len());
         for (i, (ln, e)) in kept.into_iter().enumerate() {
             match inconsistent.iter().find(|(k, _)| *k == i) {
@@ -495,7 +555,7 @@ impl NavFile {
             }
         }
         rejected.sort_by_key(|r| r.line);
-        Ok(NavFile { version, iono, ephemerides, rejected, skipped_records, unreadable })
+        Ok(NavFile { version, iono, ephemerides, rejected, skipped_records, unreadable, handover_jumps })
     }
 }
 
@@ -662,7 +722,7 @@ fn near(t: GpsTime, reference: GpsTime) -> GpsTime {
 fn implausible(e: &BroadcastEphemeris) -> Option<RejectReason> {
     use std::f64::consts::PI;
     let sc = PI; // semicircles → rad
-    let checks: [(&'static str, f64, f64, f64); 17] = [
+    let checks: [(&'static str, f64, f64, f64); 18] = [
         // Physical GPS orbit: a = 26 560 km ± 1 000 km (all GPS orbits, incl. the eccentric
         // SVN 23/49 era, sit within a few km of the 12 h repeat-track radius).
         ("sqrt(A)", e.sqrt_a_sqrt_m, 25_560e3f64.sqrt(), 27_560e3f64.sqrt()),
@@ -684,6 +744,9 @@ fn implausible(e: &BroadcastEphemeris) -> Option<RejectReason> {
         ("Cuc", e.cuc_rad.abs().max(e.cus_rad.abs()), 0.0, 2f64.powi(-14)),
         ("Cic", e.cic_rad.abs().max(e.cis_rad.abs()), 0.0, 2f64.powi(-14)),
         ("TGD", e.tgd_s, -2f64.powi(-24), 2f64.powi(-24)),
+        // IS-GPS-200 §20.3.4.4: fit intervals of 4 h up to 98 h (extended operations); a
+        // larger value would only size the simulator's error grid.
+        ("fit interval", e.fit_interval_s, 4.0 * 3600.0, 98.0 * 3600.0),
     ];
     // Angles can legitimately be ±π exactly after rounding; allow a hair.
     checks
@@ -748,6 +811,62 @@ fn cross_check(recs: &[(usize, BroadcastEphemeris)]) -> Vec<(usize, RejectReason
         }
     }
     out
+}
+
+/// Screening step 3: jumps between consecutive healthy records of a satellite at the
+/// handover (the later t_oe, inside the earlier record's fit interval), among `recs` minus
+/// those already rejected (`excluded`). Returns the records that jump at both handovers, to
+/// reject, and the remaining one-sided jumps, to warn about.
+fn handover_check(
+    recs: &[(usize, BroadcastEphemeris)],
+    excluded: &[(usize, RejectReason)],
+) -> (Vec<(usize, RejectReason)>, Vec<HandoverJump>) {
+    let mut order: Vec<usize> = (0..recs.len())
+        .filter(|&i| recs[i].1.is_healthy() && !excluded.iter().any(|(k, _)| *k == i))
+        .collect();
+    order.sort_by(|&i, &j| {
+        recs[i].1.sat.cmp(&recs[j].1.sat).then(recs[i].1.toe.cmp(&recs[j].1.toe)).then(i.cmp(&j))
+    });
+    // Distinct sets only: a set repeated by several stations is one record here.
+    order.dedup_by(|&mut j, &mut i| same_set(&recs[i].1, &recs[j].1));
+    // jump[k]: from order[k-1] to order[k], when comparable.
+    let jump_at = |k: usize| -> Option<f64> {
+        let (a, b) = (&recs[order[k - 1]].1, &recs[order[k]].1);
+        let dt_s = b.toe.seconds_since(a.toe);
+        (a.sat == b.sat && dt_s >= 0.0 && dt_s <= 0.5 * a.fit_interval_s)
+            .then(|| (a.state_at(b.toe).pos_m.0 - b.state_at(b.toe).pos_m.0).norm())
+    };
+    let jumps: Vec<Option<f64>> = (0..order.len()).map(|k| if k == 0 { None } else { jump_at(k) }).collect();
+    // NaN (a non-finite orbit) counts as a jump.
+    let big = |j: Option<f64>| j.is_some_and(|d| d.is_nan() || d > HANDOVER_JUMP_TOLERANCE_M);
+    let mut reject = Vec::new();
+    let mut culprit = vec![false; order.len()];
+    for k in 1..order.len().saturating_sub(1) {
+        if big(jumps[k]) && big(jumps[k + 1]) {
+            culprit[k] = true;
+            reject.push((
+                order[k],
+                RejectReason::HandoverJumps {
+                    neighbour_lines: [recs[order[k - 1]].0, recs[order[k + 1]].0],
+                    jumps_m: [jumps[k].unwrap_or(f64::NAN), jumps[k + 1].unwrap_or(f64::NAN)],
+                },
+            ));
+        }
+    }
+    let mut warn = Vec::new();
+    for k in 1..order.len() {
+        if big(jumps[k]) && !culprit[k] && !culprit[k - 1] {
+            let (pl, (ln, e)) = (recs[order[k - 1]].0, &recs[order[k]]);
+            warn.push(HandoverJump {
+                sat: e.sat,
+                at: e.toe,
+                line: *ln,
+                previous_line: pl,
+                jump_m: jumps[k].unwrap_or(f64::NAN),
+            });
+        }
+    }
+    (reject, warn)
 }
 
 #[cfg(test)]
