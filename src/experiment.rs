@@ -93,6 +93,8 @@ pub struct Prepared {
 pub fn prepare(sc: &Scenario) -> Result<Prepared, ExperimentError> {
     let (store, file_klobuchar) =
         load_ephemerides(&sc.constellation, sc.time.start, sc.time.duration_s).map_err(setup)?;
+    // A sky without a fix anywhere would only end in "no epochs to summarize": name the mask.
+    sc.check_visibility(&store).map_err(|e| setup(format!("{}: {}", e.field, e.message)))?;
     let mut cfg = WorldConfig::from_scenario(sc);
     if let Some(k) = file_klobuchar {
         cfg.klobuchar = k;
@@ -181,7 +183,7 @@ pub fn warmup_s(prepared: &Prepared) -> f64 {
 
 /// [`warmup_s`] before simulating: from the correction settings and the run's length.
 pub fn warmup_for_s(corrections: &estimator::dgnss::CorrectionConfig, duration_s: f64) -> f64 {
-    corrections.window_s.min(0.5 * duration_s)
+    sim::scenario::warmup_for_s(corrections, duration_s)
 }
 
 #[cfg(test)]

@@ -180,7 +180,7 @@ impl LatencyModel {
 
 /// Packet loss process.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
-#[serde(tag = "model", rename_all = "kebab-case", deny_unknown_fields)]
+#[serde(tag = "model", rename_all = "kebab-case", from = "LossModelRaw")]
 pub enum LossModel {
     /// Nothing is lost (except in outages).
     #[default]
@@ -201,6 +201,29 @@ pub enum LossModel {
         /// Loss probability in the bad state.
         loss_bad: f64,
     },
+}
+
+/// [`LossModel`] as written. `none` is an empty *struct* variant: serde ignores every key
+/// next to the tag of a unit variant even under `deny_unknown_fields`, so `model = "none"`
+/// with `p = 0.5` (a typo'd model name's parameters) would pass silently.
+#[derive(Deserialize)]
+#[serde(tag = "model", rename_all = "kebab-case", deny_unknown_fields)]
+enum LossModelRaw {
+    None {},
+    Bernoulli { p: f64 },
+    GilbertElliott { p_good_to_bad: f64, p_bad_to_good: f64, loss_good: f64, loss_bad: f64 },
+}
+
+impl From<LossModelRaw> for LossModel {
+    fn from(r: LossModelRaw) -> Self {
+        match r {
+            LossModelRaw::None {} => Self::None,
+            LossModelRaw::Bernoulli { p } => Self::Bernoulli { p },
+            LossModelRaw::GilbertElliott { p_good_to_bad, p_bad_to_good, loss_good, loss_bad } => {
+                Self::GilbertElliott { p_good_to_bad, p_bad_to_good, loss_good, loss_bad }
+            }
+        }
+    }
 }
 
 impl LossModel {
@@ -657,5 +680,19 @@ mod tests {
         .unwrap();
         assert!(ChannelConfig::try_from(raw).is_ok());
         assert!(toml::from_str::<RawChannelConfig>("[latency]\nmodel = \"fixed\"\nlatncy_s = 3.0\n").is_err());
+    }
+
+    /// Issue 18 item 8: `model = "none"` rejected nothing next to it.
+    #[test]
+    fn loss_none_rejects_unknown_keys() {
+        let e = toml::from_str::<RawChannelConfig>("[loss]\nmodel = \"none\"\np = 0.5\n").unwrap_err();
+        assert!(e.message().contains("unknown field `p`"), "{e}");
+        let ok: RawChannelConfig = toml::from_str("[loss]\nmodel = \"none\"\n").unwrap();
+        assert_eq!(ok.loss, LossModel::None);
+        let b: RawChannelConfig = toml::from_str("[loss]\nmodel = \"bernoulli\"\np = 0.5\n").unwrap();
+        assert_eq!(b.loss, LossModel::Bernoulli { p: 0.5 });
+        assert!(
+            toml::from_str::<RawChannelConfig>("[loss]\nmodel = \"bernoulli\"\np = 0.5\nq = 1\n").is_err()
+        );
     }
 }

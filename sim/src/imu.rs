@@ -375,6 +375,7 @@ pub struct ImuConfigRaw {
     pub grade: String,
     /// GNSS antenna phase centre relative to the IMU reference point, body axes
     /// (forward, right, down), m.
+    #[serde(deserialize_with = "crate::validation::exact_array")]
     pub antenna_lever_arm_m: [f64; 3],
     /// 1σ of the per-axis constant accelerometer turn-on bias, m/s² (0 = none).
     pub turn_on_bias_accel_m_s2: f64,
@@ -424,13 +425,15 @@ impl TryFrom<ImuConfigRaw> for ImuConfig {
         spec.gyro.turn_on_bias_sigma = r.turn_on_bias_gyro_deg_s * DEG;
         spec.accel.scale_factor_sigma = r.scale_factor_ppm * 1e-6;
         spec.gyro.scale_factor_sigma = r.scale_factor_ppm * 1e-6;
-        for (field, v) in [
-            ("turn_on_bias_accel_m_s2", r.turn_on_bias_accel_m_s2),
-            ("turn_on_bias_gyro_deg_s", r.turn_on_bias_gyro_deg_s),
-            ("scale_factor_ppm", r.scale_factor_ppm),
+        // Physical ranges: consumer MEMS data sheets give turn-on biases of tens of mg and a
+        // few deg/s and scale-factor errors of a few per cent; the bounds sit above those.
+        for (field, v, max, why) in [
+            ("turn_on_bias_accel_m_s2", r.turn_on_bias_accel_m_s2, 1.0, "must be in [0, 1] m/s²"),
+            ("turn_on_bias_gyro_deg_s", r.turn_on_bias_gyro_deg_s, 10.0, "must be in [0, 10] deg/s"),
+            ("scale_factor_ppm", r.scale_factor_ppm, 1e5, "must be in [0, 100000] ppm"),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(ImuError::BadParameter { field, value: v, why: "must be finite and ≥ 0" });
+            if !(v.is_finite() && (0.0..=max).contains(&v)) {
+                return Err(ImuError::BadParameter { field, value: v, why });
             }
         }
         spec.validate()?;

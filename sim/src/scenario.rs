@@ -232,21 +232,29 @@ impl TimeSpan {
     }
 }
 
-/// Parse a GPS time written as `YYYY-MM-DDThh:mm:ss[.fff]` (GPS time scale) or `WEEK:TOW`.
+/// Parse a time written as `YYYY-MM-DDThh:mm:ss[.fff]` (GPS time scale), the same with a
+/// trailing `Z` (UTC, converted to GPS time with the leap seconds of
+/// [`estimator::time::gps_minus_utc_s`]'s table), or `WEEK:TOW` (continuous GPS week). Only
+/// the span [`GpsTime::SUPPORTED_START`] … [`GpsTime::SUPPORTED_END`] (1980-01-06 to
+/// 2099-12-31) is accepted ([`estimator::time::TimeError`]).
 pub fn parse_gps_time(text: &str) -> Result<GpsTime, String> {
     let t = text.trim();
-    let bad = || format!("{text:?} is not a GPS time (\"YYYY-MM-DDThh:mm:ss\" or \"WEEK:TOW\")");
+    let bad = || {
+        format!("{text:?} is not a time (\"YYYY-MM-DDThh:mm:ss\" GPS, the same ending in Z for UTC, or \"WEEK:TOW\")")
+    };
+    let why = |e: estimator::time::TimeError| format!("{text:?}: {e}");
     if let Some((w, tow)) = t.split_once(':').filter(|(w, _)| !w.contains('-')) {
         let week: i64 = w.trim().parse().map_err(|_| bad())?;
         let tow_s: f64 = tow.trim().parse().map_err(|_| bad())?;
-        if week < 0 || !(0.0..604_800.0).contains(&tow_s) {
-            return Err(format!("{text:?}: week must be ≥ 0 and time of week in [0, 604800) s"));
-        }
-        return Ok(GpsTime::from_week_tow(week, tow_s));
+        return GpsTime::try_from_week_tow(week, tow_s).map_err(why);
     }
     let (date, time) = t.split_once(['T', ' ']).ok_or_else(bad)?;
+    let (time, utc) = match time.strip_suffix('Z') {
+        Some(rest) => (rest, true),
+        None => (time, false),
+    };
     let d: Vec<&str> = date.split('-').collect();
-    let hms: Vec<&str> = time.trim_end_matches('Z').split(':').collect();
+    let hms: Vec<&str> = time.split(':').collect();
     if d.len() != 3 || hms.len() != 3 {
         return Err(bad());
     }
@@ -256,32 +264,70 @@ pub fn parse_gps_time(text: &str) -> Result<GpsTime, String> {
     let hour: u32 = hms[0].parse().map_err(|_| bad())?;
     let minute: u32 = hms[1].parse().map_err(|_| bad())?;
     let second: f64 = hms[2].parse().map_err(|_| bad())?;
-    let ok = (1980..=2200).contains(&year)
-        && (1..=12).contains(&month)
-        && (1..=31).contains(&day)
-        && hour < 24
-        && minute < 60
-        && (0.0..60.0).contains(&second);
-    if !ok {
-        return Err(bad());
+    if utc {
+        GpsTime::try_from_utc_calendar(year, month, day, hour, minute, second).map_err(why)
+    } else {
+        GpsTime::try_from_calendar(year, month, day, hour, minute, second).map_err(why)
     }
-    let g = GpsTime::from_calendar(year, month, day, hour, minute, second);
-    // Reject dates like 2019-02-30 that the day count would silently roll over.
-    if g.to_calendar().2 != day {
-        return Err(bad());
-    }
-    if g < GpsTime::EPOCH {
-        return Err(format!("{text:?} is before the GPS epoch"));
-    }
-    Ok(g)
 }
 
-fn positive_rate(field: &str, v: Option<f64>, default: f64) -> Result<f64, FieldError> {
+/// Longest scenario, s: one day, the span of a daily broadcast navigation file (and of the
+/// nominal constellation's uploads).
+pub const MAX_DURATION_S: f64 = 86_400.0;
+/// GNSS epoch rate range, Hz: 0.1 Hz keeps epochs closer than the INS's 30 s gap limit;
+/// 20 Hz is above what L1 consumer receivers output (u-blox M8: 10 Hz, F9: 20 Hz).
+pub const GNSS_RATE_RANGE_HZ: (f64, f64) = (0.1, 20.0);
+/// IMU rate range, Hz. The strapdown mechanisation integrates one increment per sample
+/// with a first-order attitude update, whose error grows with the angle turned per step
+/// (Groves 2013, ch. 5): at 50 Hz a 0.5 rad/s U-turn is 10 mrad per step; below that the
+/// INS's results stop meaning anything (0.001 Hz still printed some). 2000 Hz is above any
+/// MEMS unit's output rate (ADIS16360: 819.2 Hz internal sampling).
+pub const IMU_RATE_RANGE_HZ: (f64, f64) = (50.0, 2000.0);
+/// Most GNSS epochs a scenario may have (each holds both receivers' observations and the
+/// world's truth, ≈ [`GNSS_EPOCH_BYTES`]): a day at 1 Hz.
+pub const MAX_GNSS_EPOCHS: u64 = 100_000;
+/// Approximate memory of one simulated GNSS epoch, bytes (both receivers, ~12 satellites,
+/// truth ledger and filter records; `run` on the default scenario peaks at ≈ 70 MB).
+pub const GNSS_EPOCH_BYTES: u64 = 16 * 1024;
+/// Most IMU samples a scenario may have: the record is held twice (simulated and replayed),
+/// 64 bytes per sample each, so ≈ 1 GiB.
+pub const MAX_IMU_SAMPLES: u64 = 8_000_000;
+/// Memory per IMU sample, bytes (two 64-byte copies).
+pub const IMU_SAMPLE_BYTES: u64 = 128;
+
+/// What a scenario will make the world and the filters hold, estimated before simulating.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WorkEstimate {
+    /// GNSS epochs, ⌊duration · rate⌋ + 1.
+    pub gnss_epochs: u64,
+    /// IMU samples, ⌈duration · rate⌉ + 1.
+    pub imu_samples: u64,
+    /// Estimated memory of both records, bytes.
+    pub bytes: u64,
+}
+
+fn mib(bytes: f64) -> String {
+    format!("{:.0} MiB", bytes / (1024.0 * 1024.0))
+}
+
+impl TimeSpan {
+    /// The work this span sizes (saturating: only meaningful for a span within the limits).
+    pub fn work_estimate(&self) -> WorkEstimate {
+        let gnss_epochs = (self.duration_s * self.gnss_rate_hz).floor() as u64 + 1;
+        let imu_samples = (self.duration_s * self.imu_rate_hz).ceil() as u64 + 1;
+        let bytes = gnss_epochs
+            .saturating_mul(GNSS_EPOCH_BYTES)
+            .saturating_add(imu_samples.saturating_mul(IMU_SAMPLE_BYTES));
+        WorkEstimate { gnss_epochs, imu_samples, bytes }
+    }
+}
+
+fn rate_in(field: &str, v: Option<f64>, default: f64, (lo, hi): (f64, f64)) -> Result<f64, FieldError> {
     let v = v.unwrap_or(default);
-    if v.is_finite() && v > 0.0 {
+    if v.is_finite() && (lo..=hi).contains(&v) {
         Ok(v)
     } else {
-        Err(FieldError::new(field, format!("{v} must be finite and > 0")))
+        Err(FieldError::new(field, format!("{v} Hz is outside [{lo}, {hi}] Hz")))
     }
 }
 
@@ -290,6 +336,7 @@ impl TryFrom<TimeRaw> for TimeSpan {
     fn try_from(raw: TimeRaw) -> Result<Self, FieldError> {
         let start = parse_gps_time(raw.start.as_deref().unwrap_or(DEFAULT_START))
             .map_err(|m| FieldError::new("start", m))?;
+        let limit_field = if raw.duration_s.is_none() && raw.end.is_some() { "end" } else { "duration_s" };
         let duration_s = match (raw.duration_s, raw.end) {
             (Some(_), Some(_)) => {
                 return Err(FieldError::new("end", "give either duration_s or end, not both".into()))
@@ -310,12 +357,62 @@ impl TryFrom<TimeRaw> for TimeSpan {
                 d
             }
         };
-        Ok(Self {
-            start,
-            duration_s,
-            gnss_rate_hz: positive_rate("gnss_rate_hz", raw.gnss_rate_hz, DEFAULT_GNSS_RATE_HZ)?,
-            imu_rate_hz: positive_rate("imu_rate_hz", raw.imu_rate_hz, DEFAULT_IMU_RATE_HZ)?,
-        })
+        if duration_s > MAX_DURATION_S {
+            return Err(FieldError::new(
+                limit_field,
+                format!(
+                    "{duration_s} s is longer than the limit of {MAX_DURATION_S} s (one day; it would be ≈ {:.3e} GNSS epochs)",
+                    duration_s * raw.gnss_rate_hz.unwrap_or(DEFAULT_GNSS_RATE_HZ)
+                ),
+            ));
+        }
+        if !start.add_seconds(duration_s).is_supported() {
+            return Err(FieldError::new(limit_field, "the run would end after 2099-12-31 (GPS time)".into()));
+        }
+        let gnss_rate_hz =
+            rate_in("gnss_rate_hz", raw.gnss_rate_hz, DEFAULT_GNSS_RATE_HZ, GNSS_RATE_RANGE_HZ)?;
+        let imu_rate_hz = rate_in("imu_rate_hz", raw.imu_rate_hz, DEFAULT_IMU_RATE_HZ, IMU_RATE_RANGE_HZ)?;
+        // The IMU clock counts whole nanoseconds (crate::imu::ImuSimulator): 100.5 Hz has a
+        // 9 950 248.76 ns period and is refused there, after the world has been simulated.
+        let period_ns = 1e9 / imu_rate_hz;
+        if (period_ns - period_ns.round()).abs() > 1e-6 {
+            return Err(FieldError::new(
+                "imu_rate_hz",
+                format!("{imu_rate_hz} Hz has a {period_ns:.3} ns period: it must be a whole number of ns (e.g. 100, 200, 400 Hz)"),
+            ));
+        }
+        if 1.0 / gnss_rate_hz > duration_s {
+            return Err(FieldError::new(
+                "gnss_rate_hz",
+                format!(
+                    "{gnss_rate_hz} Hz gives one epoch in the {duration_s} s run: at least two are needed"
+                ),
+            ));
+        }
+        let span = Self { start, duration_s, gnss_rate_hz, imu_rate_hz };
+        let w = span.work_estimate();
+        if w.gnss_epochs > MAX_GNSS_EPOCHS {
+            return Err(FieldError::new(
+                limit_field,
+                format!(
+                    "{duration_s} s at gnss_rate_hz {gnss_rate_hz} is {} GNSS epochs (≈ {}), above the limit of {MAX_GNSS_EPOCHS}",
+                    w.gnss_epochs,
+                    mib((w.gnss_epochs * GNSS_EPOCH_BYTES) as f64)
+                ),
+            ));
+        }
+        if w.imu_samples > MAX_IMU_SAMPLES {
+            return Err(FieldError::new(
+                limit_field,
+                format!(
+                    "{duration_s} s at imu_rate_hz {imu_rate_hz} is {} IMU samples (≈ {}), above the limit of {MAX_IMU_SAMPLES} (≈ {})",
+                    w.imu_samples,
+                    mib((w.imu_samples * IMU_SAMPLE_BYTES) as f64),
+                    mib((MAX_IMU_SAMPLES * IMU_SAMPLE_BYTES) as f64)
+                ),
+            ));
+        }
+        Ok(span)
     }
 }
 
@@ -429,8 +526,9 @@ impl TryFrom<RoverRaw> for RoverSection {
     fn try_from(raw: RoverRaw) -> Result<Self, FieldError> {
         let position = site_from(raw.lat_deg, raw.lon_deg, raw.h_m, DEFAULT_ROVER_LLH)?;
         let heading = raw.heading_deg.unwrap_or(0.0);
-        if !heading.is_finite() {
-            return Err(FieldError::new("heading_deg", format!("{heading} must be finite")));
+        // One turn either way: 1e300° is finite but reduces to an arbitrary angle.
+        if !(heading.is_finite() && (-360.0..=360.0).contains(&heading)) {
+            return Err(FieldError::new("heading_deg", format!("{heading} must be in [-360, 360] deg")));
         }
         Ok(Self::Parked { position, heading_rad: heading.to_radians() })
     }
@@ -448,8 +546,10 @@ impl Default for RoverSection {
 #[serde(deny_unknown_fields)]
 pub struct IonosphereRaw {
     /// Klobuchar α₀…α₃ (s, s/semicircle, s/semicircle², s/semicircle³).
+    #[serde(default, deserialize_with = "crate::validation::exact_array_opt")]
     pub klobuchar_alpha: Option<[f64; 4]>,
     /// Klobuchar β₀…β₃ (s, s/semicircle, s/semicircle², s/semicircle³).
+    #[serde(default, deserialize_with = "crate::validation::exact_array_opt")]
     pub klobuchar_beta: Option<[f64; 4]>,
 }
 
@@ -595,15 +695,22 @@ impl Scenario {
         Ok(sc)
     }
 
-    /// Validate the raw sections.
+    /// Validate the raw sections, then what only the whole scenario can check
+    /// ([`Scenario::cross_check`]).
     pub fn from_raw(raw: ScenarioRaw, file: &Path) -> Result<Self, FieldError> {
-        let name = match raw.name {
-            Some(n) if n.trim().is_empty() => {
-                return Err(FieldError::new("name", "must not be empty".into()))
-            }
-            Some(n) => n,
-            None => file.file_stem().map_or("scenario".to_string(), |s| s.to_string_lossy().into_owned()),
+        let name = match &raw.name {
+            Some(n) => check_name(n)?,
+            // A file stem is not checked by the user: keep its safe characters only.
+            None => file.file_stem().map(|s| safe_name(&s.to_string_lossy())).unwrap_or_default(),
         };
+        let name = if name.is_empty() { "scenario".to_string() } else { name };
+        let sc = Self::sections(raw, name)?;
+        sc.cross_check()?;
+        Ok(sc)
+    }
+
+    /// The sections validated one by one.
+    fn sections(raw: ScenarioRaw, name: String) -> Result<Self, FieldError> {
         Ok(Self {
             name,
             seed: raw.seed,
@@ -640,6 +747,89 @@ impl Scenario {
         })
     }
 
+    /// Checks across sections, so that `check` refuses what `run` would fail on later: the
+    /// route must last the scenario, a fixed correction latency must leave epochs to analyse.
+    fn cross_check(&self) -> Result<(), FieldError> {
+        if self.route.is_some() {
+            // Planning the route is cheap (no sampling): its length depends on the traffic
+            // draws, so the actual trajectory decides.
+            let traj = self.rover_trajectory().map_err(|e| route_field_error(e).prefixed("route"))?;
+            let covered_s = traj.duration_s();
+            if self.time.duration_s > covered_s + 1e-9 {
+                let min_s = self.route.as_ref().map_or(0.0, |r| r.values().min_duration_s);
+                return Err(FieldError::new(
+                    "time.duration_s",
+                    format!(
+                        "{} s is longer than the route's drive ({covered_s:.3} s with route.min_duration_s = {min_s}): raise route.min_duration_s or shorten the run",
+                        self.time.duration_s
+                    ),
+                ));
+            }
+        }
+        if let crate::channel::LatencyModel::Fixed { latency_s } = self.channel.latency {
+            check_analysis_span(self, latency_s)
+                .map_err(|m| FieldError::new("channel.latency.latency_s", m))?;
+        }
+        Ok(())
+    }
+
+    /// Where the rover starts: the route's start, or the parked position.
+    pub fn rover_start(&self) -> Geodetic {
+        match &self.route {
+            Some(r) => r.start(),
+            None => self.rover.start_position(),
+        }
+    }
+
+    /// The elevation mask in force (the higher of the world's and the filters') and the
+    /// field that sets it.
+    pub fn effective_mask(&self) -> (f64, &'static str) {
+        let world = self.constellation.elevation_mask_rad;
+        let filter = self.filter.raw().elevation_mask_deg.to_radians();
+        if filter > world {
+            (filter, "filter.elevation_mask_deg")
+        } else {
+            (world, "constellation.elevation_mask_deg")
+        }
+    }
+
+    /// Refuse a sky with no position fix anywhere in the run: fewer than 4 satellites of
+    /// `store` above the mask in force ([`Self::effective_mask`]) at every one of up to 600
+    /// evenly spaced epochs, seen from the rover's start (the filters would then solve
+    /// nothing and `run` end in "no epochs"). Returns the largest count seen.
+    pub fn check_visibility(
+        &self,
+        store: &estimator::ephemeris::EphemerisStore,
+    ) -> Result<usize, FieldError> {
+        let (mask_rad, field) = self.effective_mask();
+        let site = self.rover_start();
+        let step_s = (1.0 / self.time.gnss_rate_hz).max(self.time.duration_s / 600.0);
+        let n = (self.time.duration_s / step_s).floor() as usize + 1;
+        let max = (0..n)
+            .map(|k| {
+                let t = self.time.start.add_seconds(k as f64 * step_s);
+                crate::constellation::visible_satellites(store, &site, t, mask_rad).len()
+            })
+            .max()
+            .unwrap_or(0);
+        if max < 4 {
+            return Err(FieldError::new(
+                field,
+                format!(
+                    "{:.1} deg: at most {max} satellites are above it during the run (a position needs 4)",
+                    mask_rad.to_degrees()
+                ),
+            ));
+        }
+        Ok(max)
+    }
+
+    /// The base warm-up excluded from statistics: the line-fit window L (seed §VI-A), at
+    /// most half the run.
+    pub fn warmup_s(&self) -> f64 {
+        warmup_for_s(&self.corrections, self.time.duration_s)
+    }
+
     /// The rover's truth trajectory (IMU reference point): the street route if `[route]` is
     /// present (traffic from the stream `"route/traffic"` of the scenario seed), else parked
     /// at `[rover]`. The antenna is at `imu.antenna_lever_arm_b_m` from it
@@ -652,6 +842,75 @@ impl Scenario {
             }
             None => Ok(Box::new(self.rover.trajectory(&self.time))),
         }
+    }
+}
+
+/// [`Scenario::warmup_s`] from the correction settings and the run's length (before a
+/// scenario exists, e.g. for a sweep's latencies).
+pub fn warmup_for_s(corrections: &CorrectionConfig, duration_s: f64) -> f64 {
+    corrections.window_s.min(0.5 * duration_s)
+}
+
+/// Whether a fixed correction latency leaves epochs to analyse: the statistics start at the
+/// warm-up plus the latency (a correction issued at t₀ ≥ L reaches the rover at t₀ + ℓ) and
+/// must start before the last epoch. The message names the span, for the CLI's `--latency`.
+pub fn check_analysis_span(sc: &Scenario, latency_s: f64) -> Result<(), String> {
+    let warmup_s = sc.warmup_s();
+    let last_epoch_s = ((sc.time.duration_s * sc.time.gnss_rate_hz).floor()) / sc.time.gnss_rate_hz;
+    if warmup_s + latency_s >= last_epoch_s {
+        return Err(format!(
+            "latency {latency_s} s after the {warmup_s} s warm-up leaves no epoch to analyse: the analysed span starts at {} s and the last epoch is at {last_epoch_s} s (time.duration_s = {})",
+            warmup_s + latency_s,
+            sc.time.duration_s
+        ));
+    }
+    Ok(())
+}
+
+/// Characters allowed in a scenario name: it becomes a directory under `out/`.
+fn is_name_char(c: char) -> bool {
+    c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-')
+}
+
+/// A written `name`: only `[A-Za-z0-9._-]`, not `.` or `..` (it becomes `out/<name>/`, so
+/// `"../../escape"`, an absolute path or a newline would write elsewhere).
+fn check_name(n: &str) -> Result<String, FieldError> {
+    if n.is_empty() {
+        return Err(FieldError::new("name", "must not be empty".into()));
+    }
+    if let Some(c) = n.chars().find(|&c| !is_name_char(c)) {
+        return Err(FieldError::new(
+            "name",
+            format!("{n:?} contains {c:?}: only letters, digits, '.', '_' and '-' are allowed"),
+        ));
+    }
+    if n == "." || n == ".." {
+        return Err(FieldError::new("name", format!("{n:?} is not a name (it is a directory reference)")));
+    }
+    if n.len() > 100 {
+        return Err(FieldError::new("name", format!("{} characters: at most 100", n.len())));
+    }
+    Ok(n.to_string())
+}
+
+/// A file stem made safe for a name: other characters become `_`, `.`/`..` become empty.
+fn safe_name(stem: &str) -> String {
+    let s: String = stem.chars().take(100).map(|c| if is_name_char(c) { c } else { '_' }).collect();
+    if s == "." || s == ".." {
+        String::new()
+    } else {
+        s
+    }
+}
+
+/// `dir/name` for a scenario name, refusing anything but one plain path component (the
+/// names [`Scenario`] validates always pass; a hand-built one that does not falls back to
+/// `dir/scenario`).
+pub fn output_dir(dir: &Path, name: &str) -> PathBuf {
+    let mut comps = Path::new(name).components();
+    match (comps.next(), comps.next()) {
+        (Some(std::path::Component::Normal(c)), None) if check_name(name).is_ok() => dir.join(c),
+        _ => dir.join("scenario"),
     }
 }
 
@@ -789,6 +1048,21 @@ mod tests {
         assert!(parse_gps_time("1590:700000").is_err());
     }
 
+    /// Issue 18 item 4: weeks the nanosecond count cannot hold, and UTC written with `Z`.
+    #[test]
+    fn gps_time_span_and_utc() {
+        assert!(parse_gps_time("-1:0").is_err());
+        for bad in ["4294967296:0", "15251:0", "2100-01-01T00:00:00", "1980-01-05T00:00:00"] {
+            let e = parse_gps_time(bad).expect_err(bad);
+            assert!(e.contains("supported"), "{bad}: {e}");
+        }
+        let gps = parse_gps_time("2019-06-13T18:00:00").unwrap();
+        let utc = parse_gps_time("2019-06-13T18:00:00Z").unwrap();
+        assert_eq!(utc.seconds_since(gps), 18.0, "GPS − UTC = 18 s in 2019");
+        assert!(parse_gps_time("2019-06-13T18:00:00+01:00").is_err());
+        assert!(parse_gps_time("2019-06-13T18:00:00ZZ").is_err());
+    }
+
     #[test]
     fn corrections_and_channel_sections() {
         let text = "seed = 1\n[corrections]\nwindow_s = 300.0\nkind = \"rtcm\"\n[channel]\noutages = [{ start_s = 10.0, end_s = 310.0 }]\n[channel.latency]\nmodel = \"uniform\"\nmin_s = 0.0\nmax_s = 20.0\n[channel.loss]\nmodel = \"bernoulli\"\np = 0.1\n";
@@ -831,6 +1105,145 @@ mod tests {
         assert!(
             Scenario::from_toml_str("seed = 1\n[corrections]\nwindow = 3.0\n", Path::new("x.toml")).is_err()
         );
+    }
+
+    /// `(field, message)` of a scenario text that must be refused.
+    fn refused(text: &str) -> (String, String) {
+        match Scenario::from_toml_str(text, Path::new("x.toml")) {
+            Err(ScenarioError::Invalid { field, message, .. })
+            | Err(ScenarioError::Parse { field, message, .. }) => (field, message),
+            other => panic!("{text:?} must be refused, got {other:?}"),
+        }
+    }
+
+    /// Issue 18 items 1–2: every input that sizes work is bounded, refused at load in well
+    /// under a second with the field, the limit and (for counts) the estimate.
+    #[test]
+    fn work_sizing_inputs_are_bounded() {
+        let cases: [(&str, &str, &str); 9] = [
+            ("[errors.orbit]\ngrid_step_s = 1e-300\n", "errors.orbit.grid_step_s", "[1, 600]"),
+            ("[errors.orbit]\ngrid_step_s = 1e-6\n", "errors.orbit.grid_step_s", "[1, 600]"),
+            ("[errors.orbit]\ngrid_step_s = 1e-3\n", "errors.orbit.grid_step_s", "[1, 600]"),
+            ("[time]\nimu_rate_hz = 1e7\n", "time.imu_rate_hz", "[50, 2000]"),
+            ("[time]\nimu_rate_hz = 1e9\n", "time.imu_rate_hz", "[50, 2000]"),
+            ("[time]\nduration_s = 1e9\n", "time.duration_s", "86400"),
+            ("[time]\nduration_s = 1e300\n", "time.duration_s", "86400"),
+            ("[time]\ngnss_rate_hz = 1e5\n", "time.gnss_rate_hz", "[0.1, 20]"),
+            ("[time]\nduration_s = 86400.0\nimu_rate_hz = 1000.0\n", "time.duration_s", "IMU samples"),
+        ];
+        for (body, field, needle) in cases {
+            let t0 = std::time::Instant::now();
+            let (f, m) = refused(&format!("seed = 1\n{body}"));
+            assert!(t0.elapsed().as_secs_f64() < 0.5, "{body}: {:?}", t0.elapsed());
+            assert_eq!(f, field, "{body}");
+            assert!(m.contains(needle), "{body}: {m}");
+        }
+        let (_, m) = refused("seed = 1\n[time]\nduration_s = 86400.0\nimu_rate_hz = 1000.0\n");
+        assert!(m.contains("86400001 IMU samples") && m.contains("MiB") && m.contains("8000000"), "{m}");
+        // A day at 1 Hz and 50 Hz is within every limit.
+        let ok = Scenario::from_toml_str(
+            "seed = 1\n[time]\nduration_s = 86400.0\nimu_rate_hz = 50.0\n",
+            Path::new("x.toml"),
+        )
+        .unwrap();
+        assert_eq!(ok.time.work_estimate().gnss_epochs, 86_401);
+    }
+
+    /// Issue 18 items 8–9: values that parse but make no physical sense, or that `run`
+    /// would refuse only after simulating.
+    #[test]
+    fn nonsense_values_are_refused_with_their_field() {
+        let cases: [(&str, &str); 16] = [
+            ("[rover]\nheading_deg = 1e300\n", "rover.heading_deg"),
+            ("[route]\nheading_deg = 1e300\n", "route.heading_deg"),
+            ("[time]\nimu_rate_hz = 0.001\n", "time.imu_rate_hz"),
+            ("[time]\nimu_rate_hz = 100.5\n", "time.imu_rate_hz"),
+            (
+                "[multipath.rover]\ncode_sigma0_m = 1e300\ncode_floor_m = 0.3\ncarrier_sigma0_m = 0.02\ncarrier_floor_m = 0.002\nel_scale_deg = 15.0\ntau_s = 30.0\n",
+                "multipath.rover.code_sigma0_m",
+            ),
+            (
+                "[multipath.base]\ncode_sigma0_m = 0.8\ncode_floor_m = 0.1\ncarrier_sigma0_m = 0.01\ncarrier_floor_m = 0.001\nel_scale_deg = 15.0\ntau_s = 1e300\n",
+                "multipath.base.tau_s",
+            ),
+            ("[errors.orbit]\nradial_sigma_m = 1e300\n", "errors.orbit.radial_sigma_m"),
+            ("[errors.iono]\nresidual_tau_s = 1e300\n", "errors.iono.residual_tau_s"),
+            ("[errors.tropo]\nzwd_residual_sigma_m = 1e300\n", "errors.tropo.zwd_residual_sigma_m"),
+            ("[noise.rover]\ncn0_zenith_dbhz = 1e300\n", "noise.rover.cn0_zenith_dbhz"),
+            (
+                "[noise.rover]\ncn0_horizon_dbhz = 50.0\ncn0_zenith_dbhz = 45.0\n",
+                "noise.rover.cn0_horizon_dbhz",
+            ),
+            ("[ionosphere]\nklobuchar_alpha = [1e-8, 0.0, 0.0, 0.0, 0.0]\n", "ionosphere.klobuchar_alpha"),
+            ("[ionosphere]\nklobuchar_beta = \"1e5\"\n", "ionosphere.klobuchar_beta"),
+            ("[imu]\nantenna_lever_arm_m = [0.4, 0.0, -1.1, 2.0]\n", "imu.antenna_lever_arm_m"),
+            ("[channel.loss]\nmodel = \"none\"\np = 0.5\n", "channel.loss"),
+            ("[clocks.rover]\ninitial_bias_s = 1e300\n", "clocks.rover.initial_bias_s"),
+        ];
+        for (body, field) in cases {
+            let (f, m) = refused(&format!("seed = 1\n{body}"));
+            assert!(f.starts_with(field), "{body}: field {f:?} ({m})");
+        }
+        let (_, m) = refused("seed = 1\n[ionosphere]\nklobuchar_alpha = [1e-8, 0.0, 0.0, 0.0, 0.0]\n");
+        assert!(m.contains("exactly 4"), "{m}");
+    }
+
+    /// Issue 18 item 9: the route must last the run (the world refused 1801 s only after
+    /// `check` said valid), and a fixed latency must leave an analysed span.
+    #[test]
+    fn cross_section_limits() {
+        let (f, m) = refused("seed = 1\n[time]\nduration_s = 1801.0\n[route]\n");
+        assert_eq!(f, "time.duration_s");
+        assert!(m.contains("route.min_duration_s"), "{m}");
+        assert!(Scenario::from_toml_str(
+            "seed = 1\n[time]\nduration_s = 1801.0\n[route]\nmin_duration_s = 1801.0\n",
+            Path::new("x.toml")
+        )
+        .is_ok());
+        let (f, m) = refused(
+            "seed = 1\n[time]\nduration_s = 60.0\n[channel.latency]\nmodel = \"fixed\"\nlatency_s = 30.0\n",
+        );
+        assert_eq!(f, "channel.latency.latency_s");
+        assert!(m.contains("analysed span"), "{m}");
+        let sc =
+            Scenario::from_toml_str("seed = 1\n[time]\nduration_s = 60.0\n", Path::new("x.toml")).unwrap();
+        assert!(check_analysis_span(&sc, 29.0).is_ok());
+        assert!(check_analysis_span(&sc, 30.0).is_err(), "warm-up 30 s + 30 s reaches the last epoch");
+    }
+
+    /// Issue 18 item 7: the name becomes a directory; only one safe component passes.
+    #[test]
+    fn names_are_single_safe_components() {
+        for bad in ["../../escape", "/etc/x", "a/b", "a\nb", ".", "..", "", "naïve", "a b"] {
+            let (f, _) = refused(&format!("seed = 1\nname = {bad:?}\n"));
+            assert_eq!(f, "name", "{bad:?}");
+        }
+        for good in ["columbia-ave", "run_2.v1", "...x", "A9"] {
+            let sc = Scenario::from_toml_str(&format!("seed = 1\nname = {good:?}\n"), Path::new("x.toml"));
+            assert_eq!(sc.expect(good).name, good);
+        }
+        let sc = Scenario::from_toml_str("seed = 1\n", Path::new("/tmp/my scenario.toml")).unwrap();
+        assert_eq!(sc.name, "my_scenario");
+        assert_eq!(output_dir(Path::new("out"), "columbia-ave"), Path::new("out/columbia-ave"));
+        assert_eq!(output_dir(Path::new("out"), "../../escape"), Path::new("out/scenario"));
+        assert_eq!(output_dir(Path::new("out"), "/abs"), Path::new("out/scenario"));
+        assert_eq!(output_dir(Path::new("out"), ".."), Path::new("out/scenario"));
+    }
+
+    /// Issue 18 item 9: a mask no satellite ever clears is refused naming the field.
+    #[test]
+    fn a_sky_without_a_fix_is_refused() {
+        let sc = Scenario::from_toml_str(
+            "seed = 1\n[time]\nduration_s = 600.0\n[constellation]\nelevation_mask_deg = 89.9\n",
+            Path::new("x.toml"),
+        )
+        .unwrap();
+        let store = crate::constellation::nominal_ephemerides(sc.time.start, sc.time.duration_s).unwrap();
+        let e = sc.check_visibility(&store).unwrap_err();
+        assert_eq!(e.field, "constellation.elevation_mask_deg");
+        let ok =
+            Scenario::from_toml_str("seed = 1\n[time]\nduration_s = 600.0\n", Path::new("x.toml")).unwrap();
+        assert!(ok.check_visibility(&store).unwrap() >= 4);
     }
 
     #[test]

@@ -41,6 +41,38 @@ pub fn finite(field: &'static str, value: f64) -> Result<f64, ParamError> {
     }
 }
 
+/// Check `lo <= value <= hi` (finite): a parameter's physical range, `requirement` written
+/// as it should read in the error (e.g. `"in [0, 100] m"`).
+pub fn in_range(
+    field: &'static str,
+    value: f64,
+    lo: f64,
+    hi: f64,
+    requirement: &'static str,
+) -> Result<f64, ParamError> {
+    if value.is_finite() && (lo..=hi).contains(&value) {
+        Ok(value)
+    } else {
+        Err(ParamError { field, value, requirement })
+    }
+}
+
+/// Deserialize exactly `N` numbers (`#[serde(deserialize_with = ...)]`): toml fills a
+/// fixed-size array from the first `N` elements and silently drops the rest, so a 5-element
+/// `klobuchar_alpha` or a 4-element lever arm would pass.
+pub fn exact_array<'de, D: serde::Deserializer<'de>, const N: usize>(d: D) -> Result<[f64; N], D::Error> {
+    let v: Vec<f64> = serde::Deserialize::deserialize(d)?;
+    let n = v.len();
+    v.try_into().map_err(|_| serde::de::Error::custom(format!("expected exactly {N} numbers, found {n}")))
+}
+
+/// [`exact_array`] for an optional key (with `#[serde(default)]`).
+pub fn exact_array_opt<'de, D: serde::Deserializer<'de>, const N: usize>(
+    d: D,
+) -> Result<Option<[f64; N]>, D::Error> {
+    exact_array(d).map(Some)
+}
+
 /// A validation failure inside one section, before the file and line are known.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FieldError {

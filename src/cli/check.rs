@@ -33,7 +33,7 @@ fn fmt_time(t: GpsTime) -> String {
 pub fn summary(sc: &Scenario, file: &str) -> Result<String, CliError> {
     let mut o = String::new();
     let t = &sc.time;
-    let rover = sc.rover.start_position();
+    let rover = sc.rover_start();
     let base = sc.base.position;
     let w = &mut o;
     let _ = writeln!(w, "scenario {} ({file}): valid", sc.name);
@@ -51,8 +51,19 @@ pub fn summary(sc: &Scenario, file: &str) -> Result<String, CliError> {
         format!("{:.5}° N, {:.5}° E, {:.1} m", g.lat_rad.to_degrees(), g.lon_rad.to_degrees(), g.h_m)
     };
     let _ = writeln!(w, "  base          {}", llh(&base));
-    match sc.rover {
-        RoverSection::Parked { heading_rad, .. } => {
+    match (&sc.route, sc.rover) {
+        (Some(route), _) => {
+            let r = route.values();
+            let _ = writeln!(
+                w,
+                "  rover         drives the route from {}, heading {:.1}°, {:.0} m × {} round trips",
+                llh(&rover),
+                r.heading_deg,
+                r.length_m,
+                r.round_trips
+            );
+        }
+        (None, RoverSection::Parked { heading_rad, .. }) => {
             let _ = writeln!(
                 w,
                 "  rover         parked at {}, heading {:.1}°",
@@ -65,6 +76,8 @@ pub fn summary(sc: &Scenario, file: &str) -> Result<String, CliError> {
     let mask = sc.constellation.elevation_mask_rad;
     let (store, file_iono) =
         load_ephemerides(&sc.constellation, t.start, t.duration_s).map_err(CliError::msg)?;
+    // What `run` would refuse (no position fix anywhere), named as a field.
+    sc.check_visibility(&store).map_err(|e| CliError(format!("{file}: {}: {}", e.field, e.message)))?;
     let source = match &sc.constellation.source {
         ConstellationSource::Nominal => "built-in nominal GPS constellation".to_string(),
         ConstellationSource::Rinex(p) => format!("RINEX {}", p.display()),
@@ -76,6 +89,25 @@ pub fn summary(sc: &Scenario, file: &str) -> Result<String, CliError> {
         store.len(),
         mask.to_degrees()
     );
+    if let ConstellationSource::Rinex(p) = &sc.constellation.source {
+        // The screening's findings (load_ephemerides keeps only the accepted records).
+        if let Ok(nav) = estimator::rinex::nav::NavFile::read(p) {
+            for r in &nav.rejected {
+                let _ = writeln!(
+                    w,
+                    "  warning: {}: {} record at line {} (toc {}) rejected: {}",
+                    p.display(),
+                    r.sat,
+                    r.line,
+                    r.toc,
+                    r.reason
+                );
+            }
+            for j in &nav.handover_jumps {
+                let _ = writeln!(w, "  warning: {}: {j}", p.display());
+            }
+        }
+    }
     let k = file_iono.unwrap_or(sc.ionosphere.klobuchar);
     let _ = writeln!(
         w,
@@ -94,10 +126,11 @@ pub fn summary(sc: &Scenario, file: &str) -> Result<String, CliError> {
         mp.base.code_sigma0_m, mp.base.tau_s, mp.rover.code_sigma0_m, mp.rover.tau_s
     );
 
-    // Visibility at every GNSS epoch; one line per 10 minutes.
+    // Visibility at every GNSS epoch (at most MAX_GNSS_EPOCHS, validated); one line per
+    // 10 minutes.
     let dt_s = 1.0 / t.gnss_rate_hz;
-    let n_epochs = (t.duration_s * t.gnss_rate_hz).floor() as usize + 1;
-    let (mut sum, mut min, mut max) = (0usize, usize::MAX, 0usize);
+    let n_epochs = usize::try_from(t.work_estimate().gnss_epochs).map_err(CliError::msg)?;
+    let (mut sum, mut min, mut max) = (0usize, None::<usize>, 0usize);
     let mut next_line_s = 0.0;
     let _ = writeln!(w, "satellites visible at the rover above {:.1}°:", mask.to_degrees());
     for k in 0..n_epochs {
@@ -105,7 +138,7 @@ pub fn summary(sc: &Scenario, file: &str) -> Result<String, CliError> {
         let epoch = t.start.add_seconds(ts);
         let vis = visible_satellites(&store, &rover, epoch, mask);
         sum += vis.len();
-        min = min.min(vis.len());
+        min = Some(min.map_or(vis.len(), |m| m.min(vis.len())));
         max = max.max(vis.len());
         if ts + 1e-9 >= next_line_s {
             let (_, _, _, h, mi, s) = epoch.to_calendar();
@@ -114,6 +147,9 @@ pub fn summary(sc: &Scenario, file: &str) -> Result<String, CliError> {
             next_line_s += SUMMARY_STEP_S;
         }
     }
+    let Some(min) = min else {
+        return Err(CliError(format!("{file}: time: the run has no GNSS epoch")));
+    };
     let mean = sum as f64 / n_epochs as f64;
     let _ = writeln!(w, "  mean {mean:.2}, min {min}, max {max} over {n_epochs} epochs");
     if min < 4 {

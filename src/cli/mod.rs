@@ -111,7 +111,9 @@ pub struct SweepArgs {
 impl SweepArgs {
     /// `--out`, or out/<scenario>/<sub>.
     fn out_dir(&self, scenario: &str, sub: &str) -> std::path::PathBuf {
-        self.out.clone().unwrap_or_else(|| std::path::Path::new("out").join(scenario).join(sub))
+        self.out
+            .clone()
+            .unwrap_or_else(|| sim::scenario::output_dir(std::path::Path::new("out"), scenario).join(sub))
     }
 
     fn options(&self) -> dgnss::sweep::RunOptions {

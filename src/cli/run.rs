@@ -61,7 +61,12 @@ pub fn run(args: Args) -> Result<(), CliError> {
         }
     }
     let sc = dgnss::experiment::load_scenario(args.scenario.as_deref()).map_err(CliError::msg)?.scenario;
-    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(&sc.name));
+    if let Some(l) = args.latency {
+        // Refuse before simulating: with ℓ past the analysed span nothing would be summarized.
+        sim::scenario::check_analysis_span(&sc, l).map_err(|m| CliError(format!("--latency {l}: {m}")))?;
+    }
+    let out =
+        args.out.clone().unwrap_or_else(|| sim::scenario::output_dir(std::path::Path::new("out"), &sc.name));
     ensure_dir(&out).map_err(CliError::msg)?;
     let talk = !args.quiet && std::io::stderr().is_terminal();
     let t0 = Instant::now();

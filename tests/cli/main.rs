@@ -7,6 +7,7 @@
 #[path = "../common/mod.rs"]
 mod common;
 
+mod bad_input;
 mod cli;
 mod cli_run;
 mod experiments_cli;

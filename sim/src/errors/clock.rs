@@ -21,7 +21,7 @@
 //! Limitations: no clock steering or millisecond jumps (receivers that steer their clock are
 //! modelled by a small initial bias); no flicker floor; no acceleration sensitivity.
 
-use super::{finite, non_negative, ParamError};
+use super::{in_range, ParamError};
 use rand::Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
@@ -69,11 +69,15 @@ impl ClockConfig {
     }
 
     /// Check every field (names as in the scenario file).
+    ///
+    /// Physical ranges: h₀ and h₋₂ at most 10⁴ times a TCXO's (Brown & Hwang Table 9.1), a
+    /// start within the 1 ms a receiver steers its clock to (u-blox clock-steering jumps are
+    /// 1 ms) and a frequency offset within 10 ppm (TCXO tolerance ±2.5 ppm, with margin).
     pub fn validate(&self) -> Result<(), ParamError> {
-        non_negative("h0_s", self.h0_s)?;
-        non_negative("h_minus2_per_s", self.h_minus2_per_s)?;
-        finite("initial_bias_s", self.initial_bias_s)?;
-        finite("initial_drift_s_s", self.initial_drift_s_s)?;
+        in_range("h0_s", self.h0_s, 0.0, 2e-15, "in [0, 2e-15] s")?;
+        in_range("h_minus2_per_s", self.h_minus2_per_s, 0.0, 2e-16, "in [0, 2e-16] 1/s")?;
+        in_range("initial_bias_s", self.initial_bias_s, -1e-3, 1e-3, "in [-1e-3, 1e-3] s")?;
+        in_range("initial_drift_s_s", self.initial_drift_s_s, -1e-5, 1e-5, "in [-1e-5, 1e-5] s/s")?;
         Ok(())
     }
 

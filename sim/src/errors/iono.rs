@@ -48,7 +48,7 @@
 //! (phase advance) and the Doppler omits the ionospheric rate (≲ 1 cm/s).
 
 use super::tropo::horizontal_offset_km;
-use super::{non_negative, positive, ParamError};
+use super::{in_range, ParamError};
 use estimator::atmosphere::{klobuchar_terms, KlobucharParams};
 use estimator::frames::{wgs84, Geodetic};
 use estimator::time::GpsTime;
@@ -132,17 +132,27 @@ impl Default for IonoTruthConfig {
 }
 
 impl IonoTruthConfig {
-    /// Check every field (names as in the scenario file).
+    /// Check every field (names as in the scenario file) against its physical range: a
+    /// Klobuchar scale error σ up to 100 % (the model removes ~50 % RMS, Klobuchar 1987); a
+    /// vertical L1 delay up to 30 m (≈ 190 TECU, solar-maximum daytime); travelling
+    /// disturbances of 10–5000 km and 1 min–1 day (Hocke & Schlegel 1996); a thin shell at
+    /// 150–1000 km (F-region peak heights); τ from a minute to a week.
     pub fn validate(&self) -> Result<(), ParamError> {
-        non_negative("scale_error_sigma", self.scale_error_sigma)?;
-        non_negative("residual_vertical_sigma_m", self.residual_vertical_sigma_m)?;
-        positive("residual_tau_s", self.residual_tau_s)?;
-        positive("residual_correlation_km", self.residual_correlation_km)?;
-        non_negative("tid_vertical_sigma_m", self.tid_vertical_sigma_m)?;
-        positive("tid_wavelength_min_km", self.tid_wavelength_min_km)?;
-        positive("tid_wavelength_max_km", self.tid_wavelength_max_km)?;
-        positive("tid_period_min_s", self.tid_period_min_s)?;
-        positive("tid_period_max_s", self.tid_period_max_s)?;
+        in_range("scale_error_sigma", self.scale_error_sigma, 0.0, 1.0, "in [0, 1]")?;
+        in_range("residual_vertical_sigma_m", self.residual_vertical_sigma_m, 0.0, 30.0, "in [0, 30] m")?;
+        in_range("residual_tau_s", self.residual_tau_s, 60.0, 604_800.0, "in [60, 604800] s")?;
+        in_range(
+            "residual_correlation_km",
+            self.residual_correlation_km,
+            10.0,
+            20_000.0,
+            "in [10, 20000] km",
+        )?;
+        in_range("tid_vertical_sigma_m", self.tid_vertical_sigma_m, 0.0, 5.0, "in [0, 5] m")?;
+        in_range("tid_wavelength_min_km", self.tid_wavelength_min_km, 10.0, 5000.0, "in [10, 5000] km")?;
+        in_range("tid_wavelength_max_km", self.tid_wavelength_max_km, 10.0, 5000.0, "in [10, 5000] km")?;
+        in_range("tid_period_min_s", self.tid_period_min_s, 60.0, 86_400.0, "in [60, 86400] s")?;
+        in_range("tid_period_max_s", self.tid_period_max_s, 60.0, 86_400.0, "in [60, 86400] s")?;
         if self.tid_wavelength_max_km < self.tid_wavelength_min_km {
             return Err(ParamError {
                 field: "tid_wavelength_max_km",
@@ -157,7 +167,7 @@ impl IonoTruthConfig {
                 requirement: ">= tid_period_min_s",
             });
         }
-        positive("shell_height_m", self.shell_height_m)?;
+        in_range("shell_height_m", self.shell_height_m, 150e3, 1000e3, "in [150 000, 1 000 000] m")?;
         Ok(())
     }
 }

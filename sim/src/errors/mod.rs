@@ -47,7 +47,7 @@ use crate::validation::FieldError;
 use rand::Rng;
 use rand_distr::StandardNormal;
 
-pub use crate::validation::{finite, non_negative, positive, ParamError};
+pub use crate::validation::{finite, in_range, non_negative, positive, ParamError};
 
 /// First-order Gauss–Markov process with correlation time `tau_s` and stationary standard
 /// deviation `sigma`, exactly discretized for any step (module docs). Autocorrelation

@@ -20,7 +20,7 @@
 //!
 //! Limitations: no deterministic reflector geometry, no NLOS bias (multipath is zero-mean).
 
-use super::{non_negative, positive, ParamError};
+use super::{in_range, ParamError};
 use rand::Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
@@ -80,13 +80,18 @@ impl MultipathConfig {
     }
 
     /// Check every field (names as in the scenario file).
+    ///
+    /// Physical ranges: code multipath is bounded by the correlator (≤ ~half a chip, 150 m,
+    /// for a wide correlator; 100 m here), carrier multipath by λ/4 ≈ 4.8 cm (Braasch, in
+    /// Parkinson & Spilker 1996, ch. 14); the elevation scale within [1°, 90°]; τ from 0.1 s
+    /// (a moving car) to a day (a static antenna's sidereal repeat).
     pub fn validate(&self) -> Result<(), ParamError> {
-        non_negative("code_sigma0_m", self.code_sigma0_m)?;
-        non_negative("code_floor_m", self.code_floor_m)?;
-        non_negative("carrier_sigma0_m", self.carrier_sigma0_m)?;
-        non_negative("carrier_floor_m", self.carrier_floor_m)?;
-        positive("el_scale_deg", self.el_scale_deg)?;
-        positive("tau_s", self.tau_s)?;
+        in_range("code_sigma0_m", self.code_sigma0_m, 0.0, 100.0, "in [0, 100] m")?;
+        in_range("code_floor_m", self.code_floor_m, 0.0, 100.0, "in [0, 100] m")?;
+        in_range("carrier_sigma0_m", self.carrier_sigma0_m, 0.0, 0.048, "in [0, 0.048] m (λ/4)")?;
+        in_range("carrier_floor_m", self.carrier_floor_m, 0.0, 0.048, "in [0, 0.048] m (λ/4)")?;
+        in_range("el_scale_deg", self.el_scale_deg, 1.0, 90.0, "in [1, 90] deg")?;
+        in_range("tau_s", self.tau_s, 0.1, 86_400.0, "in [0.1, 86400] s")?;
         Ok(())
     }
 

@@ -22,7 +22,7 @@
 //! Limitations: no dynamic-stress or oscillator phase-noise jitter, no loss of lock below
 //! threshold (the world drops a satellite whose C/N0 falls below `cn0_min_dbhz`).
 
-use super::{non_negative, positive, ParamError};
+use super::{in_range, positive, ParamError};
 use estimator::frames::{GPS_L1_WAVELENGTH_M, SPEED_OF_LIGHT_M_S};
 use rand::Rng;
 use rand_distr::StandardNormal;
@@ -111,19 +111,34 @@ impl TrackingConfig {
     }
 
     /// Check every field (names as in the scenario file).
+    ///
+    /// Physical ranges: C/N0 of GPS L1 C/A at the ground within [10, 80] dB-Hz (the
+    /// −158.5 dBW minimum signal gives ~44 dB-Hz at zenith, strong satellites and good
+    /// antennas ~55, 80 allows near-noise-free test worlds; below ~10 no receiver tracks,
+    /// Kaplan & Hegarty 2017 ch. 8), the horizon no
+    /// stronger than the zenith (the model interpolates between them), jitter ≤ 10 dB; loop
+    /// bandwidths and predetection within what a receiver can configure (coherent
+    /// integration ≤ 20 ms, one navigation bit; Kaplan & Hegarty ch. 8).
     pub fn validate(&self) -> Result<(), ParamError> {
-        positive("cn0_zenith_dbhz", self.cn0_zenith_dbhz)?;
-        positive("cn0_horizon_dbhz", self.cn0_horizon_dbhz)?;
-        non_negative("cn0_jitter_db", self.cn0_jitter_db)?;
-        non_negative("cn0_min_dbhz", self.cn0_min_dbhz)?;
-        positive("dll_bandwidth_hz", self.dll_bandwidth_hz)?;
+        in_range("cn0_zenith_dbhz", self.cn0_zenith_dbhz, 10.0, 80.0, "in [10, 80] dB-Hz")?;
+        in_range("cn0_horizon_dbhz", self.cn0_horizon_dbhz, 10.0, 80.0, "in [10, 80] dB-Hz")?;
+        if self.cn0_horizon_dbhz > self.cn0_zenith_dbhz {
+            return Err(ParamError {
+                field: "cn0_horizon_dbhz",
+                value: self.cn0_horizon_dbhz,
+                requirement: "<= cn0_zenith_dbhz",
+            });
+        }
+        in_range("cn0_jitter_db", self.cn0_jitter_db, 0.0, 10.0, "in [0, 10] dB")?;
+        in_range("cn0_min_dbhz", self.cn0_min_dbhz, 0.0, 80.0, "in [0, 80] dB-Hz")?;
+        in_range("dll_bandwidth_hz", self.dll_bandwidth_hz, 0.01, 10.0, "in [0.01, 10] Hz")?;
         let d = positive("correlator_spacing_chips", self.correlator_spacing_chips)?;
         if d >= 2.0 {
             return Err(ParamError { field: "correlator_spacing_chips", value: d, requirement: "< 2" });
         }
-        positive("pll_bandwidth_hz", self.pll_bandwidth_hz)?;
-        positive("fll_bandwidth_hz", self.fll_bandwidth_hz)?;
-        positive("predetection_s", self.predetection_s)?;
+        in_range("pll_bandwidth_hz", self.pll_bandwidth_hz, 0.5, 100.0, "in [0.5, 100] Hz")?;
+        in_range("fll_bandwidth_hz", self.fll_bandwidth_hz, 0.1, 100.0, "in [0.1, 100] Hz")?;
+        in_range("predetection_s", self.predetection_s, 0.001, 0.02, "in [0.001, 0.02] s")?;
         Ok(())
     }
 

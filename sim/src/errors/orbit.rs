@@ -34,7 +34,7 @@
 //! code processing, and common to all receivers in carrier phase, so between-receiver
 //! differences are unaffected).
 
-use super::{non_negative, positive, ParamError, SmoothGaussMarkov};
+use super::{in_range, ParamError, SmoothGaussMarkov};
 use crate::rng::stream;
 use estimator::ephemeris::{BroadcastEphemeris, EphemerisStore, SatState};
 use estimator::frames::{Ecef, SPEED_OF_LIGHT_M_S};
@@ -43,6 +43,15 @@ use estimator::time::GpsTime;
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+
+/// Finest error-process grid, s ([`OrbitErrorConfig::validate`]).
+pub const MIN_GRID_STEP_S: f64 = 1.0;
+/// Coarsest error-process grid, s.
+pub const MAX_GRID_STEP_S: f64 = 600.0;
+/// Most nodes one broadcast set's error process may have: its sampled span (upload to
+/// t_oe + fit/2) at the finest grid for the longest IS-GPS-200 fit interval (98 h, §20.3.4.4)
+/// plus a day of upload lead. A corrupted fit interval cannot make the world allocate more.
+pub const MAX_NODES_PER_SET: usize = (98 * 3600 + 86_400) + 2;
 
 /// Parameters of the broadcast orbit and clock error.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -110,18 +119,21 @@ impl OrbitErrorConfig {
         }
     }
 
-    /// Check every field (names as in the scenario file).
+    /// Check every field (names as in the scenario file) against its physical range:
+    /// broadcast orbit and clock errors are metres (Montenbruck 2015: SISRE ≈ 0.5–0.7 m);
+    /// 100 m is a failed satellite, beyond what a smooth drift model describes. τ from a
+    /// minute to a week (the errors evolve over the hours between uploads). The grid step
+    /// sizes the work, (upload … t_oe + fit/2) / step nodes per broadcast set: [1, 600] s
+    /// keeps it below ~3.6·10⁵ nodes (11 MB) for the longest (98 h) IS-GPS-200 fit interval
+    /// and resolves a τ ≥ 60 s process.
     pub fn validate(&self) -> Result<(), ParamError> {
-        non_negative("radial_sigma_m", self.radial_sigma_m)?;
-        non_negative("along_sigma_m", self.along_sigma_m)?;
-        non_negative("cross_sigma_m", self.cross_sigma_m)?;
-        non_negative("clock_sigma_m", self.clock_sigma_m)?;
-        positive("tau_s", self.tau_s)?;
-        let f = non_negative("fresh_fraction", self.fresh_fraction)?;
-        if f > 1.0 {
-            return Err(ParamError { field: "fresh_fraction", value: f, requirement: "<= 1" });
-        }
-        positive("grid_step_s", self.grid_step_s)?;
+        in_range("radial_sigma_m", self.radial_sigma_m, 0.0, 100.0, "in [0, 100] m")?;
+        in_range("along_sigma_m", self.along_sigma_m, 0.0, 100.0, "in [0, 100] m")?;
+        in_range("cross_sigma_m", self.cross_sigma_m, 0.0, 100.0, "in [0, 100] m")?;
+        in_range("clock_sigma_m", self.clock_sigma_m, 0.0, 100.0, "in [0, 100] m")?;
+        in_range("tau_s", self.tau_s, 60.0, 604_800.0, "in [60, 604800] s")?;
+        in_range("fresh_fraction", self.fresh_fraction, 0.0, 1.0, "in [0, 1]")?;
+        in_range("grid_step_s", self.grid_step_s, MIN_GRID_STEP_S, MAX_GRID_STEP_S, "in [1, 600] s")?;
         Ok(())
     }
 
@@ -210,7 +222,15 @@ impl OrbitClockTruth {
             for eph in store.sets_of(sat) {
                 let start = upload_time(eph);
                 let end = eph.toe.add_seconds(0.5 * eph.fit_interval_s);
-                let n = (end.seconds_since(start) / cfg.grid_step_s).ceil().max(1.0) as usize + 1;
+                let span_nodes = (end.seconds_since(start) / cfg.grid_step_s).ceil().max(1.0) + 1.0;
+                if span_nodes.is_nan() || span_nodes > MAX_NODES_PER_SET as f64 {
+                    return Err(ParamError {
+                        field: "grid_step_s",
+                        value: cfg.grid_step_s,
+                        requirement: "coarse enough for the broadcast set's span (fit interval over 98 h?)",
+                    });
+                }
+                let n = span_nodes as usize;
                 let mut rng = stream(seed, &format!("orbit/{sat}/toe{}", eph.toe.nanos()));
                 let mut procs = Vec::with_capacity(4);
                 for s in sig {

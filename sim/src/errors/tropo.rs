@@ -24,7 +24,7 @@
 //! Limitations: no azimuthal asymmetry beyond the linear gradient; one weather offset for the
 //! whole scenario area.
 
-use super::{finite, non_negative, positive, ParamError, SmoothGaussMarkov};
+use super::{in_range, ParamError, SmoothGaussMarkov};
 use estimator::atmosphere::{saastamoinen_zhd_m, saastamoinen_zwd_m, vapour_pressure_hpa, Meteo};
 use estimator::frames::Geodetic;
 use rand::Rng;
@@ -89,19 +89,24 @@ impl Default for TropoTruthConfig {
 }
 
 impl TropoTruthConfig {
-    /// Check every field (names as in the scenario file).
+    /// Check every field (names as in the scenario file) against its physical range:
+    /// surface weather within ±100 hPa / ±50 K of the standard atmosphere at 1σ is already
+    /// beyond any station's climate; zenith-wet residuals are centimetres (the whole ZWD is
+    /// < 0.5 m, Bevis et al. 1992); gradients ≤ 10 mm/km; τ from a minute to a week.
     pub fn validate(&self) -> Result<(), ParamError> {
-        non_negative("pressure_sigma_hpa", self.pressure_sigma_hpa)?;
-        non_negative("temperature_sigma_k", self.temperature_sigma_k)?;
-        let rh = non_negative("relative_humidity", self.relative_humidity)?;
-        if rh > 1.0 {
-            return Err(ParamError { field: "relative_humidity", value: rh, requirement: "<= 1" });
-        }
-        non_negative("zwd_residual_sigma_m", self.zwd_residual_sigma_m)?;
-        positive("zwd_residual_tau_s", self.zwd_residual_tau_s)?;
-        non_negative("zwd_gradient_sigma_mm_per_km", self.zwd_gradient_sigma_mm_per_km)?;
-        positive("zwd_gradient_tau_s", self.zwd_gradient_tau_s)?;
-        finite("relative_humidity", rh)?;
+        in_range("pressure_sigma_hpa", self.pressure_sigma_hpa, 0.0, 100.0, "in [0, 100] hPa")?;
+        in_range("temperature_sigma_k", self.temperature_sigma_k, 0.0, 50.0, "in [0, 50] K")?;
+        in_range("relative_humidity", self.relative_humidity, 0.0, 1.0, "in [0, 1]")?;
+        in_range("zwd_residual_sigma_m", self.zwd_residual_sigma_m, 0.0, 0.5, "in [0, 0.5] m")?;
+        in_range("zwd_residual_tau_s", self.zwd_residual_tau_s, 60.0, 604_800.0, "in [60, 604800] s")?;
+        in_range(
+            "zwd_gradient_sigma_mm_per_km",
+            self.zwd_gradient_sigma_mm_per_km,
+            0.0,
+            10.0,
+            "in [0, 10] mm/km",
+        )?;
+        in_range("zwd_gradient_tau_s", self.zwd_gradient_tau_s, 60.0, 604_800.0, "in [60, 604800] s")?;
         Ok(())
     }
 }

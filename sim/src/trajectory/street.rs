@@ -244,7 +244,8 @@ impl TryFrom<RouteConfigRaw> for RouteConfig {
         check("start_lat_deg", r.start_lat_deg, r.start_lat_deg.abs() < 85.0, "must be within ±85°")?;
         check("start_lon_deg", r.start_lon_deg, r.start_lon_deg.abs() <= 360.0, "must be within ±360°")?;
         check("start_h_m", r.start_h_m, r.start_h_m.abs() < 10_000.0, "must be within ±10 km")?;
-        check("heading_deg", r.heading_deg, true, "must be finite")?;
+        // One turn either way: 1e300° is finite but reduces to an arbitrary direction.
+        check("heading_deg", r.heading_deg, r.heading_deg.abs() <= 360.0, "must be in [-360, 360] deg")?;
         check("length_m", r.length_m, (50.0..=50_000.0).contains(&r.length_m), "must be in [50 m, 50 km]")?;
         check("grade", r.grade, r.grade.abs() <= 0.15, "must be within ±15 %")?;
         check("undulation_m", r.undulation_m, r.undulation_m >= 0.0, "must be ≥ 0")?;
@@ -309,7 +310,14 @@ impl TryFrom<RouteConfigRaw> for RouteConfig {
                 l.position_m >= margin && l.position_m <= r.length_m - margin,
                 "too close to an end of the street to brake or accelerate",
             )?;
-            check("lights.cycle_s", l.cycle_s, l.cycle_s > 0.0, "must be > 0")?;
+            // Signal cycles are typically 1–3 min; 10 s–10 min bounds the planner's
+            // wait for a green.
+            check(
+                "lights.cycle_s",
+                l.cycle_s,
+                (10.0..=600.0).contains(&l.cycle_s),
+                "must be in [10, 600] s",
+            )?;
             check("lights.red_s", l.red_s, l.red_s >= 0.0 && l.red_s < l.cycle_s, "must be in [0, cycle_s)")?;
             check("lights.offset_s", l.offset_s, true, "must be finite")?;
         }
@@ -322,8 +330,18 @@ impl TryFrom<RouteConfigRaw> for RouteConfig {
         let [d0, d1] = r.extra_stop_duration_s;
         check("extra_stop_duration_s", d0, d0 >= 0.0 && d0 <= d1, "must be 0 ≤ min ≤ max")?;
         check("extra_stop_duration_s", d1, d1 <= 600.0, "max must be ≤ 600 s")?;
-        check("initial_dwell_s", r.initial_dwell_s, r.initial_dwell_s >= 0.0, "must be ≥ 0")?;
-        check("min_duration_s", r.min_duration_s, r.min_duration_s >= 0.0, "must be ≥ 0")?;
+        check(
+            "initial_dwell_s",
+            r.initial_dwell_s,
+            (0.0..=3600.0).contains(&r.initial_dwell_s),
+            "must be in [0, 3600] s",
+        )?;
+        check(
+            "min_duration_s",
+            r.min_duration_s,
+            (0.0..=crate::scenario::MAX_DURATION_S).contains(&r.min_duration_s),
+            "must be in [0, 86400] s (the longest scenario)",
+        )?;
         check(
             "roll_gain_rad_per_m_s2",
             r.roll_gain_rad_per_m_s2,
