@@ -77,7 +77,11 @@ fn check_and_run_refuse_unbounded_or_nonsense_inputs() {
 fn unrepresentable_times_fail_and_utc_is_converted() {
     let dir = scratch("time");
     let second = Duration::from_secs(1);
-    refused(&["sky", "--at", "15251:0"], &["--at", "15251", "supported"], second);
+    refused(
+        &["sky", "--site", "33.97,-117.33,250", "--at", "15251:0"],
+        &["--at", "15251", "supported"],
+        second,
+    );
     let f = write(&dir, "w.toml", "seed = 1\n[time]\nstart = \"4294967296:0\"\n");
     refused(&["check", &f], &["time.start", "supported"], second);
     let f = write(&dir, "z.toml", "seed = 1\n[time]\nstart = \"2019-06-13T18:00:00Z\"\nduration_s = 60.0\n");
