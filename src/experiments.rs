@@ -173,19 +173,12 @@ pub fn scored_from_s(warmup_s: f64, max_latency_s: f64, duration_s: f64, span_s:
     (duration_s - span_s).max(warmup_s + max_latency_s)
 }
 
-/// Latencies from..=to in steps of `step` (integer steps, no accumulated rounding).
+/// Latencies from..=to in steps of `step` (integer steps, no accumulated rounding; at most
+/// [`crate::sweep::MAX_GRID_POINTS`]).
 pub fn latency_grid(from_s: f64, to_s: f64, step_s: f64) -> Result<Vec<f64>, ExperimentError> {
-    if !(from_s.is_finite() && to_s.is_finite() && step_s.is_finite())
-        || from_s < 0.0
-        || to_s < from_s
-        || step_s <= 0.0
-    {
-        return Err(ExperimentError::Invalid(format!(
-            "latency grid --from {from_s} --to {to_s} --step {step_s}: need 0 <= from <= to and step > 0"
-        )));
-    }
-    let n = ((to_s - from_s) / step_s + 1e-9).floor() as usize;
-    Ok((0..=n).map(|i| from_s + i as f64 * step_s).collect())
+    let v = crate::sweep::flag_value;
+    let flags = format!("latency grid --from {} --to {} --step {}", v(from_s), v(to_s), v(step_s));
+    Ok(crate::sweep::grid(&flags, from_s, to_s, step_s)?)
 }
 
 /// One filter's horizontal statistics in one run.
@@ -326,6 +319,12 @@ pub fn sweep_latency(
     }
     let l_max = params.latencies_s.iter().copied().fold(0.0, f64::max);
     let from_s = scored_from_s(warmup, l_max, sc.time.duration_s, params.span_s);
+    crate::sweep::check_size(
+        &format!("--from/--to/--step ({} latencies) × --kinds ({})", params.latencies_s.len(), kinds.len()),
+        (params.latencies_s.len() * kinds.len()) as f64,
+        1.0,
+        sc.time.duration_s * sc.time.gnss_rate_hz,
+    )?;
     let jobs: Vec<(f64, CorrectionKind)> =
         params.latencies_s.iter().flat_map(|&l| kinds.iter().map(move |&k| (l, k))).collect();
     let manifest = Manifest {
@@ -422,6 +421,17 @@ pub fn outliers(
     if !(params.duration_s.is_finite() && params.duration_s > 0.0) {
         return Err(ExperimentError::Invalid(format!("--duration {}: must be > 0", params.duration_s)));
     }
+    crate::sweep::check_size(
+        &format!(
+            "--trials {} × --mu ({} values), each job running --gamma ({} values) × 2 (with and without outliers)",
+            params.trials,
+            params.mu_m.len(),
+            params.gammas.len()
+        ),
+        params.trials as f64 * params.mu_m.len() as f64,
+        2.0 * params.gammas.len() as f64,
+        (WARMUP_S + params.duration_s) * sc.time.gnss_rate_hz,
+    )?;
     // Trial-major order, so a prefix of the job list covers every μ of the first trials.
     let jobs: Vec<(usize, f64)> =
         (0..params.trials).flat_map(|t| params.mu_m.iter().map(move |&m| (t, m))).collect();
@@ -779,7 +789,8 @@ fn finalize_outliers(
     Ok(())
 }
 
-/// Parse `--mu`: a comma list `0.5,1,2` or a range `FROM:TO:STEP` (inclusive).
+/// Parse `--mu`: a comma list `0.5,1,2` or a range `FROM:TO:STEP` (inclusive); at most
+/// [`crate::sweep::MAX_GRID_POINTS`] values, none repeated.
 pub fn parse_mu(text: &str) -> Result<Vec<f64>, ExperimentError> {
     let bad = || {
         ExperimentError::Invalid(format!("--mu {text:?}: expected a list 0.5,1,2 or a range FROM:TO:STEP"))
@@ -790,18 +801,25 @@ pub fn parse_mu(text: &str) -> Result<Vec<f64>, ExperimentError> {
         if p.len() != 3 {
             return Err(bad());
         }
-        return latency_grid(p[0], p[1], p[2]).map_err(|_| bad());
+        return Ok(crate::sweep::grid(&format!("--mu {text:?}"), p[0], p[1], p[2])?);
     }
-    text.split(',').map(|s| s.trim().parse::<f64>().map_err(|_| bad())).collect()
+    let values: Vec<f64> =
+        text.split(',').map(|s| s.trim().parse::<f64>().map_err(|_| bad())).collect::<Result<_, _>>()?;
+    crate::sweep::check_list("--mu", text, &values)?;
+    Ok(values)
 }
 
-/// Parse a comma list of numbers (`--gamma`).
+/// Parse a comma list of numbers (`--gamma`): at most [`crate::sweep::MAX_GRID_POINTS`],
+/// none repeated.
 pub fn parse_list(flag: &str, text: &str) -> Result<Vec<f64>, ExperimentError> {
-    text.split(',')
+    let values: Vec<f64> = text
+        .split(',')
         .map(|s| {
             s.trim().parse::<f64>().map_err(|_| {
                 ExperimentError::Invalid(format!("{flag} {text:?}: expected numbers separated by commas"))
             })
         })
-        .collect()
+        .collect::<Result<_, _>>()?;
+    crate::sweep::check_list(flag, text, &values)?;
+    Ok(values)
 }

@@ -109,9 +109,142 @@ pub enum SweepError {
         /// What went wrong.
         message: String,
     },
+    /// A flag asks for more work or memory than a sweep may take ([`MAX_GRID_POINTS`],
+    /// [`MAX_JOBS`], [`MAX_FILTER_EPOCHS`]).
+    #[error("{what}: {estimate}, over the limit of {limit}")]
+    TooLarge {
+        /// The flags and values that size the work.
+        what: String,
+        /// The up-front estimate.
+        estimate: String,
+        /// The bound it exceeds.
+        limit: String,
+    },
+    /// A grid or list flag that is not a usable set of values.
+    #[error("{what}: {why}")]
+    BadValues {
+        /// The flag and its value.
+        what: String,
+        /// What is wrong.
+        why: String,
+    },
     /// I/O.
     #[error(transparent)]
     Output(#[from] OutputError),
+}
+
+// ---------------------------------------------------------------------------------------
+// Size limits, checked before anything is allocated or simulated.
+
+/// Most values one grid or list flag (`--from/--to/--step`, `--mu`, `--gamma`) may expand to:
+/// far beyond any figure's resolution (the seed's Fig. 2 has 17 latencies, Fig. 3 14 μ
+/// values), small enough that building the grid and its job list is instant.
+pub const MAX_GRID_POINTS: usize = 10_000;
+
+/// Most jobs one sweep may hold. A 10 000-trial Fig. 3 (14 μ values: 140 000 jobs, the
+/// cluster example of the README) fits; every job is one run file in `runs/`, and `merge`
+/// holds every result in memory at once.
+pub const MAX_JOBS: usize = 200_000;
+
+/// Most filter-epochs one sweep may replay (jobs × filter runs per job × epochs per run).
+/// The 10 000-trial Fig. 3 replays about 9·10⁸ (4 γ × 2 runs × 800 epochs per job); ten
+/// times that is a cluster's week, beyond which a typo (`--trials 1000000000`) is likelier
+/// than intent.
+pub const MAX_FILTER_EPOCHS: f64 = 1e10;
+
+/// Most epochs one run of a sweep may simulate: a day at 10 Hz. Every job replays the whole
+/// simulated data set, which one process holds in memory.
+pub const MAX_EPOCHS_PER_RUN: f64 = 864_000.0;
+
+/// A flag's number as the user would write it: plain when moderate, in exponent notation when
+/// huge or tiny (`1e300`, not 301 digits).
+pub fn flag_value(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() || (1e-4..1e9).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// The inclusive grid `from, from + step, …, ≤ to` (integer steps, no accumulated rounding),
+/// with its size checked against [`MAX_GRID_POINTS`] before it is built. `flag` names the
+/// flags in errors (`--from 0 --to 800 --step 50`, `--mu 0:1:0.1`).
+pub fn grid(flag: &str, from: f64, to: f64, step: f64) -> Result<Vec<f64>, SweepError> {
+    let bad = |why: &str| SweepError::BadValues { what: flag.into(), why: why.into() };
+    if !(from.is_finite() && to.is_finite() && step.is_finite()) {
+        return Err(bad("every bound and the step must be finite numbers"));
+    }
+    if from < 0.0 || to < from || step <= 0.0 {
+        return Err(bad("need 0 <= FROM <= TO and STEP > 0"));
+    }
+    // The 1e-9 keeps TO itself when (TO − FROM)/STEP is an integer up to rounding.
+    let steps = ((to - from) / step + 1e-9).floor();
+    if !(steps < MAX_GRID_POINTS as f64) {
+        return Err(SweepError::TooLarge {
+            what: flag.into(),
+            estimate: format!("{:.3e} grid points", steps + 1.0),
+            limit: format!("{MAX_GRID_POINTS} points (sweep::MAX_GRID_POINTS)"),
+        });
+    }
+    let values: Vec<f64> = (0..=steps as usize).map(|i| from + i as f64 * step).collect();
+    if values.windows(2).any(|w| w[0] == w[1]) {
+        return Err(bad("STEP is below the resolution of the values (repeated grid points)"));
+    }
+    Ok(values)
+}
+
+/// Check a parsed list flag: at most [`MAX_GRID_POINTS`] values, none repeated (a repeated
+/// value would run the same jobs twice and draw one curve twice).
+pub fn check_list(flag: &str, text: &str, values: &[f64]) -> Result<(), SweepError> {
+    if values.len() > MAX_GRID_POINTS {
+        return Err(SweepError::TooLarge {
+            what: format!("{flag} ({} values)", values.len()),
+            estimate: format!("{} values", values.len()),
+            limit: format!("{MAX_GRID_POINTS} values (sweep::MAX_GRID_POINTS)"),
+        });
+    }
+    for (i, a) in values.iter().enumerate() {
+        if values[..i].contains(a) {
+            return Err(SweepError::BadValues {
+                what: format!("{flag} {text:?}"),
+                why: format!("{a} is given twice"),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Check the up-front estimate of a sweep against [`MAX_JOBS`] and [`MAX_FILTER_EPOCHS`]
+/// before its job list is built: `jobs` jobs (as a float, so that absurd products do not
+/// overflow), each replaying `runs_per_job` filter runs of `epochs_per_run` epochs. `what`
+/// names the flags that size it.
+pub fn check_size(what: &str, jobs: f64, runs_per_job: f64, epochs_per_run: f64) -> Result<(), SweepError> {
+    let work = jobs * runs_per_job * epochs_per_run;
+    let estimate = format!(
+        "{jobs:.3e} jobs × {runs_per_job} filter runs × {epochs_per_run:.0} epochs = {work:.3e} filter-epochs"
+    );
+    if !(epochs_per_run <= MAX_EPOCHS_PER_RUN) {
+        return Err(SweepError::TooLarge {
+            what: what.into(),
+            estimate: format!("{epochs_per_run:.3e} epochs per run"),
+            limit: format!("{MAX_EPOCHS_PER_RUN:.0} epochs per run (sweep::MAX_EPOCHS_PER_RUN)"),
+        });
+    }
+    if !(jobs <= MAX_JOBS as f64) {
+        return Err(SweepError::TooLarge {
+            what: what.into(),
+            estimate,
+            limit: format!("{MAX_JOBS} jobs per sweep (sweep::MAX_JOBS)"),
+        });
+    }
+    if !(work <= MAX_FILTER_EPOCHS) {
+        return Err(SweepError::TooLarge {
+            what: what.into(),
+            estimate,
+            limit: format!("{MAX_FILTER_EPOCHS:.0e} filter-epochs per sweep (sweep::MAX_FILTER_EPOCHS)"),
+        });
+    }
+    Ok(())
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> SweepError + '_ {

@@ -10,17 +10,19 @@ pub struct Args {
     /// Scenario file (TOML); default: the built-in scenarios/columbia-ave.toml.
     pub scenario: Option<PathBuf>,
     /// Monte Carlo trials per μ (each with its own outlier draws, shared by every filter and γ).
-    #[arg(long, default_value_t = 20)]
+    /// Trials × μ values are at most sweep::MAX_JOBS = 200 000 jobs, and jobs × γ values × 2
+    /// runs × epochs at most sweep::MAX_FILTER_EPOCHS = 1e10 filter-epochs.
+    #[arg(long, default_value_t = 20, allow_negative_numbers = true)]
     pub trials: usize,
     /// Mean outlier magnitudes μ, m: a list `0.5,1,2` or a range `FROM:TO:STEP`; default
-    /// 0.2,0.5,1,1.5,2,3,4,5,6,8,10,12,15,20.
-    #[arg(long)]
+    /// 0.2,0.5,1,1.5,2,3,4,5,6,8,10,12,15,20. At most 10 000 values, none repeated.
+    #[arg(long, allow_hyphen_values = true)]
     pub mu: Option<String>,
-    /// NP test thresholds γ, comma separated.
-    #[arg(long, default_value = "2,3,4,5")]
+    /// NP test thresholds γ, comma separated, none repeated.
+    #[arg(long, default_value = "2,3,4,5", allow_hyphen_values = true)]
     pub gamma: String,
     /// Analysed span after the 500 s base warm-up, s (seed §IX: N_d = 300 s).
-    #[arg(long, default_value_t = 300.0)]
+    #[arg(long, default_value_t = 300.0, allow_negative_numbers = true)]
     pub duration: f64,
     /// Output, shard and progress options.
     #[command(flatten)]

@@ -50,7 +50,7 @@ pub struct Args {
     #[arg(long, allow_hyphen_values = true)]
     pub truth: Option<String>,
     /// Replay the base's messages this many seconds late (the seed's latency experiment).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub latency: f64,
     /// Correction kind: line-fit (seed eq. 9) or rtcm.
     #[arg(long, default_value = "line-fit", value_parser = parse_kind)]
@@ -65,7 +65,7 @@ pub struct Args {
     pub settings: Option<PathBuf>,
     /// Epochs before this many seconds from the first rover epoch are left out of the
     /// statistics (default: as `run`, the line-fit window L, at most half the run).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub warmup: Option<f64>,
     /// Output directory.
     #[arg(long)]

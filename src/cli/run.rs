@@ -20,10 +20,10 @@ pub struct Args {
     pub scenario: Option<PathBuf>,
     /// Fixed correction latency ℓ, s (overrides the scenario's channel latency; 0 = corrections
     /// available at their time of applicability).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub latency: Option<f64>,
     /// Neyman–Pearson residual threshold γ in σ (default 3; the seed's Table I used 1).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub gamma: Option<f64>,
     /// Correction kind the rover receives: line-fit (seed eq. 9) or rtcm (the baseline).
     #[arg(long, default_value = "line-fit", value_parser = parse_kind)]

@@ -27,11 +27,11 @@ pub struct Args {
     #[arg(long, value_name = "FILE")]
     pub nav: Option<PathBuf>,
     /// Receiver site: geodetic latitude (deg), longitude (deg, east positive), ellipsoidal
-    /// height (m), e.g. 33.97,-117.33,250.
+    /// height (m, −1 000 to 100 000), e.g. 33.97,-117.33,250.
     #[arg(long, value_name = "LAT_DEG,LON_DEG,H_M", allow_hyphen_values = true)]
     pub site: String,
     /// GPS time as WEEK:TOW (continuous week, seconds of week) or YYYY-MM-DDThh:mm:ss (GPS).
-    #[arg(long, value_name = "WEEK:TOW")]
+    #[arg(long, value_name = "WEEK:TOW", allow_hyphen_values = true)]
     pub at: String,
     /// Comma-separated output with a header line.
     #[arg(long)]
@@ -102,13 +102,33 @@ fn table_line(cells: &[String; 13]) -> String {
     cells.iter().zip(WIDTHS).map(|(c, w)| format!("{c:>w$}")).collect::<Vec<_>>().join(" ")
 }
 
+/// Ellipsoidal heights `--site` accepts, m. Below: the lowest land (Dead Sea shore, −430 m
+/// above the geoid, where the geoid is at most 106 m below the ellipsoid) with room for
+/// mines and tunnels. Above: the Kármán line; the troposphere models (Saastamoinen zenith
+/// delays, Niell mapping) describe a receiver inside the atmosphere, and the Klobuchar model
+/// one under its 350 km shell.
+pub const SITE_HEIGHT_RANGE_M: std::ops::RangeInclusive<f64> = -1_000.0..=100_000.0;
+
 fn parse_site(s: &str) -> Result<Geodetic, CliError> {
     let bad = || CliError(format!("--site {s:?}: expected LAT_DEG,LON_DEG,H_M (e.g. 33.97,-117.33,250)"));
     let v: Vec<f64> =
         s.split(',').map(|x| x.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| bad())?;
     let [lat, lon, h] = v[..] else { return Err(bad()) };
-    if !(lat.is_finite() && (-90.0..=90.0).contains(&lat) && lon.is_finite() && h.is_finite()) {
-        return Err(CliError(format!("--site {s:?}: latitude must be in [-90, 90] and all values finite")));
+    if !(-90.0..=90.0).contains(&lat) {
+        return Err(CliError(format!("--site {s:?}: latitude {lat} deg is outside [-90, 90]")));
+    }
+    if !(-180.0..=360.0).contains(&lon) {
+        return Err(CliError(format!(
+            "--site {s:?}: longitude {lon} deg is outside [-180, 360] (east positive)"
+        )));
+    }
+    if !SITE_HEIGHT_RANGE_M.contains(&h) {
+        return Err(CliError(format!(
+            "--site {s:?}: height {} m is outside [{}, {}] m (ellipsoidal; see sky::SITE_HEIGHT_RANGE_M)",
+            dgnss::sweep::flag_value(h),
+            SITE_HEIGHT_RANGE_M.start(),
+            SITE_HEIGHT_RANGE_M.end()
+        )));
     }
     Ok(Geodetic::from_deg(lat, lon, h))
 }

@@ -11,21 +11,22 @@ pub struct Args {
     /// Scenario file (TOML); default: the built-in scenarios/columbia-ave.toml.
     pub scenario: Option<PathBuf>,
     /// First latency, s.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.0)]
     pub from: f64,
     /// Last latency, s (inclusive).
-    #[arg(long, default_value_t = 800.0)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 800.0)]
     pub to: f64,
-    /// Latency step, s.
-    #[arg(long, default_value_t = 50.0)]
+    /// Latency step, s (at most sweep::MAX_GRID_POINTS = 10 000 latencies; with --kinds, at
+    /// most sweep::MAX_JOBS jobs and sweep::MAX_FILTER_EPOCHS replayed filter-epochs).
+    #[arg(long, allow_negative_numbers = true, default_value_t = 50.0)]
     pub step: f64,
     /// Length of the scored span at the end of the run, s: every latency is scored on the same
     /// epochs, t ≥ max(duration − span, L + the largest latency) (seed Fig. 2b: N_d = 500).
-    #[arg(long, default_value_t = dgnss::experiments::DEFAULT_SCORED_SPAN_S)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = dgnss::experiments::DEFAULT_SCORED_SPAN_S)]
     pub span: f64,
     /// Neyman–Pearson residual threshold γ of both filters (default: the scenario's `[filter]`
     /// gamma, 3 unless set).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub gamma: Option<f64>,
     /// Correction kinds, comma separated: line-fit, rtcm.
     #[arg(long, default_value = "line-fit,rtcm")]
@@ -41,7 +42,11 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let latencies_s = latency_grid(a.from, a.to, a.step).map_err(CliError::msg)?;
     let mut kinds = Vec::new();
     for k in a.kinds.split(',') {
-        kinds.push(dgnss::experiments::kind_name(parse_kind(k).map_err(CliError::msg)?).to_string());
+        let name = dgnss::experiments::kind_name(parse_kind(k).map_err(CliError::msg)?).to_string();
+        if kinds.contains(&name) {
+            return Err(CliError(format!("--kinds {:?}: {name} is given twice", a.kinds)));
+        }
+        kinds.push(name);
     }
     let params = LatencyParams { latencies_s, kinds, span_s: a.span, gamma: a.gamma };
     let out = a.sweep.out_dir(&loaded.scenario.name, "latency");

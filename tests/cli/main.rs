@@ -10,6 +10,7 @@ mod common;
 mod cli;
 mod cli_run;
 mod experiments_cli;
+mod hostile;
 mod pva_cli;
 mod world_cli;
 mod world_output;
