@@ -30,7 +30,7 @@ use crate::output::{ensure_dir, write_atomic, OutputError};
 use crate::pipeline::{run_rover, Dataset, PipelineError, RunSpec};
 use crate::plot::{LineChart, PlotError, Series};
 use crate::report::summarize;
-use crate::sweep::{collect, run_jobs, Manifest, RunOptions, SweepError};
+use crate::sweep::{collect_files, run_jobs, Manifest, RunOptions, SweepError};
 use estimator::ddiff::NoiseModel;
 use estimator::dgnss::{correction_error, CorrectionHistory, CorrectionKind, CorrectionMessage};
 use estimator::filter::RoverFilter;
@@ -494,7 +494,7 @@ fn finish_if_complete(out: &Path) -> Result<(), ExperimentError> {
 /// `out`: manifest, run files and the final CSV and figures — exactly what an unsharded run
 /// writes. Fails if a job is missing or the shards belong to different sweeps.
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), ExperimentError> {
-    let (manifest, raw): (Manifest, Vec<serde_json::Value>) = collect(dirs)?;
+    let (manifest, raw) = collect_files(dirs)?;
     ensure_dir(&out.join("runs"))?;
     let same_dir = |d: &PathBuf| d.canonicalize().ok() == out.canonicalize().ok();
     if !dirs.iter().all(same_dir) {
@@ -517,16 +517,18 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(), ExperimentError> {
 }
 
 fn from_values<R: serde::de::DeserializeOwned>(
-    raw: Vec<serde_json::Value>,
+    raw: Vec<(PathBuf, serde_json::Value)>,
 ) -> Result<Vec<R>, ExperimentError> {
-    raw.into_iter()
-        .map(|v| serde_json::from_value(v).map_err(|e| ExperimentError::Invalid(format!("run file: {e}"))))
-        .collect()
+    Ok(raw.into_iter().map(|(p, v)| crate::sweep::typed(&p, v)).collect::<Result<_, _>>()?)
 }
 
 /// Write the final outputs of a complete sweep into `out` (the one code path of both a
 /// single run and `dgnss merge`).
-pub fn finalize(manifest: &Manifest, raw: Vec<serde_json::Value>, out: &Path) -> Result<(), ExperimentError> {
+pub fn finalize(
+    manifest: &Manifest,
+    raw: Vec<(PathBuf, serde_json::Value)>,
+    out: &Path,
+) -> Result<(), ExperimentError> {
     match manifest.command.as_str() {
         LATENCY_COMMAND => finalize_latency(&manifest.scenario, &from_values(raw)?, out),
         OUTLIERS_COMMAND => {

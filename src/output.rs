@@ -104,6 +104,7 @@ pub struct OutputSet {
     backup: PathBuf,
     family: Family,
     resumable: bool,
+    fresh: bool,
     done: bool,
 }
 
@@ -123,8 +124,9 @@ impl OutputSet {
     /// directory (a failed or killed run) is kept; otherwise it starts with hard links to the
     /// target's `seed` entries (the finished jobs of an earlier run), so work done is reused.
     pub fn resume(target: &Path, family: Family, seed: &[&str]) -> Result<OutputSet, OutputError> {
-        let set = Self::new(target, family, true)?;
+        let mut set = Self::new(target, family, true)?;
         if !set.staging.exists() {
+            set.fresh = true;
             let tmp = set.staging.with_file_name(format!(
                 "{}.seeding",
                 set.staging.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
@@ -182,6 +184,7 @@ impl OutputSet {
             backup: parent.join(format!(".{name}.old")),
             family,
             resumable,
+            fresh: false,
             done: false,
         };
         set.recover()?;
@@ -204,6 +207,18 @@ impl OutputSet {
         } else {
             fs::remove_dir_all(&self.backup).map_err(err(&self.backup))
         }
+    }
+
+    /// Whether a resumable set started now (seeded from the target) rather than from the
+    /// staging directory of an earlier, unfinished run.
+    pub fn fresh(&self) -> bool {
+        self.fresh
+    }
+
+    /// Give up: remove the staging directory (the target is untouched).
+    pub fn discard(mut self) -> Result<(), OutputError> {
+        self.done = true;
+        fs::remove_dir_all(&self.staging).map_err(err(&self.staging))
     }
 
     /// Where the files are written until [`OutputSet::commit`].

@@ -25,6 +25,9 @@ pub enum PlotError {
     /// Nothing to draw.
     #[error("{0}: no finite data to plot")]
     NoData(String),
+    /// The values span more than an axis can hold (the padded range overflows f64).
+    #[error("{0}: values span [{1:e}, {2:e}], beyond what an axis can show")]
+    Range(String, f64, f64),
     /// The file could not be written.
     #[error(transparent)]
     Output(#[from] OutputError),
@@ -95,7 +98,9 @@ pub struct LineChart {
     pub equal_aspect: bool,
 }
 
-fn range_of(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+/// Padded axis range of the finite `values`. A range whose padded bounds overflow (finite
+/// values near ±f64::MAX) is an error: plotters' tick search never ends on an infinite axis.
+fn range_of(name: &str, values: impl Iterator<Item = f64>) -> Result<(f64, f64), PlotError> {
     let mut lo = f64::INFINITY;
     let mut hi = f64::NEG_INFINITY;
     for v in values.filter(|v| v.is_finite()) {
@@ -103,13 +108,17 @@ fn range_of(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
         hi = hi.max(v);
     }
     if lo > hi {
-        return None;
+        return Err(PlotError::NoData(name.to_string()));
     }
     if hi - lo < 1e-9 {
-        return Some((lo - 0.5, hi + 0.5));
+        return Ok((lo - 0.5, hi + 0.5));
     }
     let pad = 0.04 * (hi - lo);
-    Some((lo - pad, hi + pad))
+    let (a, b) = (lo - pad, hi + pad);
+    if !(a.is_finite() && b.is_finite() && (b - a).is_finite()) {
+        return Err(PlotError::Range(name.to_string(), lo, hi));
+    }
+    Ok((a, b))
 }
 
 impl LineChart {
@@ -118,7 +127,7 @@ impl LineChart {
         init_fonts();
         let name = path.display().to_string();
         let xs = self.series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
-        let (mut x0, mut x1) = range_of(xs).ok_or_else(|| PlotError::NoData(name.clone()))?;
+        let (mut x0, mut x1) = range_of(&name, xs)?;
         let ys = self.series.iter().flat_map(|s| {
             s.points.iter().enumerate().flat_map(move |(i, p)| {
                 let b = s.bars.get(i).copied().unwrap_or(0.0);
@@ -126,7 +135,7 @@ impl LineChart {
             })
         });
         let ys = ys.chain(self.h_lines.iter().map(|h| h.0));
-        let (mut y0, mut y1) = range_of(ys).ok_or_else(|| PlotError::NoData(name.clone()))?;
+        let (mut y0, mut y1) = range_of(&name, ys)?;
         if self.equal_aspect {
             let (w, h) = (x1 - x0, y1 - y0);
             let aspect = SIZE.0 as f64 / SIZE.1 as f64;
@@ -228,8 +237,7 @@ impl Histogram {
     pub fn render(&self, path: &Path) -> Result<(), PlotError> {
         init_fonts();
         let name = path.display().to_string();
-        let (_, x1) = range_of(self.panels.iter().flat_map(|p| p.1.iter().copied()))
-            .ok_or_else(|| PlotError::NoData(name.clone()))?;
+        let (_, x1) = range_of(&name, self.panels.iter().flat_map(|p| p.1.iter().copied()))?;
         let bw = if self.bin_width > 0.0 { self.bin_width } else { 0.1 };
         let nbins = ((x1.max(bw) / bw).ceil() as usize).clamp(1, 2000);
         let x_max = nbins as f64 * bw;

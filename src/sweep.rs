@@ -156,6 +156,16 @@ pub const MAX_FILTER_EPOCHS: f64 = 1e10;
 /// simulated data set, which one process holds in memory.
 pub const MAX_EPOCHS_PER_RUN: f64 = 864_000.0;
 
+/// `x < limit`, false for NaN.
+fn below(x: f64, limit: f64) -> bool {
+    x.is_finite() && x < limit
+}
+
+/// `x <= limit`, false for NaN.
+fn at_most(x: f64, limit: f64) -> bool {
+    x.is_finite() && x <= limit
+}
+
 /// A flag's number as the user would write it: plain when moderate, in exponent notation when
 /// huge or tiny (`1e300`, not 301 digits).
 pub fn flag_value(v: f64) -> String {
@@ -179,7 +189,7 @@ pub fn grid(flag: &str, from: f64, to: f64, step: f64) -> Result<Vec<f64>, Sweep
     }
     // The 1e-9 keeps TO itself when (TO − FROM)/STEP is an integer up to rounding.
     let steps = ((to - from) / step + 1e-9).floor();
-    if !(steps < MAX_GRID_POINTS as f64) {
+    if !below(steps, MAX_GRID_POINTS as f64) {
         return Err(SweepError::TooLarge {
             what: flag.into(),
             estimate: format!("{:.3e} grid points", steps + 1.0),
@@ -223,21 +233,21 @@ pub fn check_size(what: &str, jobs: f64, runs_per_job: f64, epochs_per_run: f64)
     let estimate = format!(
         "{jobs:.3e} jobs × {runs_per_job} filter runs × {epochs_per_run:.0} epochs = {work:.3e} filter-epochs"
     );
-    if !(epochs_per_run <= MAX_EPOCHS_PER_RUN) {
+    if !at_most(epochs_per_run, MAX_EPOCHS_PER_RUN) {
         return Err(SweepError::TooLarge {
             what: what.into(),
             estimate: format!("{epochs_per_run:.3e} epochs per run"),
             limit: format!("{MAX_EPOCHS_PER_RUN:.0} epochs per run (sweep::MAX_EPOCHS_PER_RUN)"),
         });
     }
-    if !(jobs <= MAX_JOBS as f64) {
+    if !at_most(jobs, MAX_JOBS as f64) {
         return Err(SweepError::TooLarge {
             what: what.into(),
             estimate,
             limit: format!("{MAX_JOBS} jobs per sweep (sweep::MAX_JOBS)"),
         });
     }
-    if !(work <= MAX_FILTER_EPOCHS) {
+    if !at_most(work, MAX_FILTER_EPOCHS) {
         return Err(SweepError::TooLarge {
             what: what.into(),
             estimate,
@@ -325,6 +335,8 @@ where
     let bar = progress_bar(todo.len() as u64, opts.quiet, &manifest.command);
     todo.par_iter().try_for_each(|&i| -> Result<(), SweepError> {
         let r = job_fn(i, &jobs[i]).map_err(|message| SweepError::Job { job: i, message })?;
+        let v = serde_json::to_value(&r).map_err(|e| SweepError::Job { job: i, message: e.to_string() })?;
+        check_figures(&v).map_err(|e| SweepError::Job { job: i, message: format!("result: {e}") })?;
         let bytes = serde_json::to_vec(&r).map_err(|e| SweepError::Job { job: i, message: e.to_string() })?;
         write_atomic(&run_file(dir, i), &bytes)?;
         bar.inc(1);
@@ -334,15 +346,81 @@ where
     Ok(todo.len())
 }
 
+/// Largest magnitude a figure of a run file may have. Every figure is metres, seconds, a
+/// percentage or a count, and 1e9 is beyond all of them (a pseudorange is 2·10⁷ m, a sweep run
+/// at most [`MAX_EPOCHS_PER_RUN`] epochs): a larger value is a corrupt or hand-edited file,
+/// and would overflow the pooled statistics (`std_m = 1e308` squared is infinite).
+pub const MAX_FIGURE: f64 = 1e9;
+
+/// The first figure of `v` that is not a finite number of magnitude ≤ [`MAX_FIGURE`], as
+/// "field PATH = VALUE: why". JSON has no NaN or infinity; serde writes them as `null`.
+pub fn check_figures(v: &serde_json::Value) -> Result<(), String> {
+    fn walk(v: &serde_json::Value, at: &mut String) -> Result<(), String> {
+        use serde_json::Value;
+        match v {
+            Value::Null => Err(format!("field {at} is null (a non-finite figure)")),
+            Value::Number(n) => match n.as_f64() {
+                Some(x) if x.is_finite() && x.abs() <= MAX_FIGURE => Ok(()),
+                Some(x) => {
+                    Err(format!("field {at} = {}: not a finite figure within ±{MAX_FIGURE:e}", flag_value(x)))
+                }
+                None => Err(format!("field {at} = {n}: not a finite figure within ±{MAX_FIGURE:e}")),
+            },
+            Value::Array(a) => a.iter().enumerate().try_for_each(|(i, x)| {
+                let len = at.len();
+                at.push_str(&format!("[{i}]"));
+                walk(x, at)?;
+                at.truncate(len);
+                Ok(())
+            }),
+            Value::Object(o) => o.iter().try_for_each(|(k, x)| {
+                let len = at.len();
+                if !at.is_empty() {
+                    at.push('.');
+                }
+                at.push_str(k);
+                walk(x, at)?;
+                at.truncate(len);
+                Ok(())
+            }),
+            Value::Bool(_) | Value::String(_) => Ok(()),
+        }
+    }
+    walk(v, &mut String::new())
+}
+
+fn read_value(path: &Path) -> Result<serde_json::Value, SweepError> {
+    let bad = |message: String| SweepError::BadRunFile { path: path.to_path_buf(), message };
+    let bytes = std::fs::read(path).map_err(io_err(path))?;
+    let v: serde_json::Value = serde_json::from_slice(&bytes).map_err(|e| bad(e.to_string()))?;
+    check_figures(&v).map_err(bad)?;
+    Ok(v)
+}
+
 fn read_run<R: DeserializeOwned>(path: &Path) -> Result<R, SweepError> {
-    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
-    serde_json::from_str(&text)
+    typed(path, read_value(path)?)
+}
+
+/// `v`, read from `path`, as a job result of type `R` (errors name the file).
+pub fn typed<R: DeserializeOwned>(path: &Path, v: serde_json::Value) -> Result<R, SweepError> {
+    serde_json::from_value(v)
         .map_err(|e| SweepError::BadRunFile { path: path.to_path_buf(), message: e.to_string() })
 }
 
 /// Read the manifest and every job result from one or more directories (shards of one
 /// sweep), in job order. Fails if the manifests differ or a job is missing.
 pub fn collect<R: DeserializeOwned>(dirs: &[PathBuf]) -> Result<(Manifest, Vec<R>), SweepError> {
+    let (manifest, files) = collect_files(dirs)?;
+    let results = files.into_iter().map(|(p, v)| typed(&p, v)).collect::<Result<_, _>>()?;
+    Ok((manifest, results))
+}
+
+/// As [`collect`], each result still as JSON with the file it came from (so that the caller
+/// picks the type from the manifest and its errors name the file). Every figure is checked
+/// ([`check_figures`]); a job present in two directories with different contents, or a run
+/// file that is no job of this sweep (`job-999999.json` of a 34-job sweep, a stray file),
+/// is an error: it means directories of different runs were mixed, and merging would hide it.
+pub fn collect_files(dirs: &[PathBuf]) -> Result<(Manifest, Vec<(PathBuf, serde_json::Value)>), SweepError> {
     let mut manifest: Option<Manifest> = None;
     for d in dirs {
         let p = d.join("manifest.json");
@@ -358,11 +436,46 @@ pub fn collect<R: DeserializeOwned>(dirs: &[PathBuf]) -> Result<(Manifest, Vec<R
         }
     }
     let manifest = manifest.ok_or(SweepError::Incomplete { missing: 0, total: 0, first: 0 })?;
+    for d in dirs {
+        let runs = d.join("runs");
+        let Ok(entries) = std::fs::read_dir(&runs) else { continue };
+        for e in entries {
+            let e = e.map_err(io_err(&runs))?;
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.starts_with('.') {
+                continue; // a `.partial.*` file of an interrupted write
+            }
+            let index = name.strip_prefix("job-").and_then(|n| n.strip_suffix(".json"));
+            let why = match index.map(|n| (n.len() == 6, n.parse::<usize>())) {
+                Some((true, Ok(i))) if i < manifest.total_jobs => continue,
+                Some((true, Ok(i))) => format!(
+                    "job {i} is outside this sweep's {} jobs (manifest.json); it belongs to another sweep",
+                    manifest.total_jobs
+                ),
+                _ => "not a run file (runs/ holds job-NNNNNN.json only)".to_string(),
+            };
+            return Err(SweepError::BadRunFile { path: e.path(), message: why });
+        }
+    }
     let mut results = Vec::with_capacity(manifest.total_jobs);
     let mut missing = Vec::new();
     for i in 0..manifest.total_jobs {
-        match dirs.iter().map(|d| run_file(d, i)).find(|p| p.exists()) {
-            Some(p) => results.push(read_run(&p)?),
+        let mut found = dirs.iter().map(|d| run_file(d, i)).filter(|p| p.exists());
+        match found.next() {
+            Some(p) => {
+                for other in found {
+                    let same = std::fs::read(&p).map_err(io_err(&p))?
+                        == std::fs::read(&other).map_err(io_err(&other))?;
+                    if !same && p.canonicalize().ok() != other.canonicalize().ok() {
+                        return Err(SweepError::BadRunFile {
+                            path: other.clone(),
+                            message: format!("job {i} differs from {}; shards must not overlap", p.display()),
+                        });
+                    }
+                }
+                let v = read_value(&p)?;
+                results.push((p, v));
+            }
             None => missing.push(i),
         }
     }

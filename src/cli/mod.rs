@@ -119,6 +119,52 @@ impl SweepArgs {
     }
 }
 
+/// The files a sweep owns in its output directory ([`dgnss::output::OutputSet`]); its
+/// finished jobs (`manifest.json`, `runs/`) seed a new run, so a sweep resumes.
+pub const SWEEP_FAMILY: dgnss::output::Family =
+    &["manifest.json", "runs", "latency.csv", "outliers.csv", "*.png"];
+
+/// What a sweep resumes from.
+const SWEEP_SEED: &[&str] = &["manifest.json", "runs"];
+
+/// Run `sweep` into the staging directory of `out` and publish it; on failure the finished
+/// jobs are kept for a resume (and the error says so), or the staging directory is removed
+/// when it holds nothing to resume.
+fn staged_sweep(
+    out: &std::path::Path,
+    sweep: impl FnOnce(&std::path::Path) -> Result<usize, dgnss::experiments::ExperimentError>,
+) -> Result<usize, CliError> {
+    use dgnss::experiments::ExperimentError;
+    use dgnss::sweep::SweepError;
+    let set = dgnss::output::OutputSet::resume(out, SWEEP_FAMILY, SWEEP_SEED).map_err(CliError::msg)?;
+    match sweep(set.dir()) {
+        Ok(n) => {
+            set.commit().map_err(CliError::msg)?;
+            Ok(n)
+        }
+        Err(e) => {
+            let staging = set.dir().to_path_buf();
+            let mut msg = one_line(&e.to_string());
+            let done = std::fs::read_dir(staging.join("runs")).map_or(0, |d| d.count());
+            if let ExperimentError::Sweep(SweepError::ManifestMismatch { .. }) = e {
+                // Another sweep is in --out (seeded from it): name --out, not the staging copy.
+                msg = msg.replace(&staging.display().to_string(), &out.display().to_string());
+                if set.fresh() {
+                    let _ = set.discard();
+                }
+            } else if done == 0 {
+                let _ = set.discard();
+            } else {
+                msg = format!(
+                    "{msg}; the {done} finished jobs are kept in {}: run the same command again to resume",
+                    staging.display()
+                );
+            }
+            Err(CliError(msg))
+        }
+    }
+}
+
 /// Tell the user what a sweep did (stderr, so stdout stays clean for piping).
 fn report_sweep(
     command: &str,

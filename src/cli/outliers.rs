@@ -40,7 +40,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let params = OutlierParams { trials: a.trials, mu_m, gammas, duration_s: a.duration };
     let out = a.sweep.out_dir(&loaded.scenario.name, "outliers");
     let opts = a.sweep.options();
-    let n = outliers(&loaded, &params, &out, opts).map_err(CliError::msg)?;
+    let n = super::staged_sweep(&out, |dir| outliers(&loaded, &params, dir, opts))?;
     super::report_sweep(
         "outliers",
         n,

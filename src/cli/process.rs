@@ -5,7 +5,7 @@
 
 use super::CliError;
 use dgnss::experiment::{load_scenario, warmup_for_s};
-use dgnss::output::{ensure_dir, write_atomic};
+use dgnss::output::{write_atomic, OutputSet};
 use dgnss::pipeline::{max_age_for_latency_s, RunRecords, RunSpec};
 use dgnss::recorded::{read_imu_csv, score_fixes, BasePositionSource, Recorded, RecordedFiles};
 use dgnss::report::{summarize, table, write_epochs_csv, write_figures};
@@ -23,6 +23,9 @@ use sim::channel::{ChannelConfig, LatencyModel};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
+
+/// The files `process` owns in its output directory.
+pub const PROCESS_FAMILY: dgnss::output::Family = &["summary.json", "epochs.csv", "*.pos", "*.nmea", "*.png"];
 
 /// Arguments of `dgnss process`.
 #[derive(Debug, clap::Args)]
@@ -187,7 +190,9 @@ pub fn run(args: Args) -> Result<(), CliError> {
         eprintln!("processing {} rover epochs...", rec.rover.len());
     }
     let out = rec.replay(&spec, &mut filters).map_err(CliError::msg)?;
-    ensure_dir(&args.out).map_err(CliError::msg)?;
+    let set = OutputSet::begin(&args.out, PROCESS_FAMILY).map_err(CliError::msg)?;
+    let dir = set.dir().to_path_buf();
+    let set_target = set.target().to_path_buf();
     let names = out.records.filters.clone();
     let mut written = Vec::new();
     for (name, fixes) in names.iter().zip(&out.fixes) {
@@ -198,9 +203,9 @@ pub fn run(args: Args) -> Result<(), CliError> {
             format!("corrections {}, latency {} s", args.corrections, args.latency),
         ];
         let stem = name.to_lowercase();
-        let pos = args.out.join(format!("{stem}.pos"));
+        let pos = dir.join(format!("{stem}.pos"));
         write_atomic(&pos, pos_file(fixes, &comments).as_bytes()).map_err(CliError::msg)?;
-        let nmea = args.out.join(format!("{stem}.nmea"));
+        let nmea = dir.join(format!("{stem}.nmea"));
         write_atomic(&nmea, gga_file(fixes).as_bytes()).map_err(CliError::msg)?;
         written.push(pos);
         written.push(nmea);
@@ -239,12 +244,12 @@ pub fn run(args: Args) -> Result<(), CliError> {
             summaries.push((name.clone(), s));
         }
         print!("{}", table(&summaries));
-        let csv = args.out.join("epochs.csv");
+        let csv = dir.join("epochs.csv");
         write_epochs_csv(&csv, &run).map_err(CliError::msg)?;
         written.push(csv);
         if !summaries.is_empty() {
             let title = args.rover.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-            write_figures(&args.out, &run, warmup, &title).map_err(CliError::msg)?;
+            write_figures(&dir, &run, warmup, &title).map_err(CliError::msg)?;
         }
     } else {
         for (name, fixes) in names.iter().zip(&out.fixes) {
@@ -266,12 +271,13 @@ pub fn run(args: Args) -> Result<(), CliError> {
         "base_fit_gap_limit_s": rec.corrections.max_gap_s,
         "filters": filters_json,
     });
-    let summary = args.out.join("summary.json");
+    let summary = dir.join("summary.json");
     write_atomic(&summary, serde_json::to_string_pretty(&json).unwrap_or_default().as_bytes())
         .map_err(CliError::msg)?;
     written.push(summary);
+    set.commit().map_err(CliError::msg)?;
     for f in &written {
-        println!("  wrote {}", f.display());
+        println!("  wrote {}", set_target.join(f.strip_prefix(&dir).unwrap_or(f)).display());
     }
     println!("  took  {:.2} s", t0.elapsed().as_secs_f64());
     Ok(())

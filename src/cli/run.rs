@@ -3,7 +3,7 @@
 
 use super::CliError;
 use dgnss::experiment::{prepare, run_filters_with_fixes, warmup_s, FilterOptions, Prepared};
-use dgnss::output::{ensure_dir, write_atomic};
+use dgnss::output::{write_atomic, Family, OutputSet};
 use dgnss::pipeline::RunSpec;
 use dgnss::report::{summarize, table, write_epochs_csv, write_figures, FilterSummary};
 use estimator::ddiff::DdCovariance;
@@ -12,6 +12,10 @@ use sim::channel::LatencyModel;
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
+
+/// The files `run` owns in its output directory; others (the sweeps' `latency/` and
+/// `outliers/` under the default out/<scenario>/) are kept when it is replaced.
+pub const RUN_FAMILY: Family = &["summary.json", "epochs.csv", "*.pos", "*.png"];
 
 /// Arguments of `dgnss run`.
 #[derive(Debug, clap::Args)]
@@ -36,7 +40,8 @@ pub struct Args {
     /// large latency, at some cost in accuracy (estimator::ddiff::CorrectionErrorModel).
     #[arg(long)]
     pub age_model: bool,
-    /// Output directory (default out/<scenario name>/).
+    /// Output directory (default out/<scenario name>/), written whole: staged beside it and
+    /// published together (dgnss::output::OutputSet).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// No progress messages.
@@ -62,7 +67,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
     }
     let sc = dgnss::experiment::load_scenario(args.scenario.as_deref()).map_err(CliError::msg)?.scenario;
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(&sc.name));
-    ensure_dir(&out).map_err(CliError::msg)?;
+    let set = OutputSet::begin(&out, RUN_FAMILY).map_err(CliError::msg)?;
+    let dir = set.dir().to_path_buf();
     let talk = !args.quiet && std::io::stderr().is_terminal();
     let t0 = Instant::now();
     if talk {
@@ -118,9 +124,9 @@ pub fn run(args: Args) -> Result<(), CliError> {
         println!("  {name:<6} no solution in the analysed span: solved 0/{expected}");
     }
     let json = summary_json(&sc.name, sc.seed, latency_s, gamma, expected, &summaries, &unsolved);
-    write_atomic(&out.join("summary.json"), json.as_bytes()).map_err(CliError::msg)?;
-    write_epochs_csv(&out.join("epochs.csv"), &run).map_err(CliError::msg)?;
-    write_figures(&out, &run, warmup, &sc.name).map_err(CliError::msg)?;
+    write_atomic(&dir.join("summary.json"), json.as_bytes()).map_err(CliError::msg)?;
+    write_epochs_csv(&dir.join("epochs.csv"), &run).map_err(CliError::msg)?;
+    write_figures(&dir, &run, warmup, &sc.name).map_err(CliError::msg)?;
     let mut pos_names = Vec::new();
     for (name, fixes) in run.filters.iter().zip(&replayed.fixes) {
         let comments = vec![
@@ -128,10 +134,11 @@ pub fn run(args: Args) -> Result<(), CliError> {
             format!("scenario  : {} (seed {})", sc.name, sc.seed),
         ];
         let file = format!("{}.pos", name.to_lowercase());
-        write_atomic(&out.join(&file), dgnss::solution_files::pos_file(fixes, &comments).as_bytes())
+        write_atomic(&dir.join(&file), dgnss::solution_files::pos_file(fixes, &comments).as_bytes())
             .map_err(CliError::msg)?;
         pos_names.push(file);
     }
+    set.commit().map_err(CliError::msg)?;
     println!(
         "wrote {}/{{summary.json, epochs.csv, {}, histogram_horizontal.png, trajectory.png, error_time.png}} in {:.1} s",
         out.display(),

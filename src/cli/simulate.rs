@@ -10,13 +10,30 @@ use sim::world::World;
 use std::path::PathBuf;
 use std::time::Instant;
 
+/// The files `simulate` owns in its output directory.
+pub const SIMULATE_FAMILY: dgnss::output::Family = &[
+    "base.obs",
+    "rover.obs",
+    "brdc.nav",
+    "base.rnx",
+    "rover.rnx",
+    "brdc.rnx",
+    "observations.csv",
+    "errors.csv",
+    "truth.csv",
+    "clocks.csv",
+    "nav.json",
+    "imu.csv",
+    "imu_truth.csv",
+];
+
 /// Arguments of `dgnss simulate`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Scenario file (TOML), e.g. scenarios/columbia-ave.toml.
     pub scenario: PathBuf,
-    /// Output directory (created if needed); existing files of the same names are replaced
-    /// atomically.
+    /// Output directory (created if needed), written whole: the files are staged beside it and
+    /// published together, replacing an earlier set (dgnss::output::OutputSet).
     #[arg(long)]
     pub out: PathBuf,
 }
@@ -27,7 +44,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let sc = Scenario::from_file(&args.scenario).map_err(CliError::msg)?;
     let world = World::from_scenario(&sc).map_err(CliError::msg)?;
     let iono_scale = world.iono_scale_error();
-    let s = write_run(world, &args.out).map_err(CliError::msg)?;
+    let set = dgnss::output::OutputSet::begin(&args.out, SIMULATE_FAMILY).map_err(CliError::msg)?;
+    let s = write_run(world, set.dir()).map_err(CliError::msg)?;
     let traj = sc.rover_trajectory().map_err(CliError::msg)?;
     let (n_imu, imu_files) = write_imu(
         traj.as_ref(),
@@ -36,9 +54,11 @@ pub fn run(args: Args) -> Result<(), CliError> {
         sc.seed,
         sc.time.start,
         sc.time.duration_s,
-        &args.out,
+        set.dir(),
     )
     .map_err(CliError::msg)?;
+    let files: Vec<PathBuf> = s.files.iter().chain(&imu_files).map(|f| set.published(f)).collect();
+    set.commit().map_err(CliError::msg)?;
     let elapsed = t0.elapsed().as_secs_f64();
     println!(
         "simulated {} ({}): {} epochs at {} Hz, seed {}",
@@ -67,7 +87,7 @@ pub fn run(args: Args) -> Result<(), CliError> {
         s.rover_final_bias_s
     );
     println!("  imu           {n_imu} samples at {} Hz", sc.time.imu_rate_hz);
-    for f in s.files.iter().chain(&imu_files) {
+    for f in &files {
         println!("  wrote         {}", f.display());
     }
     println!("  took          {elapsed:.2} s");

@@ -51,7 +51,7 @@ pub fn run(a: Args) -> Result<(), CliError> {
     let params = LatencyParams { latencies_s, kinds, span_s: a.span, gamma: a.gamma };
     let out = a.sweep.out_dir(&loaded.scenario.name, "latency");
     let opts = a.sweep.options();
-    let n = sweep_latency(&loaded, &params, &out, opts).map_err(CliError::msg)?;
+    let n = super::staged_sweep(&out, |dir| sweep_latency(&loaded, &params, dir, opts))?;
     super::report_sweep(
         "sweep-latency",
         n,

@@ -5,9 +5,12 @@
 //! One test binary per group (issue 17); run one module with
 //! `cargo test --release --test properties prop_consistency::`.
 
+#[path = "../common/mod.rs"]
+mod common;
 #[path = "../support/mod.rs"]
 mod support;
 
+mod fuzz;
 mod imu_allan;
 mod prop_allan;
 mod prop_consistency;
