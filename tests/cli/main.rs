@@ -11,6 +11,7 @@ mod bad_input;
 mod cli;
 mod cli_run;
 mod experiments_cli;
+mod hostile;
 mod pva_cli;
 mod world_cli;
 mod world_output;
