@@ -71,14 +71,15 @@ fn benches(c: &mut Criterion) {
     for _ in 0..200 {
         acc.push(&lin, &cfg.imu, &w, dt_s);
     }
+    let (acc_phi, acc_q) = acc.finish(&cfg.imu, &w);
     let p0 = f.covariance().clone();
     let n = p0.nrows();
     let mut phi = DMatrix::<f64>::identity(n, n);
     let mut q = DMatrix::<f64>::zeros(n, n);
     for i in 0..15 {
         for j in 0..15 {
-            phi[(i, j)] = acc.phi[(i, j)];
-            q[(i, j)] = acc.q[(i, j)];
+            phi[(i, j)] = acc_phi[(i, j)];
+            q[(i, j)] = acc_q[(i, j)];
         }
     }
     for i in 15..n {

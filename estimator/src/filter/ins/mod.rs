@@ -123,7 +123,7 @@ use crate::sat::SatId;
 use crate::time::GpsTime;
 use align::{MotionLeveller, StationarityDetector};
 use model::{ImuErrorModel, Linearization, Mat15, TransitionAccumulator, ATT, BA, BG, MP, N_INS, POS, VEL};
-use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, SVector, UnitQuaternion, Vector3};
 
 /// Time constant of the angular-rate low-pass used for the lever-arm velocity, s.
 const OMEGA_SMOOTHING_S: f64 = 0.05;
@@ -623,22 +623,39 @@ impl InsFilter {
     }
 
     /// Covariance propagation over the GNSS interval (eq. 31) with the accumulated Φ, Q.
+    /// Φ = diag(Φ_I, D) with D diagonal (the per-satellite states only decay), so the
+    /// product is done by blocks — P_II ← Φ_I P_II Φ_Iᵀ + Q_I, P_IB ← Φ_I P_IB D,
+    /// P_BB ← D P_BB D + Q_B — and the satellites never enter a dense (15+m)² product.
     fn predict_covariance(&mut self, dt_s: f64) -> Result<(), FilterError> {
         let n = self.n();
+        if self.p.shape() != (n, n) {
+            return Err(kalman::KalmanError::Dimension(format!("P {:?}, state {n}", self.p.shape())).into());
+        }
         if self.phi.shape() != (n, n) {
             self.phi = DMatrix::zeros(n, n);
             self.q = DMatrix::zeros(n, n);
-        } else {
-            self.phi.fill(0.0);
-            self.q.fill(0.0);
         }
+        // The bias block writes its diagonal factors into Φ, Q (and decays its estimates).
+        self.biases.predict(dt_s, &mut self.phi, &mut self.q);
         // If the IMU supplied nothing (dt 0 accumulated) the INS block stays Φ = I, Q = 0:
         // the gap guard decides whether that is acceptable.
-        self.phi.view_mut((0, 0), (N_INS, N_INS)).copy_from(&self.acc.phi);
-        self.q.view_mut((0, 0), (N_INS, N_INS)).copy_from(&self.acc.q);
-        self.biases.predict(dt_s, &mut self.phi, &mut self.q);
+        let (phi_i, q_i) = self.acc.finish(&self.cfg.imu, &self.w);
+        let (phi_i, q_i) = (*phi_i, *q_i);
         self.acc.reset();
-        kalman::predict_covariance(&mut self.p, &self.phi, &self.q, &mut self.ws)?;
+        let p_ii: Mat15 = self.p.fixed_view::<N_INS, N_INS>(0, 0).into_owned();
+        self.p.fixed_view_mut::<N_INS, N_INS>(0, 0).copy_from(&(phi_i * p_ii * phi_i.transpose() + q_i));
+        for j in N_INS..n {
+            let d_j = self.phi[(j, j)];
+            let col: SVector<f64, N_INS> = self.p.fixed_view::<N_INS, 1>(0, j).into_owned();
+            let col = phi_i * col * d_j;
+            self.p.fixed_view_mut::<N_INS, 1>(0, j).copy_from(&col);
+            self.p.fixed_view_mut::<1, N_INS>(j, 0).copy_from(&col.transpose());
+            for k in N_INS..n {
+                self.p[(j, k)] *= d_j * self.phi[(k, k)];
+            }
+            self.p[(j, j)] += self.q[(j, j)];
+        }
+        kalman::symmetrize(&mut self.p);
         Ok(())
     }
 

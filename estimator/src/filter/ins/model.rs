@@ -33,23 +33,23 @@
 //! σ_BI) and the rate/acceleration random-walk PSD K² of seed Appendix B, so the model's
 //! bias *increments* over the filter's memory (seconds to minutes) have the right variance.
 //!
-//! **Discretization** (eq. 29, 31). Over one IMU interval τ = 5 ms the error dynamics are
-//! linearized at the interval's start (Ĉ, f̂, p̂ of that sample) and discretized by the
-//! series Φ_i = I + Fτ + F²τ²/2 + F³τ³/6, Q_i = Wτ + (FW + WFᵀ)τ²/2 + (F²W + 2FWFᵀ + WF²ᵀ)τ³/6
-//! (W = G Q_c Gᵀ),
-//! the first terms of Van Loan's exact expression (Van Loan 1978; Farrell §4.7.2). The
-//! longest coupling chain of F is bias → attitude → velocity → position (three steps), so
-//! cubic terms are the first that reach every block; the omitted quartic terms involve
-//! only Earth rate and the gravity gradient (|Γ|τ² ~ 1e-10). [`van_loan`] is the exact
-//! reference the tests compare. [`TransitionAccumulator`] chains the per-sample factors over a GNSS
-//! interval: Φ_k = Φ_N ⋯ Φ_1 and Q_k by Q ← Φ_i Q Φ_iᵀ + Q_i, which is *exactly* what
-//! propagating the 15×15 INS covariance at every IMU sample would give. The full
-//! (15+m)² covariance is then propagated once per GNSS epoch, P⁻ = Φ_k P⁺ Φ_kᵀ + Q_k (eq. 31),
-//! the multipath block with its scalar exact Gauss–Markov factors. Why at the IMU rate:
+//! **Discretization** (eq. 29, 31). The error dynamics are linearized at the mean Ĉ, Ĉf̂, p̂
+//! of a block of IMU samples (0.1 s, [`COVARIANCE_BLOCK_SAMPLES`]) and discretized over the
+//! block by the Taylor series of Van Loan's expression (Van Loan 1978; Farrell §4.7.2),
+//! Φ_b = Σ (FΔt)^k/k!, Q_b = WΔt + (FW + WFᵀ)Δt²/2 + (F²W + 2FWFᵀ + WF²ᵀ)Δt³/6 + …
+//! (W = G Q_c Gᵀ) to fifth order ([`discretize_taylor`]; [`discretize_series`] is the cubic
+//! one). The longest coupling chain of F is bias → attitude → velocity → position (three
+//! steps), so Φ's cubic and Q's fifth-order terms are the last that carry anything beyond
+//! Earth rate, the gravity gradient (|Γ|Δt² ~ 1e-8) and bias decay. [`van_loan`] is the exact
+//! reference the tests compare. [`TransitionAccumulator`] chains the block factors over a
+//! GNSS interval: Φ_k = Φ_B ⋯ Φ_1 and Q_k by Q ← Φ_b Q Φ_bᵀ + Q_b, which is what propagating
+//! the 15×15 INS covariance at every block would give. The full (15+m)² covariance is then
+//! propagated once per GNSS epoch, P⁻ = Φ_k P⁺ Φ_kᵀ + Q_k (eq. 31), the per-satellite block
+//! with its scalar exact Gauss–Markov factors. Why blocks and not one F per GNSS interval:
 //! F changes within a second — during a U-turn Ĉ turns by ~30° per second and f̂ carries
 //! ~0.5 g lateral acceleration, and F_vε = −[(Ĉf̂)×] is exactly the coupling that makes
-//! heading observable; freezing F over the GNSS interval would misstate that coupling. The
-//! cost is a few 15×15 products per sample (see `benches/ins.rs`).
+//! heading observable; freezing F over the GNSS interval would misstate that coupling, while
+//! a 0.1 s block sees ~3° of it (the accumulator's docs give the error term).
 //!
 //! Limitations: no scale-factor or misalignment states (the simulator's optional
 //! scale-factor error is not estimated); the Ĉᵀω_ie part of ω_eb in the lever-arm velocity
@@ -251,16 +251,27 @@ pub struct Linearization {
 
 /// Continuous-time system matrix F of the 15-state inertial error model (module docs).
 pub fn system_matrix(lin: &Linearization, imu: &ImuErrorModel) -> Mat15 {
+    system_matrix_ecef(&lin.c_eb, &(lin.c_eb * lin.f_ib_b_m_s2), &lin.pos_m, imu)
+}
+
+/// F from its attitude-dependent blocks directly: Ĉ_eb (in F_vb and F_εb) and the ECEF
+/// specific force Ĉ f̂ (in F_vε). F is linear in both, so passing their time averages over an
+/// interval gives the interval's mean F ([`TransitionAccumulator`]).
+pub fn system_matrix_ecef(
+    c_eb: &Matrix3<f64>,
+    f_ib_e_m_s2: &Vector3<f64>,
+    pos_m: &Vector3<f64>,
+    imu: &ImuErrorModel,
+) -> Mat15 {
     let mut f = Mat15::zeros();
     let w = skew(&earth_rate_ecef_rad_s().0);
-    let fe = lin.c_eb * lin.f_ib_b_m_s2;
     f.fixed_view_mut::<3, 3>(POS, VEL).copy_from(&Matrix3::identity());
-    f.fixed_view_mut::<3, 3>(VEL, POS).copy_from(&gravity_gradient(&lin.pos_m));
+    f.fixed_view_mut::<3, 3>(VEL, POS).copy_from(&gravity_gradient(pos_m));
     f.fixed_view_mut::<3, 3>(VEL, VEL).copy_from(&(-2.0 * w));
-    f.fixed_view_mut::<3, 3>(VEL, ATT).copy_from(&(-skew(&fe)));
-    f.fixed_view_mut::<3, 3>(VEL, BA).copy_from(&(-lin.c_eb));
+    f.fixed_view_mut::<3, 3>(VEL, ATT).copy_from(&(-skew(f_ib_e_m_s2)));
+    f.fixed_view_mut::<3, 3>(VEL, BA).copy_from(&(-c_eb));
     f.fixed_view_mut::<3, 3>(ATT, ATT).copy_from(&(-w));
-    f.fixed_view_mut::<3, 3>(ATT, BG).copy_from(&(-lin.c_eb));
+    f.fixed_view_mut::<3, 3>(ATT, BG).copy_from(&(-c_eb));
     for k in 0..3 {
         f[(BA + k, BA + k)] = -1.0 / imu.accel.filter_bias_tau_s;
         f[(BG + k, BG + k)] = -1.0 / imu.gyro.filter_bias_tau_s;
@@ -296,6 +307,30 @@ pub fn discretize_series(f: &Mat15, w: &Mat15, dt_s: f64) -> (Mat15, Mat15) {
     (phi, q)
 }
 
+/// Taylor discretization of order `order` over `dt_s` with F held constant:
+/// Φ = Σ_{k=0}^{K} (FΔt)^k / k! and Q_d = Σ_{k=1}^{K} A_k with A_1 = WΔt,
+/// A_{k+1} = (FΔt A_k + A_k (FΔt)ᵀ)/(k + 1) — the Taylor series of Van Loan's integral
+/// Q_d = ∫₀^Δt e^{Fs} W e^{Fᵀs} ds, which obeys Q̇ = FQ + QFᵀ + W (Van Loan 1978; Farrell
+/// §4.7.2). Order 3 is [`discretize_series`]. Each order costs one 15×15 product for Φ and
+/// one for Q (A_k is symmetric, so A_k (FΔt)ᵀ is the transpose of FΔt A_k).
+pub fn discretize_taylor(f: &Mat15, w: &Mat15, dt_s: f64, order: usize) -> (Mat15, Mat15) {
+    let fdt = f * dt_s;
+    let mut phi = Mat15::identity();
+    let mut term = Mat15::identity();
+    let mut a = w * dt_s;
+    let mut q = a;
+    for k in 1..=order {
+        term = term * fdt / k as f64;
+        phi += term;
+        if k < order {
+            let fa = fdt * a;
+            a = (fa + fa.transpose()) / (k + 1) as f64;
+            q += a;
+        }
+    }
+    (phi, q)
+}
+
 /// Exact discretization by Van Loan's method (Van Loan 1978; Farrell §4.7.2): with
 /// M = [[−F, W], [0, Fᵀ]]Δt, e^M = [[·, Φ⁻¹Q_d], [0, Φᵀ]]. Any size; used as the
 /// reference in tests and for long intervals.
@@ -312,36 +347,111 @@ pub fn van_loan(f: &DMatrix<f64>, w: &DMatrix<f64>, dt_s: f64) -> (DMatrix<f64>,
     (phi, q)
 }
 
-/// Chains per-IMU-sample transitions over one GNSS interval (module docs).
+/// IMU samples per covariance block of [`TransitionAccumulator`]: 20 × 5 ms = 0.1 s at the
+/// default 200 Hz. The error dynamics change on the scale of a car's manoeuvres (a U-turn
+/// turns Ĉ by ~30° per second), so a 0.1 s block sees at most ~3° of rotation; the
+/// mechanization itself still runs at every sample.
+pub const COVARIANCE_BLOCK_SAMPLES: usize = 20;
+
+/// Taylor order of the per-block discretization ([`discretize_taylor`]). The coupling chains
+/// of F are at most three long (b_g → ε → v → p), so Q's position block receives the gyro
+/// noise only through the fifth-order term A_5 ∝ |f|² N_g² Δt⁵; order 5 keeps every block
+/// of Q_d within 1e-6 of Van Loan's exact value over 0.1 s (module tests), the omitted
+/// higher terms being closed only by Earth rate, gravity gradient and bias decay.
+pub const COVARIANCE_SERIES_ORDER: usize = 5;
+
+/// Chains the inertial error transitions over one GNSS interval (module docs).
+///
+/// The mechanization runs at the IMU rate but F is built once per block of
+/// [`COVARIANCE_BLOCK_SAMPLES`] samples, from the block's time averages of Ĉ_eb, Ĉ f̂ and p̂
+/// (F is linear in Ĉ and Ĉf̂, so this is the block's mean F), and discretized over the whole
+/// block ([`discretize_taylor`]). Holding the mean F over the block is the first term of the
+/// Magnus expansion of the time-varying transition, Φ ≈ exp(∫F dt) (Magnus 1954; Blanes,
+/// Casas, Oteo & Ros, Phys. Rep. 470, 2009, §2): the error is the second Magnus term,
+/// ½∬[F(s₁), F(s₂)], of order Δt²|F||Ḟ| per block, i.e. it grows with the block length
+/// and with how fast the manoeuvre changes F. A propagation interval of the error model
+/// longer than the IMU's is the usual INS/GNSS design (Groves 2013, §14.2); the effect of
+/// this block size on NEES and on Table I is in `docs/findings.md`.
+/// Blocks are chained as Φ_k = Φ_B ⋯ Φ_1, Q ← Φ_b Q Φ_bᵀ + Q_b; a partial block at the end of
+/// the interval is flushed by [`Self::finish`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct TransitionAccumulator {
-    /// Φ_k = Φ_N ⋯ Φ_1.
-    pub phi: Mat15,
-    /// Q_k accumulated as Q ← Φ_i Q Φ_iᵀ + Q_i.
-    pub q: Mat15,
-    /// Total time accumulated, s.
+    phi: Mat15,
+    q: Mat15,
+    /// Total time accumulated (flushed blocks and the pending one), s.
     pub dt_s: f64,
+    block_samples: usize,
+    pending: usize,
+    pending_dt_s: f64,
+    /// Σ Ĉ_eb τ_i over the pending block.
+    c_dt: Matrix3<f64>,
+    /// Σ Ĉ_eb f̂ τ_i, m/s.
+    fe_dt: Vector3<f64>,
+    /// Σ p̂ τ_i, m·s.
+    pos_dt: Vector3<f64>,
 }
 
 impl Default for TransitionAccumulator {
     fn default() -> Self {
-        Self { phi: Mat15::identity(), q: Mat15::zeros(), dt_s: 0.0 }
+        Self::with_block(COVARIANCE_BLOCK_SAMPLES)
     }
 }
 
 impl TransitionAccumulator {
+    /// An empty accumulator building F every `block_samples` samples (at least 1; 1 is the
+    /// per-sample discretization).
+    pub fn with_block(block_samples: usize) -> Self {
+        Self {
+            phi: Mat15::identity(),
+            q: Mat15::zeros(),
+            dt_s: 0.0,
+            block_samples: block_samples.max(1),
+            pending: 0,
+            pending_dt_s: 0.0,
+            c_dt: Matrix3::zeros(),
+            fe_dt: Vector3::zeros(),
+            pos_dt: Vector3::zeros(),
+        }
+    }
+
     /// Start a new interval.
     pub fn reset(&mut self) {
-        *self = Self::default();
+        *self = Self::with_block(self.block_samples);
     }
 
     /// Add one IMU interval linearized at `lin`.
     pub fn push(&mut self, lin: &Linearization, imu: &ImuErrorModel, w: &Mat15, dt_s: f64) {
-        let f = system_matrix(lin, imu);
-        let (phi_i, q_i) = discretize_series(&f, w, dt_s);
-        self.q = phi_i * self.q * phi_i.transpose() + q_i;
-        self.phi = phi_i * self.phi;
+        self.c_dt += lin.c_eb * dt_s;
+        self.fe_dt += lin.c_eb * (lin.f_ib_b_m_s2 * dt_s);
+        self.pos_dt += lin.pos_m * dt_s;
+        self.pending_dt_s += dt_s;
+        self.pending += 1;
         self.dt_s += dt_s;
+        if self.pending >= self.block_samples {
+            self.flush(imu, w);
+        }
+    }
+
+    /// Discretize the pending block and chain it.
+    fn flush(&mut self, imu: &ImuErrorModel, w: &Mat15) {
+        let t = self.pending_dt_s;
+        if self.pending > 0 && t > 0.0 {
+            let f = system_matrix_ecef(&(self.c_dt / t), &(self.fe_dt / t), &(self.pos_dt / t), imu);
+            let (phi_b, q_b) = discretize_taylor(&f, w, t, COVARIANCE_SERIES_ORDER);
+            self.q = phi_b * self.q * phi_b.transpose() + q_b;
+            self.phi = phi_b * self.phi;
+        }
+        self.pending = 0;
+        self.pending_dt_s = 0.0;
+        self.c_dt = Matrix3::zeros();
+        self.fe_dt = Vector3::zeros();
+        self.pos_dt = Vector3::zeros();
+    }
+
+    /// Flush the pending partial block and return (Φ_k, Q_k) over the whole interval.
+    pub fn finish(&mut self, imu: &ImuErrorModel, w: &Mat15) -> (&Mat15, &Mat15) {
+        self.flush(imu, w);
+        (&self.phi, &self.q)
     }
 }
 
@@ -413,6 +523,8 @@ mod tests {
             acc.push(&l, &imu, &w, 0.005);
         }
         assert!((acc.dt_s - 1.0).abs() < 1e-12);
+        let (acc_phi, acc_q) = acc.finish(&imu, &w);
+        let (acc_phi, acc_q) = (*acc_phi, *acc_q);
         let fd = DMatrix::from_column_slice(15, 15, f.as_slice());
         let wd = DMatrix::from_column_slice(15, 15, w.as_slice());
         let (phi_v, q_v) = van_loan(&fd, &wd, 1.0);
@@ -422,18 +534,133 @@ mod tests {
                 // round-off; the chained Q's error is the per-step O(Δt⁴) term summed, a
                 // relative ~1e-6 at most.
                 assert!(
-                    (acc.phi[(i, j)] - phi_v[(i, j)]).abs() < 1e-9 * (1.0 + phi_v[(i, j)].abs()),
+                    (acc_phi[(i, j)] - phi_v[(i, j)]).abs() < 1e-9 * (1.0 + phi_v[(i, j)].abs()),
                     "phi ({i},{j})"
                 );
                 let scale = (q_v[(i, i)] * q_v[(j, j)]).sqrt().max(1e-300);
                 assert!(
-                    (acc.q[(i, j)] - q_v[(i, j)]).abs() <= 1e-6 * scale,
+                    (acc_q[(i, j)] - q_v[(i, j)]).abs() <= 1e-6 * scale,
                     "Q ({i},{j}) {} vs {}",
-                    acc.q[(i, j)],
+                    acc_q[(i, j)],
                     q_v[(i, j)]
                 );
             }
         }
+    }
+
+    #[test]
+    fn taylor_order_five_matches_van_loan_over_a_block() {
+        let imu = ImuErrorModel::adis16360();
+        let f = system_matrix(&lin(), &imu);
+        let w = gqgt(&imu);
+        let dt = 0.005 * COVARIANCE_BLOCK_SAMPLES as f64;
+        let (phi_t, q_t) = discretize_taylor(&f, &w, dt, COVARIANCE_SERIES_ORDER);
+        let fd = DMatrix::from_column_slice(15, 15, f.as_slice());
+        let wd = DMatrix::from_column_slice(15, 15, w.as_slice());
+        let (phi_v, q_v) = van_loan(&fd, &wd, dt);
+        let mut worst_q: f64 = 0.0;
+        for i in 0..15 {
+            for j in 0..15 {
+                assert!((phi_t[(i, j)] - phi_v[(i, j)]).abs() < 1e-11, "phi ({i},{j})");
+                let scale = (q_v[(i, i)] * q_v[(j, j)]).sqrt().max(1e-300);
+                worst_q = worst_q.max((q_t[(i, j)] - q_v[(i, j)]).abs() / scale);
+            }
+        }
+        assert!(worst_q < 1e-6, "Q relative error {worst_q}");
+        // The cubic series misses the gyro noise in the position block (A_5): over the same
+        // block it is visibly off, which is why the block uses order 5.
+        let (_, q3) = discretize_series(&f, &w, dt);
+        let rel_pp = ((q3[(0, 0)] - q_v[(0, 0)]) / q_v[(0, 0)]).abs();
+        assert!(rel_pp > 1e-4, "cubic position variance error {rel_pp}");
+        // Order 3 of the general series is the cubic one.
+        let (phi3, q3t) = discretize_taylor(&f, &w, dt, 3);
+        let (phi3s, _) = discretize_series(&f, &w, dt);
+        assert!((phi3 - phi3s).abs().max() < 1e-15 && (q3t - q3).abs().max() < 1e-18);
+    }
+
+    /// A U-turn: yaw rate 30 °/s, 0.5 g centripetal specific force turning with the body.
+    fn u_turn(k: usize, dt: f64) -> Linearization {
+        let site = Geodetic::from_deg(33.97, -117.33, 250.0);
+        let c_en = site.rot_ned_from_ecef().transpose();
+        let yaw = 30f64.to_radians() * dt * k as f64;
+        let q_nb = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
+        Linearization {
+            c_eb: c_en * q_nb.to_rotation_matrix().into_inner(),
+            f_ib_b_m_s2: Vector3::new(0.0, 4.9, -9.8),
+            pos_m: site.to_ecef().0,
+        }
+    }
+
+    fn worst_relative(a: &Mat15, b: &Mat15, scale_of: &Mat15) -> f64 {
+        let mut worst: f64 = 0.0;
+        for i in 0..15 {
+            for j in 0..15 {
+                let scale = (scale_of[(i, i)] * scale_of[(j, j)]).sqrt().max(1e-300);
+                worst = worst.max((a[(i, j)] - b[(i, j)]).abs() / scale);
+            }
+        }
+        worst
+    }
+
+    #[test]
+    fn blocks_follow_per_sample_chaining_through_a_u_turn() {
+        // Over 1 s of a U-turn, 0.1 s blocks of mean F must reproduce the per-sample chained
+        // transition (the reference: F at every 5 ms sample) closely, and one frozen F over
+        // the whole second must not (the reason for the blocks).
+        let imu = ImuErrorModel::adis16360();
+        let w = gqgt(&imu);
+        let dt = 0.005;
+        let run = |block: usize| {
+            let mut acc = TransitionAccumulator::with_block(block);
+            for k in 0..200 {
+                acc.push(&u_turn(k, dt), &imu, &w, dt);
+            }
+            let (phi, q) = acc.finish(&imu, &w);
+            (*phi, *q)
+        };
+        let (phi_ref, q_ref) = run(1);
+        let (phi_b, q_b) = run(COVARIANCE_BLOCK_SAMPLES);
+        let (phi_1, q_1) = run(200);
+        // Φ's scale: a unit-variance state's response, so compare Φ entries absolutely
+        // against 1 + |Φ| (δv per rad of ε is ~10 m/s).
+        let phi_err = |a: &Mat15| {
+            let mut worst: f64 = 0.0;
+            for i in 0..15 {
+                for j in 0..15 {
+                    worst = worst.max((a[(i, j)] - phi_ref[(i, j)]).abs() / (1.0 + phi_ref[(i, j)].abs()));
+                }
+            }
+            worst
+        };
+        let (e_phi_b, e_q_b) = (phi_err(&phi_b), worst_relative(&q_b, &q_ref, &q_ref));
+        let (e_phi_1, e_q_1) = (phi_err(&phi_1), worst_relative(&q_1, &q_ref, &q_ref));
+        eprintln!("U-turn, 1 s: blocks Φ {e_phi_b:e} Q {e_q_b:e}; one F Φ {e_phi_1:e} Q {e_q_1:e}");
+        assert!(e_phi_b < 5e-3 && e_q_b < 1e-2, "blocks: Φ {e_phi_b:e}, Q {e_q_b:e}");
+        assert!(e_phi_1 > 10.0 * e_phi_b, "frozen F: Φ {e_phi_1:e} vs blocks {e_phi_b:e}");
+        assert!(e_q_1 > e_q_b, "frozen F: Q {e_q_1:e} vs blocks {e_q_b:e}");
+    }
+
+    #[test]
+    fn partial_block_is_flushed_at_the_end_of_the_interval() {
+        let imu = ImuErrorModel::adis16360();
+        let w = gqgt(&imu);
+        let l = lin();
+        let mut acc = TransitionAccumulator::default();
+        for _ in 0..(COVARIANCE_BLOCK_SAMPLES + 3) {
+            acc.push(&l, &imu, &w, 0.005);
+        }
+        let (phi, q) = acc.finish(&imu, &w);
+        let (phi, q) = (*phi, *q);
+        let f = DMatrix::from_column_slice(15, 15, system_matrix(&l, &imu).as_slice());
+        let wd = DMatrix::from_column_slice(15, 15, w.as_slice());
+        let (phi_v, q_v) = van_loan(&f, &wd, 0.005 * (COVARIANCE_BLOCK_SAMPLES + 3) as f64);
+        let phi_v = Mat15::from_column_slice(phi_v.as_slice());
+        let q_v = Mat15::from_column_slice(q_v.as_slice());
+        assert!((phi - phi_v).abs().max() < 1e-10);
+        assert!(worst_relative(&q, &q_v, &q_v) < 1e-6);
+        assert!((acc.dt_s - 0.115).abs() < 1e-12);
+        acc.reset();
+        assert_eq!(acc, TransitionAccumulator::default());
     }
 
     #[test]
