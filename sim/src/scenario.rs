@@ -88,6 +88,7 @@ pub const DEFAULT_ROVER_LLH: (f64, f64, f64) = (33.97, -117.33, 250.0);
 /// Default base position: 2.6 km north-west of the default rover (lat, lon deg, h m).
 pub const DEFAULT_BASE_LLH: (f64, f64, f64) = (33.98658, -117.34992, 260.0);
 
+use crate::validation::short;
 pub use crate::validation::FieldError;
 
 /// Why a scenario could not be loaded.
@@ -327,7 +328,7 @@ fn rate_in(field: &str, v: Option<f64>, default: f64, (lo, hi): (f64, f64)) -> R
     if v.is_finite() && (lo..=hi).contains(&v) {
         Ok(v)
     } else {
-        Err(FieldError::new(field, format!("{v} Hz is outside [{lo}, {hi}] Hz")))
+        Err(FieldError::new(field, format!("{} Hz is outside [{lo}, {hi}] Hz", short(v))))
     }
 }
 
@@ -361,7 +362,8 @@ impl TryFrom<TimeRaw> for TimeSpan {
             return Err(FieldError::new(
                 limit_field,
                 format!(
-                    "{duration_s} s is longer than the limit of {MAX_DURATION_S} s (one day; it would be ≈ {:.3e} GNSS epochs)",
+                    "{} s is longer than the limit of {MAX_DURATION_S} s (one day; it would be ≈ {:.3e} GNSS epochs)",
+                    short(duration_s),
                     duration_s * raw.gnss_rate_hz.unwrap_or(DEFAULT_GNSS_RATE_HZ)
                 ),
             ));
@@ -528,7 +530,10 @@ impl TryFrom<RoverRaw> for RoverSection {
         let heading = raw.heading_deg.unwrap_or(0.0);
         // One turn either way: 1e300° is finite but reduces to an arbitrary angle.
         if !(heading.is_finite() && (-360.0..=360.0).contains(&heading)) {
-            return Err(FieldError::new("heading_deg", format!("{heading} must be in [-360, 360] deg")));
+            return Err(FieldError::new(
+                "heading_deg",
+                format!("{} must be in [-360, 360] deg", short(heading)),
+            ));
         }
         Ok(Self::Parked { position, heading_rad: heading.to_radians() })
     }
@@ -916,14 +921,18 @@ pub fn output_dir(dir: &Path, name: &str) -> PathBuf {
 
 fn route_field_error(e: RouteError) -> FieldError {
     match e {
-        RouteError::BadField { field, value, why } => FieldError::new(field, format!("{value}: {why}")),
+        RouteError::BadField { field, value, why } => {
+            FieldError::new(field, format!("{}: {why}", short(value)))
+        }
         other => FieldError::new("", other.to_string()),
     }
 }
 
 fn imu_field_error(e: ImuError) -> FieldError {
     match e {
-        ImuError::BadParameter { field, value, why } => FieldError::new(field, format!("{value}: {why}")),
+        ImuError::BadParameter { field, value, why } => {
+            FieldError::new(field, format!("{}: {why}", short(value)))
+        }
         ImuError::UnknownGrade(_) => FieldError::new("grade", e.to_string()),
         other => FieldError::new("", other.to_string()),
     }

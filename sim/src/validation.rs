@@ -99,6 +99,30 @@ impl FieldError {
 
 impl From<ParamError> for FieldError {
     fn from(e: ParamError) -> Self {
-        Self { field: e.field.to_string(), message: format!("{} must be {}", e.value, e.requirement) }
+        Self { field: e.field.to_string(), message: format!("{} must be {}", short(e.value), e.requirement) }
+    }
+}
+
+/// A value as a user reads it in a one-line error: `1e-300`, not 300 digits.
+pub(crate) fn short(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-4..1e9).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn errors_print_extreme_values_short() {
+        let e = FieldError::from(in_range("grid_step_s", 1e-300, 1.0, 600.0, "in [1, 600] s").unwrap_err());
+        assert_eq!(e.message, "1e-300 must be in [1, 600] s");
+        let e = FieldError::from(in_range("tau_s", 1e300, 60.0, 604_800.0, "in [60, 604800] s").unwrap_err());
+        assert_eq!(e.message, "1e300 must be in [60, 604800] s");
+        let e = FieldError::from(in_range("tau_s", -5.0, 60.0, 604_800.0, "in [60, 604800] s").unwrap_err());
+        assert_eq!(e.message, "-5 must be in [60, 604800] s");
     }
 }
