@@ -106,7 +106,11 @@ pub fn prepare(sc: &Scenario) -> Result<Prepared, ExperimentError> {
     // The record stops with the scenario (the route's own span may be longer): one interval
     // past the last GNSS epoch covers the INS's propagation to it.
     let end = sc.time.start.add_seconds(sc.time.duration_s + 1.0 / sc.time.imu_rate_hz);
-    let imu: Vec<ImuSample> = imu_sim.map(|p| p.measured).take_while(|s| s.t <= end).collect();
+    let mut imu: Vec<ImuSample> = imu_sim.map(|p| p.measured).take_while(|s| s.t <= end).collect();
+    // An IMU outage (`[faults] imu_gap`): the samples whose interval ends inside it are lost.
+    if let Some(gap) = sc.faults.imu_gap {
+        imu.retain(|s| !gap.contains(s.t.seconds_since(sc.time.start)));
+    }
     Ok(Prepared { scenario: sc.clone(), dataset, imu })
 }
 

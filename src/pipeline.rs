@@ -295,6 +295,17 @@ pub struct RunRecords {
     pub corrections_used: u64,
     /// Epochs at which each filter had no solution (could not initialize or recover).
     pub skipped_epochs: Vec<usize>,
+    /// The scenario's fault spans, s from the start (`sim::faults::fault_spans_s`; empty for
+    /// recorded data); `epochs.csv` marks the epochs inside one.
+    #[serde(default)]
+    pub fault_spans_s: Vec<(f64, f64)>,
+}
+
+impl RunRecords {
+    /// Whether `t_s` lies in a fault span (closed interval: a clock step's span is its epoch).
+    pub fn in_fault(&self, t_s: f64) -> bool {
+        self.fault_spans_s.iter().any(|&(a, b)| t_s >= a - 1e-9 && t_s <= b + 1e-9)
+    }
 }
 
 /// A solution compared with the truth (seed eq. 39: NED at the truth); east/north relative
@@ -538,6 +549,7 @@ pub fn replay<'a>(
         corrections_dropped: counts.dropped(),
         corrections_used: counts.used,
         skipped_epochs: skipped,
+        fault_spans_s: Vec::new(),
     };
     Ok(Replayed { records, fixes })
 }

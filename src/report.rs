@@ -143,13 +143,13 @@ pub fn table(summaries: &[(String, FilterSummary)]) -> String {
 /// Write `epochs.csv`: one row per epoch and filter.
 pub fn write_epochs_csv(path: &Path, run: &RunRecords) -> Result<(), OutputError> {
     let mut s = String::from(
-        "t_s,filter,err_n_m,err_e_m,err_d_m,sigma_n_m,sigma_e_m,sigma_d_m,horizontal_m,vertical_m,available,used,rejected,nees_pos,reinit\n",
+        "t_s,filter,err_n_m,err_e_m,err_d_m,sigma_n_m,sigma_e_m,sigma_d_m,horizontal_m,vertical_m,available,used,rejected,nees_pos,reinit,fault\n",
     );
     for (name, recs) in run.filters.iter().zip(&run.records) {
         for r in recs {
             let _ = writeln!(
                 s,
-                "{:.1},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{},{},{},{}",
+                "{:.1},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{},{},{},{},{}",
                 r.t_s,
                 name,
                 r.err_ned_m[0],
@@ -164,7 +164,8 @@ pub fn write_epochs_csv(path: &Path, run: &RunRecords) -> Result<(), OutputError
                 r.used,
                 r.rejected,
                 r.nees_pos.map(|n| format!("{n:.3}")).unwrap_or_default(),
-                r.reinit as u8
+                r.reinit as u8,
+                u8::from(run.in_fault(r.t_s))
             );
         }
     }

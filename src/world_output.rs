@@ -10,7 +10,9 @@
 //!   RINEX conventions);
 //! - `errors.csv`: `t_s, receiver, prn, iode, range_m, orbit_m, sat_clock_m, iono_m, tropo_m,
 //!   multipath_m, noise_m, rx_clock_m, iono_klobuchar_m, sisre_m, carrier_multipath_m,
-//!   carrier_noise_m, doppler_noise_hz, ambiguity_cycles` — contributions to the pseudorange
+//!   carrier_noise_m, doppler_noise_hz, ambiguity_cycles, half_cycle, slip_half_cycles` —
+//!   the carrier's offset N + ½·half_cycle and its change since the previous epoch of the
+//!   track (a cycle slip or a half-cycle removal, `sim::errors::slips`), and contributions to the pseudorange
 //!   as documented in `sim::world` (pseudorange = broadcast-modelled range − c·d̂t^s + the
 //!   error columns);
 //! - `truth.csv`: rover at the GNSS rate at its signal-reception instant: `t_s, lat_deg,
@@ -26,7 +28,8 @@
 //!   2.11 files (C1 L1 D1 S1; [`estimator::rinex::write`]) for other GNSS software;
 //! - `base.rnx`, `rover.rnx`, `brdc.rnx`: the same as RINEX 3.04 files (GPS C1C L1C D1C S1C;
 //!   marker types `GEODETIC` and `GROUND_CRAFT`). In all observation files LLI bit 0 marks the
-//!   first epoch of each track (a new carrier ambiguity). The base header's
+//!   first epoch of each track (a new carrier ambiguity) and every slip, bit 1 an unresolved
+//!   half-cycle ambiguity. The base header's
 //!   `APPROX POSITION XYZ` is the surveyed base position (what a base operator writes); the
 //!   rover's is the rover's own standalone single-point fix from its first epochs
 //!   ([`estimator::dgnss::RoverReceiver::standalone_epoch`]: broadcast orbits, clocks,
@@ -57,7 +60,7 @@ pub const OBSERVATIONS_HEADER: &str =
 /// Column header of `errors.csv`.
 pub const ERRORS_HEADER: &str = "t_s,receiver,prn,iode,range_m,orbit_m,sat_clock_m,iono_m,tropo_m,\
 multipath_m,noise_m,rx_clock_m,iono_klobuchar_m,sisre_m,carrier_multipath_m,carrier_noise_m,\
-doppler_noise_hz,ambiguity_cycles";
+doppler_noise_hz,ambiguity_cycles,half_cycle,slip_half_cycles";
 /// Column header of `truth.csv`.
 pub const TRUTH_HEADER: &str =
     "t_s,lat_deg,lon_deg,h_m,x_m,y_m,z_m,vn_m_s,ve_m_s,vd_m_s,roll_deg,pitch_deg,yaw_deg,\
@@ -151,7 +154,7 @@ impl Writers {
         for l in &e.ledger {
             let _ = writeln!(
                 self.err,
-                "{t_s:.3},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.4},{}",
+                "{t_s:.3},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.4},{},{},{}",
                 role_name(l.receiver),
                 l.sat,
                 l.iode,
@@ -168,7 +171,9 @@ impl Writers {
                 l.carrier_multipath_m,
                 l.carrier_noise_m,
                 l.doppler_noise_hz,
-                l.ambiguity_cycles
+                l.ambiguity_cycles,
+                u8::from(l.half_cycle),
+                l.slip_half_cycles
             );
         }
         let s = &e.rover_truth;

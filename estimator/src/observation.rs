@@ -40,6 +40,12 @@ pub struct Observation {
     /// LLI bit 0 of the phase observation; RINEX 2.11 Table A2). `false` when not flagged.
     #[serde(default)]
     pub loss_of_lock: bool,
+    /// The carrier may be off by half a cycle: the receiver has not yet resolved its Costas
+    /// loop's 180° ambiguity from the data-bit polarity (RINEX 3.05 Table A3, LLI bit 1).
+    /// The phase is continuous while flagged; its resolution, if it moves the phase, comes
+    /// with `loss_of_lock`. `false` when not flagged.
+    #[serde(default)]
+    pub half_cycle_ambiguous: bool,
 }
 
 impl Observation {

@@ -10,6 +10,7 @@
 pub mod channel;
 pub mod constellation;
 pub mod errors;
+pub mod faults;
 pub mod imu;
 pub mod rng;
 pub mod scenario;

@@ -11,13 +11,15 @@
 //! - carrier      Φ = (R + c(b − dt^s) − I + T + M_φ + η_φ)/λ + N, N an integer drawn
 //!   when the track starts (the phase grows with range, as the pseudorange, RINEX §5.2);
 //!   the first observation of every track carries `loss_of_lock` (LLI bit 0, RINEX 3.05
-//!   Table A3), since its ambiguity is new;
+//!   Table A3), since its ambiguity is new; within a track the PLL slips by half cycles and
+//!   carries a half-cycle ambiguity after every (re)acquisition and slip
+//!   ([`crate::errors::slips`], [`Receiver::carrier_events`]);
 //! - Doppler      D = −(Ṙ + c(ḃ − ḋt^s))/λ + η_D (positive when the satellite approaches).
 //!
 //! The time tag is the receiver-clock reading t_rx; the signal is received at GPS time
 //! t_rx − b.
 //!
-//! Limitations: no cycle slips, no loss-of-lock hysteresis, no inter-channel biases; Doppler
+//! Limitations: no loss-of-lock hysteresis, no inter-channel biases; Doppler
 //! omits the ionospheric and tropospheric rates (≲ 1 cm/s).
 
 use crate::errors::clock::{ClockConfig, ClockRaw, ReceiverClock};
@@ -29,6 +31,7 @@ use crate::rng::stream;
 use crate::validation::FieldError;
 use estimator::observation::ReceiverRole;
 use estimator::sat::SatId;
+use estimator::time::GpsTime;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -214,8 +217,29 @@ pub(crate) struct PairState {
     mp_rng: ChaCha8Rng,
     noise_rng: ChaCha8Rng,
     amb_rng: ChaCha8Rng,
+    slip_rng: ChaCha8Rng,
     /// Integer ambiguity of the current track, if tracked at the previous epoch.
     pub(crate) ambiguity_cycles: Option<i64>,
+    /// The carrier of the current track carries an extra half cycle (Costas 180° ambiguity).
+    half_cycle: bool,
+    /// While the half cycle is unresolved: the time of the telemetry preamble that resolves it.
+    half_cycle_resolved_at: Option<GpsTime>,
+}
+
+/// What happened to one satellite's carrier at one epoch ([`Receiver::carrier_events`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CarrierEvents {
+    /// Integer ambiguity, cycles.
+    pub ambiguity_cycles: i64,
+    /// The carrier carries an extra half cycle: Φ = … + N + ½.
+    pub half_cycle: bool,
+    /// Change of the carrier's offset since the previous observation of the track, half
+    /// cycles (slips and half-cycle removals; 0 on a new track).
+    pub slip_half_cycles: i64,
+    /// LLI bit 0: a new track, a slip or a half-cycle removal.
+    pub loss_of_lock: bool,
+    /// LLI bit 1: the half cycle is not yet resolved.
+    pub half_cycle_ambiguous: bool,
 }
 
 /// Stable lowercase name of a receiver role for stream ids and files.
@@ -266,6 +290,11 @@ impl Receiver {
         &self.clock
     }
 
+    /// Step the clock bias by `jump_s` (a clock-steering event, `crate::faults`).
+    pub(crate) fn jump_clock(&mut self, jump_s: f64) {
+        self.clock.jump(jump_s);
+    }
+
     /// Create the processes of `sat` if new (stationary start) — each from its own stream.
     pub(crate) fn ensure_pair(&mut self, sat: SatId) -> Result<(), ParamError> {
         if self.pairs.contains_key(&sat) {
@@ -281,7 +310,10 @@ impl Receiver {
                 mp_rng,
                 noise_rng: stream(self.seed, &format!("noise/{r}/{sat}")),
                 amb_rng: stream(self.seed, &format!("ambiguity/{r}/{sat}")),
+                slip_rng: stream(self.seed, &format!("slips/{r}/{sat}")),
                 ambiguity_cycles: None,
+                half_cycle: false,
+                half_cycle_resolved_at: None,
             },
         );
         Ok(())
@@ -319,6 +351,76 @@ impl Receiver {
         }
         let new_track = p.ambiguity_cycles.is_none();
         (*p.ambiguity_cycles.get_or_insert_with(|| p.amb_rng.random_range(-1_000_000..=1_000_000)), new_track)
+    }
+
+    /// The carrier events of tracked `sat` at `t` ([`crate::errors::slips`]), after
+    /// [`Self::ambiguity`] returned `new_track`: a new track acquired after the scenario start
+    /// (`acquired_in_run`) is half-cycle ambiguous, off by half a cycle with probability ½,
+    /// until the next telemetry preamble (uniform within `subframe_s`), whose removal of the
+    /// half cycle is a flagged phase jump; a continuing track slips with probability `p_slip`
+    /// by ±1 or ±2 half cycles (equally likely), flagged, and is half-cycle ambiguous again
+    /// until the next preamble. Three uniform draws from the pair's own stream per tracked
+    /// epoch, whatever happens. With `p_slip` `None` (slips switched off) the carrier is
+    /// continuous within a track.
+    pub(crate) fn carrier_events(
+        &mut self,
+        sat: SatId,
+        t: GpsTime,
+        new_track: bool,
+        acquired_in_run: bool,
+        p_slip: Option<f64>,
+        subframe_s: f64,
+    ) -> CarrierEvents {
+        let enabled = p_slip.is_some();
+        let p_slip = p_slip.unwrap_or(0.0);
+        let Some(p) = self.pairs.get_mut(&sat) else {
+            return CarrierEvents {
+                ambiguity_cycles: 0,
+                half_cycle: false,
+                slip_half_cycles: 0,
+                loss_of_lock: new_track,
+                half_cycle_ambiguous: false,
+            };
+        };
+        let u: [f64; 3] = std::array::from_fn(|_| p.slip_rng.random::<f64>());
+        let mut total_half = 2 * p.ambiguity_cycles.unwrap_or(0) + i64::from(p.half_cycle);
+        let (mut slip, mut lost) = (0i64, new_track);
+        if new_track {
+            p.half_cycle = false;
+            p.half_cycle_resolved_at = None;
+            total_half = 2 * p.ambiguity_cycles.unwrap_or(0);
+            if enabled && acquired_in_run {
+                p.half_cycle = u[1] < 0.5;
+                total_half += i64::from(p.half_cycle);
+                p.half_cycle_resolved_at = Some(t.add_seconds(u[2] * subframe_s));
+            }
+        } else if enabled {
+            if p.half_cycle_resolved_at.is_some_and(|r| t >= r) {
+                p.half_cycle_resolved_at = None;
+                if total_half.rem_euclid(2) == 1 {
+                    total_half -= 1;
+                    slip -= 1;
+                    lost = true;
+                }
+            }
+            if u[0] < p_slip {
+                let m = [-2, -1, 1, 2][((u[1] * 4.0) as usize).min(3)];
+                total_half += m;
+                slip += m;
+                lost = true;
+                p.half_cycle_resolved_at = Some(t.add_seconds(u[2] * subframe_s));
+            }
+        }
+        let amb = total_half.div_euclid(2);
+        p.ambiguity_cycles = Some(amb);
+        p.half_cycle = total_half.rem_euclid(2) == 1;
+        CarrierEvents {
+            ambiguity_cycles: amb,
+            half_cycle: p.half_cycle,
+            slip_half_cycles: slip,
+            loss_of_lock: lost,
+            half_cycle_ambiguous: p.half_cycle_resolved_at.is_some(),
+        }
     }
 }
 

@@ -50,6 +50,8 @@
 //!   DLL/PLL/FLL) [survey / consumer]; `[clocks.base]`, `[clocks.rover]`:
 //!   [`crate::errors::clock::ClockConfig`] (h₀, h₋₂, initial bias/drift) [OCXO / TCXO];
 //!   `[obstruction]`: `canyon_elevation_deg` [0 = open sky].
+//! - `[faults]`: [`crate::faults::FaultsRaw`] (`clock_jump`, `sky_blockage`, `imu_gap`)
+//!   [none]; `[errors.slips]`: [`crate::errors::slips::SlipConfig`] [third-order PLL].
 //!
 //! # Adding a section
 //! Put the raw struct (`Deserialize`, `deny_unknown_fields`, optional keys) and the validated
@@ -194,6 +196,8 @@ pub struct ScenarioRaw {
     pub route: Option<RouteConfigRaw>,
     /// `[imu]`.
     pub imu: Option<ImuConfigRaw>,
+    /// `[faults]`.
+    pub faults: Option<crate::faults::FaultsRaw>,
 }
 
 /// `[time]` as written.
@@ -555,6 +559,8 @@ pub struct Scenario {
     pub route: Option<RouteConfig>,
     /// The rover's IMU.
     pub imu: ImuConfig,
+    /// Injected faults (none by default).
+    pub faults: crate::faults::Faults,
 }
 
 /// Validate one optional section: defaults when absent, field path prefixed on error.
@@ -637,6 +643,7 @@ impl Scenario {
                 None => ImuConfig::default(),
                 Some(r) => ImuConfig::try_from(r).map_err(|e| imu_field_error(e).prefixed("imu"))?,
             },
+            faults: section(raw.faults, "faults")?,
         })
     }
 

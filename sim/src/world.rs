@@ -33,13 +33,25 @@
 //! The rover's antenna is at `rover_antenna_lever_arm_b_m` (body axes) from the trajectory's
 //! reference point (the IMU); its velocity includes ω × lever arm.
 //!
-//! Limitations: GPS L1 C/A only; no cycle slips within a track (a re-acquired satellite has a
-//! new ambiguity and its first observation sets `loss_of_lock`); the truth orbit carries the
-//! IODE-switchover jump (see `errors::orbit`).
+//! # Carrier tracking
+//! A re-acquired satellite has a new ambiguity and its first observation sets `loss_of_lock`.
+//! Within a track the PLL slips (`errors::slips`: Viterbi's slip rate at Kaplan & Hegarty's
+//! equivalent phase error, from the thermal jitter at the mean C/N0 and, on the rover, the
+//! dynamic stress of the antenna's line-of-sight acceleration or jerk, by finite differences
+//! of the trajectory over the loop's time constant 1/ω0, the time scale it responds on), and
+//! a track acquired after the first epoch, or one that slipped, is half-cycle ambiguous until
+//! the next telemetry preamble. Every change of the carrier's offset is flagged
+//! (`loss_of_lock`) and recorded in the ledger (`slip_half_cycles`; the offset itself is
+//! `ambiguity_cycles` + ½ `half_cycle`). Switched by `cycle_slips` of [`ErrorSwitches`]; the
+//! tracks present at the first epoch were acquired before it (their half cycle resolved).
+//!
+//! Limitations: GPS L1 C/A only; the truth orbit carries the IODE-switchover jump (see
+//! `errors::orbit`).
 
 use crate::constellation::{load_ephemerides, ConstellationError};
 use crate::errors::iono::{IonoTruth, IonoTruthConfig};
 use crate::errors::orbit::{upload_time, OrbitClockOffset, OrbitClockTruth, OrbitErrorConfig};
+use crate::errors::slips::{equivalent_sigma_rad, slip_probability, SlipConfig};
 use crate::errors::tropo::{TropoTruth, TropoTruthConfig};
 use crate::errors::{positive, ParamError};
 use crate::receiver::{ObstructionConfig, Receiver, ReceiverConfig};
@@ -58,6 +70,7 @@ use nalgebra::{Matrix3, Vector3};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
+use std::f64::consts::TAU;
 
 pub use crate::errors::ErrorSwitches;
 
@@ -88,6 +101,10 @@ pub struct WorldConfig {
     pub tropo: TropoTruthConfig,
     /// Rover sky obstruction.
     pub obstruction: ObstructionConfig,
+    /// Carrier-tracking losses of both receivers.
+    pub slips: SlipConfig,
+    /// Injected rover faults (clock step, sky blockage).
+    pub faults: crate::faults::Faults,
     /// Rover GNSS antenna position relative to the trajectory's reference point (the IMU),
     /// body axes, m.
     pub rover_antenna_lever_arm_b_m: Body,
@@ -126,6 +143,8 @@ impl WorldConfig {
             iono: IonoTruthConfig::default(),
             tropo: TropoTruthConfig::default(),
             obstruction: ObstructionConfig::default(),
+            slips: SlipConfig::default(),
+            faults: crate::faults::Faults::default(),
             rover_antenna_lever_arm_b_m: Body::zeros(),
             switches: ErrorSwitches::default(),
         }
@@ -141,6 +160,7 @@ impl WorldConfig {
         self.iono.validate()?;
         self.tropo.validate()?;
         self.obstruction.validate()?;
+        self.slips.validate()?;
         for v in self.klobuchar.alpha.iter().chain(&self.klobuchar.beta) {
             crate::errors::finite("klobuchar", *v)?;
         }
@@ -175,6 +195,8 @@ impl WorldConfig {
             iono: sc.errors.iono,
             tropo: sc.errors.tropo,
             obstruction: sc.obstruction,
+            slips: sc.errors.slips,
+            faults: sc.faults,
             rover_antenna_lever_arm_b_m: sc.imu.antenna_lever_arm_b_m,
             switches: sc.errors.enabled,
         }
@@ -250,6 +272,11 @@ pub struct LedgerEntry {
     pub doppler_noise_hz: f64,
     /// Carrier integer ambiguity, cycles.
     pub ambiguity_cycles: i64,
+    /// The carrier carries an extra half cycle (Φ = … + N + ½).
+    pub half_cycle: bool,
+    /// Change of the carrier's offset N + ½·half since the previous observation of this
+    /// track, half cycles: a cycle slip or the removal of a half cycle (0 on a new track).
+    pub slip_half_cycles: i64,
 }
 
 /// True clock state of one receiver at the epoch.
@@ -511,6 +538,39 @@ impl World {
         self.iono.scale_error()
     }
 
+    /// The rover antenna's n-th derivative of position (n the PLL order: acceleration or
+    /// jerk), ECEF, m/sⁿ, by central differences of the antenna velocity over the rover loop's
+    /// time constant h = 1/ω0 around the reception instant (sample times kept inside the
+    /// trajectory's span).
+    fn antenna_loop_dynamics(&self, t: GpsTime, bias_s: f64) -> Ecef {
+        let h = 1.0 / self.cfg.slips.natural_frequency_rad_s(self.cfg.rover.tracking.pll_bandwidth_hz);
+        let tau0 = t.add_seconds(-bias_s).seconds_since(self.trajectory.start());
+        let span = self.trajectory.duration_s();
+        let vel = |d: f64| {
+            let tau = (tau0 + d).clamp(0.0, span);
+            self.trajectory.state_at_offset_s(tau).at_lever_arm(&self.cfg.rover_antenna_lever_arm_b_m).1 .0
+        };
+        let (vm, v0, vp) = (vel(-h), vel(0.0), vel(h));
+        Ecef(match self.cfg.slips.pll_order {
+            2 => (vp - vm) / (2.0 * h),
+            _ => (vp - 2.0 * v0 + vm) / (h * h),
+        })
+    }
+
+    /// A sky blockage (`crate::faults`): the rover keeps its `keep` highest satellites; the
+    /// others lose lock (their next observation is a new track).
+    fn block_rover_sky(&mut self, rover: &mut ObservationEpoch, ledger: &mut Vec<LedgerEntry>, keep: usize) {
+        let mut by_el: Vec<(f64, SatId)> =
+            ledger.iter().filter(|l| l.receiver == ReceiverRole::Rover).map(|l| (l.el_rad, l.sat)).collect();
+        by_el.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let cut: BTreeSet<SatId> = by_el.iter().skip(keep).map(|&(_, s)| s).collect();
+        rover.obs.retain(|o| !cut.contains(&o.sat));
+        ledger.retain(|l| l.receiver != ReceiverRole::Rover || !cut.contains(&l.sat));
+        for &sat in &cut {
+            self.rover.ambiguity(sat, false);
+        }
+    }
+
     /// Number of epochs the iterator yields in total.
     pub fn epoch_count(&self) -> u64 {
         self.n_epochs
@@ -524,11 +584,23 @@ impl World {
             self.rover.step(dt);
             self.tropo.step(dt, &mut self.tropo_rng);
         }
+        // The clock step lands on the first epoch at or after its time.
+        if let Some(j) = self.cfg.faults.clock_jump {
+            let now_s = self.k as f64 * dt;
+            if now_s >= j.at_s && now_s - dt < j.at_s {
+                self.rover.jump_clock(j.jump_s);
+            }
+        }
         let mut nav = Vec::new();
         for &sat in &self.sats {
             for eph in self.store.sets_of(sat) {
                 if upload_time(eph) <= t && self.nav_sent.insert((sat, eph.toe.nanos())) {
-                    nav.push(eph.clone());
+                    // A bad broadcast orbit (`crate::faults`): what the receivers decode
+                    // differs from the set the satellite flies.
+                    match self.cfg.faults.bad_orbit.filter(|b| SatId::gps(b.prn) == Some(sat)) {
+                        Some(b) => nav.push(b.corrupt(eph)),
+                        None => nav.push(eph.clone()),
+                    }
                 }
             }
         }
@@ -543,6 +615,7 @@ impl World {
         let rover_truth = self.trajectory.state_at(t.add_seconds(-rover_clock.bias_s));
         let mut ledger = Vec::new();
         let ctx = Ctx {
+            first_epoch: self.k == 0,
             cfg: &self.cfg,
             orbit: &self.orbit,
             iono: &self.iono,
@@ -551,20 +624,34 @@ impl World {
             in_use: &in_use,
         };
         let base_site = self.cfg.base_site;
-        let base =
-            ctx.observe(&mut self.base, t, &self.base_ecef, &Ecef::zeros(), &base_site, None, &mut ledger);
+        let base = ctx.observe(
+            &mut self.base,
+            t,
+            &self.base_ecef,
+            &Ecef::zeros(),
+            &base_site,
+            None,
+            None,
+            &mut ledger,
+        );
         let (rover_antenna_pos_m, rover_antenna_vel_m_s) =
             rover_truth.at_lever_arm(&self.cfg.rover_antenna_lever_arm_b_m);
         let rover_geod = rover_antenna_pos_m.to_geodetic();
-        let rover = ctx.observe(
+        let rover_stress =
+            self.cfg.switches.cycle_slips.then(|| self.antenna_loop_dynamics(t, rover_clock.bias_s));
+        let mut rover = ctx.observe(
             &mut self.rover,
             t,
             &rover_antenna_pos_m,
             &rover_antenna_vel_m_s,
             &rover_geod,
             Some(heading_rad(&rover_truth)),
+            rover_stress,
             &mut ledger,
         );
+        if let Some(b) = self.cfg.faults.sky_blockage.filter(|b| b.contains_s(self.k as f64 * dt)) {
+            self.block_rover_sky(&mut rover, &mut ledger, b.max_satellites);
+        }
         WorldEpoch {
             t,
             base,
@@ -594,6 +681,8 @@ impl Iterator for World {
 
 /// Shared read-only state of one epoch.
 struct Ctx<'a> {
+    /// The scenario's first epoch (its tracks were acquired before it).
+    first_epoch: bool,
     cfg: &'a WorldConfig,
     orbit: &'a OrbitClockTruth,
     iono: &'a IonoTruth,
@@ -613,6 +702,7 @@ impl Ctx<'_> {
         vel_m_s: &Ecef,
         geod: &Geodetic,
         heading: Option<f64>,
+        loop_dynamics_m: Option<Ecef>,
         ledger: &mut Vec<LedgerEntry>,
     ) -> ObservationEpoch {
         let sw = self.cfg.switches;
@@ -643,10 +733,24 @@ impl Ctx<'_> {
             let Some(noise) = rx.draw_noise(sat, el, sw.noise) else { continue };
             let obstructed = heading.is_some_and(|h| el < self.cfg.obstruction.min_elevation_rad(az, h));
             let tracked = el >= mask_rad && !obstructed && noise.cn0_dbhz >= cn0_min;
-            let (amb, new_track) = rx.ambiguity(sat, tracked);
+            let (_, new_track) = rx.ambiguity(sat, tracked);
             if !tracked {
                 continue;
             }
+            let p_slip = sw.cycle_slips.then(|| {
+                let tracking = rx.config().tracking;
+                let thermal_rad = tracking.carrier_sigma_m(tracking.cn0_mean_dbhz(el)) / lambda * TAU;
+                let u = (g.sat_pos_m.0 - pos_m.0).normalize();
+                let stress_rad = loop_dynamics_m
+                    .map_or(0.0, |d| self.cfg.slips.stress_error_rad(tracking.pll_bandwidth_hz, u.dot(&d.0)));
+                slip_probability(
+                    equivalent_sigma_rad(thermal_rad, stress_rad),
+                    tracking.pll_bandwidth_hz,
+                    self.cfg.epoch_interval_s,
+                )
+            });
+            let ev =
+                rx.carrier_events(sat, t, new_track, !self.first_epoch, p_slip, self.cfg.slips.subframe_s);
             let iono = self.iono.delay(t_true, geod, az, el);
             let iono_m = if sw.iono { iono.slant_m } else { 0.0 };
             let tropo_m = if sw.tropo { self.tropo.delay(geod, el).slant_m } else { 0.0 };
@@ -658,7 +762,8 @@ impl Ctx<'_> {
             let pseudorange_m = g.range_m + clocks_m + iono_m + tropo_m + mp_m + noise.code_m;
             let carrier_cycles = (g.range_m + clocks_m - iono_m + tropo_m + mp_carrier_m + noise.carrier_m)
                 / lambda
-                + amb as f64;
+                + ev.ambiguity_cycles as f64
+                + if ev.half_cycle { 0.5 } else { 0.0 };
             // The carrier's rate carries the atmosphere's: dT/dt − dI/dt (phase advance of the
             // ionosphere), from the true models along the satellite's and the receiver's
             // tracks over ±0.5 s (Misra & Enge §5.3–5.4). Up to ~1 cm/s below 10° elevation.
@@ -690,9 +795,11 @@ impl Ctx<'_> {
                 doppler_hz: Some(doppler_hz),
                 carrier_cycles: Some(carrier_cycles),
                 cn0_dbhz: Some(noise.cn0_dbhz),
-                // Within a track the carrier is continuous (no cycle slips); a new track has a
-                // new ambiguity, which a receiver flags with LLI bit 0 (RINEX 3.05 Table A3).
-                loss_of_lock: new_track,
+                // A new track has a new ambiguity, a slip or a half-cycle removal moves the
+                // phase: a receiver flags each with LLI bit 0, an unresolved half cycle with
+                // bit 1 (RINEX 3.05 Table A3).
+                loss_of_lock: ev.loss_of_lock,
+                half_cycle_ambiguous: ev.half_cycle_ambiguous,
             });
             ledger.push(LedgerEntry {
                 receiver: role,
@@ -713,7 +820,9 @@ impl Ctx<'_> {
                 carrier_multipath_m: mp_carrier_m,
                 carrier_noise_m: noise.carrier_m,
                 doppler_noise_hz: noise.doppler_hz,
-                ambiguity_cycles: amb,
+                ambiguity_cycles: ev.ambiguity_cycles,
+                half_cycle: ev.half_cycle,
+                slip_half_cycles: ev.slip_half_cycles,
             });
         }
         for o in &mut obs {

@@ -85,7 +85,8 @@ pub fn run(args: Args) -> Result<(), CliError> {
     };
     let opts = FilterOptions { gamma: args.gamma, covariance, correction_error };
     let replayed = run_filters_with_fixes(&prepared, &spec, opts).map_err(CliError::msg)?;
-    let run = replayed.records;
+    let mut run = replayed.records;
+    run.fault_spans_s = sim::faults::fault_spans_s(&sc);
     // The epochs whose correction comes from a full window: after L + ℓ (a correction issued
     // at t₀ ≥ L reaches the rover at t₀ + ℓ), as the claims and the latency sweep; a random
     // channel latency keeps L.

@@ -12,8 +12,10 @@ mod support;
 
 mod claims;
 mod corrections_world;
+mod cycle_slips;
 mod error_free;
 mod experiments_scenarios;
+mod faults;
 mod free_inertial;
 mod ins_street;
 mod pipeline_smoke;

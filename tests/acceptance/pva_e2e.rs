@@ -58,6 +58,7 @@ fn near_noise_free(cfg: &mut WorldConfig) {
         tropo: false,
         multipath: false,
         noise: true,
+        cycle_slips: false,
     };
     cfg.rover.tracking.cn0_zenith_dbhz = 70.0;
     cfg.rover.tracking.cn0_horizon_dbhz = 65.0;

@@ -149,6 +149,7 @@ impl Synth {
                 carrier_cycles,
                 cn0_dbhz: None,
                 loss_of_lock: false,
+                half_cycle_ambiguous: false,
             });
         }
         ObservationEpoch { receiver: ReceiverRole::Base, t, obs }

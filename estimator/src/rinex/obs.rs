@@ -27,6 +27,8 @@
 //! (RINEX 2.11 Table A2; RINEX 3.05 Table A3: "lost lock between previous and current
 //! observation: cycle slip possible"). An epoch with flag 1 (power failure since the previous
 //! epoch) sets it for every satellite: no carrier is continuous across a power failure.
+//! [`Observation::half_cycle_ambiguous`] is bit 1 of the same digit ("half-cycle
+//! ambiguity/slip possible").
 //!
 //! **Epoch flags** (RINEX 2.10/2.11 §5.4 "Event flag records", RINEX 3.05 Table A3): 0 and 1
 //! are data epochs; 2–5 (start moving, new site, header information, external event) are
@@ -668,6 +670,7 @@ impl ObsFile {
                     carrier_cycles: get(h.gps.carrier),
                     cn0_dbhz: get(h.gps.snr),
                     loss_of_lock: lli & 1 != 0 || ep.flag == 1,
+                    half_cycle_ambiguous: lli & 2 != 0,
                 });
             }
             obs.sort_by_key(|o| o.sat);

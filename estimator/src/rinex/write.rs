@@ -24,7 +24,8 @@
 //! (Table A6), header `IONOSPHERIC CORR` `GPSA`/`GPSB` (`A4,1X,4D12.4`).
 //!
 //! Both observation versions write LLI bit 0 (`1`) on the L1 carrier of an observation with
-//! [`crate::observation::Observation::loss_of_lock`] set, the signal-strength digit from C/N0,
+//! [`crate::observation::Observation::loss_of_lock`] set and bit 1 (`2`) with
+//! [`crate::observation::Observation::half_cycle_ambiguous`], the signal-strength digit from C/N0,
 //! and epoch flag 0. Every value is checked against its field width: a value that does not fit
 //! is an error naming the field, never a silently shifted column.
 
@@ -125,6 +126,12 @@ pub fn signal_strength_indicator(cn0_dbhz: f64) -> u8 {
     (((cn0_dbhz - 12.0) / 6.0).floor() + 2.0).clamp(1.0, 9.0) as u8
 }
 
+/// The LLI digit of the carrier (RINEX 2.11 Table A2, 3.05 Table A3): bit 0 loss of lock,
+/// bit 1 half-cycle ambiguity.
+fn carrier_lli(o: &Observation) -> u8 {
+    u8::from(o.loss_of_lock) | u8::from(o.half_cycle_ambiguous) << 1
+}
+
 /// The four observation fields (`F14.3,I1,I1` each) of one satellite in the order
 /// pseudorange, carrier, Doppler, C/N0, trailing blanks kept (the caller trims the line).
 fn observation_fields(o: &Observation, t: GpsTime, names: [&str; 4]) -> Result<String, WriteError> {
@@ -139,7 +146,7 @@ fn observation_fields(o: &Observation, t: GpsTime, names: [&str; 4]) -> Result<S
     };
     Ok([
         field(Some(o.pseudorange_m), names[0], 0)?,
-        field(o.carrier_cycles, names[1], u8::from(o.loss_of_lock))?,
+        field(o.carrier_cycles, names[1], carrier_lli(o))?,
         field(o.doppler_hz, names[2], 0)?,
         match o.cn0_dbhz {
             Some(c) => format!("{}  ", f14_3(|| what(names[3]), c)?),
@@ -188,7 +195,8 @@ fn obs_header_times(out: &mut String, header: &ObsHeader, first: GpsTime) {
 }
 
 /// Write a RINEX 2.11 GPS observation file of `epochs` (observation types C1, L1, D1, S1;
-/// epoch flag 0; LLI bit 0 on L1 from `loss_of_lock`; SSI from C/N0).
+/// epoch flag 0; LLI bits 0 and 1 on L1 from `loss_of_lock` and `half_cycle_ambiguous`; SSI
+/// from C/N0).
 pub fn write_obs(header: &ObsHeader, epochs: &[ObservationEpoch]) -> Result<String, WriteError> {
     let first = epochs.first().ok_or(WriteError::Empty)?;
     let mut out = String::with_capacity(epochs.len() * 64 * 12);
@@ -440,6 +448,7 @@ mod tests {
                 carrier_cycles: (prn % 4 != 0).then_some(1.1e8 + prn as f64 * 0.1253),
                 cn0_dbhz: (prn % 5 != 0).then_some(30.0 + prn as f64 * 1.07),
                 loss_of_lock: prn % 6 == 1,
+                half_cycle_ambiguous: prn % 7 == 2,
             })
             .collect();
         let ep = ObservationEpoch { receiver: ReceiverRole::Rover, t, obs };
@@ -487,11 +496,13 @@ mod tests {
                         cn0_dbhz: x.cn0_dbhz.map(q),
                         // LLI lives on the carrier field: without a carrier it is not written.
                         loss_of_lock: x.loss_of_lock && x.carrier_cycles.is_some(),
+                        half_cycle_ambiguous: x.half_cycle_ambiguous && x.carrier_cycles.is_some(),
                     };
                     assert_eq!(*y, expect, "version {version}");
                 }
             }
             assert!(f.epochs[0].obs.iter().any(|o| o.loss_of_lock));
+            assert!(f.epochs[0].obs.iter().any(|o| o.half_cycle_ambiguous && !o.loss_of_lock));
             read_back.push(f.epochs);
         }
         assert_eq!(read_back[0], read_back[1]);

@@ -119,6 +119,11 @@ impl ReceiverClock {
         self.bias_s
     }
 
+    /// Step the bias by `jump_s` (clock steering, `crate::faults`); the drift is unchanged.
+    pub fn jump(&mut self, jump_s: f64) {
+        self.bias_s += jump_s;
+    }
+
     /// Clock drift, s/s.
     pub fn drift_s_s(&self) -> f64 {
         self.drift_s_s

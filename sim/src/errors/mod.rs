@@ -41,6 +41,7 @@ pub mod iono;
 pub mod multipath;
 pub mod noise;
 pub mod orbit;
+pub mod slips;
 pub mod tropo;
 
 use crate::validation::FieldError;
@@ -97,7 +98,7 @@ impl GaussMarkov {
 }
 
 /// `[errors]` as written: `[errors.orbit]`, `[errors.iono]`, `[errors.tropo]`,
-/// `[errors.enabled]`.
+/// `[errors.slips]`, `[errors.enabled]`.
 #[derive(Debug, Clone, Default, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ErrorsRaw {
@@ -107,6 +108,8 @@ pub struct ErrorsRaw {
     pub iono: Option<iono::IonoTruthRaw>,
     /// `[errors.tropo]`: troposphere truth.
     pub tropo: Option<tropo::TropoTruthRaw>,
+    /// `[errors.slips]`: carrier-tracking losses (cycle slips, half cycles).
+    pub slips: Option<slips::SlipRaw>,
     /// `[errors.enabled]`: which error terms are on.
     pub enabled: Option<ErrorSwitchesRaw>,
 }
@@ -128,18 +131,39 @@ pub struct ErrorSwitches {
     pub multipath: bool,
     /// Thermal noise (code, carrier, Doppler, C/N0 jitter).
     pub noise: bool,
+    /// Carrier cycle slips and half-cycle ambiguities ([`slips`]); in a scenario file it
+    /// defaults to `noise` (a loop without noise does not slip), so an error-free scenario
+    /// has none.
+    #[serde(default)]
+    pub cycle_slips: bool,
 }
 
 impl Default for ErrorSwitches {
     fn default() -> Self {
-        Self { orbit: true, sat_clock: true, iono: true, tropo: true, multipath: true, noise: true }
+        Self {
+            orbit: true,
+            sat_clock: true,
+            iono: true,
+            tropo: true,
+            multipath: true,
+            noise: true,
+            cycle_slips: true,
+        }
     }
 }
 
 impl ErrorSwitches {
     /// Every error off: observables are pure geometry plus clocks.
     pub fn all_off() -> Self {
-        Self { orbit: false, sat_clock: false, iono: false, tropo: false, multipath: false, noise: false }
+        Self {
+            orbit: false,
+            sat_clock: false,
+            iono: false,
+            tropo: false,
+            multipath: false,
+            noise: false,
+            cycle_slips: false,
+        }
     }
 }
 
@@ -158,8 +182,21 @@ raw_config!(
         multipath: bool,
         /// Thermal noise.
         noise: bool,
+        /// Cycle slips (default: the value of `noise`).
+        cycle_slips: bool,
     }
 );
+
+impl ErrorSwitchesRaw {
+    /// The switches as written, every absent key on, except `cycle_slips`, which follows
+    /// `noise` when not written.
+    pub fn switches(self) -> ErrorSwitches {
+        let slips_written = self.cycle_slips;
+        let mut s = self.merge(ErrorSwitches::default());
+        s.cycle_slips = slips_written.unwrap_or(s.noise);
+        s
+    }
+}
 
 /// Validated `[errors]`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -170,6 +207,8 @@ pub struct ErrorsSection {
     pub iono: iono::IonoTruthConfig,
     /// Troposphere truth.
     pub tropo: tropo::TropoTruthConfig,
+    /// Carrier-tracking losses.
+    pub slips: slips::SlipConfig,
     /// Which terms are on.
     pub enabled: ErrorSwitches,
 }
@@ -198,7 +237,8 @@ impl TryFrom<ErrorsRaw> for ErrorsSection {
             orbit: merged(raw.orbit, Default::default(), "orbit", |r, d| r.merge(d), |c| c.validate())?,
             iono: merged(raw.iono, Default::default(), "iono", |r, d| r.merge(d), |c| c.validate())?,
             tropo: merged(raw.tropo, Default::default(), "tropo", |r, d| r.merge(d), |c| c.validate())?,
-            enabled: raw.enabled.map(|r| r.merge(ErrorSwitches::default())).unwrap_or_default(),
+            slips: merged(raw.slips, Default::default(), "slips", |r, d| r.merge(d), |c| c.validate())?,
+            enabled: raw.enabled.map(ErrorSwitchesRaw::switches).unwrap_or_default(),
         })
     }
 }
