@@ -50,7 +50,7 @@
 //!   DLL/PLL/FLL) [survey / consumer]; `[clocks.base]`, `[clocks.rover]`:
 //!   [`crate::errors::clock::ClockConfig`] (h₀, h₋₂, initial bias/drift) [OCXO / TCXO];
 //!   `[obstruction]`: `canyon_elevation_deg` [0 = open sky].
-//! - `[faults]`: [`crate::faults::FaultsRaw`] (`clock_jump`, `sky_blockage`, `imu_gap`)
+//! - `[faults]`: [`crate::faults::FaultsRaw`] (`clock_jump`, `sky_blockage`, `imu_gap`, `bad_orbit`)
 //!   [none]; `[errors.slips]`: [`crate::errors::slips::SlipConfig`] [third-order PLL].
 //!
 //! # Adding a section
