@@ -5,9 +5,10 @@
 //! - `ins/mechanization_step`: one two-sample strapdown step (`Strapdown::step`) on a
 //!   recorded 200 Hz IMU sample at the filter's current navigation state; ×200 per
 //!   simulated second.
-//! - `ins/covariance_per_imu_sample`: linearize + discretize + accumulate the 15-state
-//!   inertial error transition (`TransitionAccumulator::push`), the per-sample covariance
-//!   work; ×200 per simulated second.
+//! - `ins/covariance_per_second/block_N`: the 15-state inertial error transition over one
+//!   simulated second — 200 `TransitionAccumulator::push` (F and its discretization once per
+//!   block of N samples) and `finish`; N = 1 is the per-sample discretization, N = 20 the
+//!   filter's default (`model::COVARIANCE_BLOCK_SAMPLES`).
 //! - `ins/covariance_per_gnss_epoch/n`: the full (15 + m)² propagation P ← Φ P Φᵀ + Q once
 //!   per GNSS epoch, with the running filter's P and the accumulated Φ, Q of 200 samples.
 //! - `ins/gnss_epoch_update/m`: one `process_gnss` on the running filter (bridging,
@@ -58,13 +59,20 @@ fn benches(c: &mut Criterion) {
         f_ib_b_m_s2: sample.f_ib_b_m_s2().0 - ba.0,
         pos_m: nav.pos_m.0,
     };
-    g.bench_function("covariance_per_imu_sample", |b| {
-        b.iter_batched_ref(
-            TransitionAccumulator::default,
-            |acc| acc.push(black_box(&lin), &cfg.imu, &w, dt_s),
-            BatchSize::SmallInput,
-        )
-    });
+    for block in [1, model::COVARIANCE_BLOCK_SAMPLES] {
+        g.bench_function(BenchmarkId::new("covariance_per_second", format!("block_{block}")), |b| {
+            b.iter_batched_ref(
+                || TransitionAccumulator::with_block(block),
+                |acc| {
+                    for _ in 0..200 {
+                        acc.push(black_box(&lin), &cfg.imu, &w, dt_s);
+                    }
+                    acc.finish(&cfg.imu, &w).0[(0, 0)]
+                },
+                BatchSize::SmallInput,
+            )
+        });
+    }
 
     // 2b. Full propagation once per GNSS epoch, n = 15 + m (the running filter's P).
     let mut acc = TransitionAccumulator::default();

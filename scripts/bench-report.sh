@@ -11,7 +11,7 @@
 # pessimistic, and the 1-vs-2-thread ratio is only meaningful on an otherwise idle machine.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-BENCHES=${BENCHES:-"filter_update ins corrections imu world scenario"}
+BENCHES=${BENCHES:-"filter_update ins ins_epoch corrections imu world scenario"}
 CRIT=${CARGO_TARGET_DIR:-target}/criterion
 
 echo "== machine"
@@ -80,7 +80,12 @@ d, fx, fa = (g(f"ins_accumulate_15/{k}") for k in ("nalgebra_dyn", "nalgebra_fix
 if d:
     print(f"ins_accumulate_15: dyn {fmt(d)}" + (f", fixed {fmt(fx)} (dyn/fixed {d / fx:.2f})" if fx else "")
           + (f", faer {fmt(fa)} (dyn/faer {d / fa:.2f}, fixed/faer {fx / fa:.2f})" if fa and fx else ""))
-m, cov = g("ins/mechanization_step"), g("ins/covariance_per_imu_sample")
+m, cov1, cov = g("ins/mechanization_step"), g("ins/covariance_per_second/block_1"), g("ins/covariance_per_second/block_20")
 if m and cov:
-    print(f"INS per simulated second at 200 Hz: mechanization {fmt(200 * m)}, covariance accumulation {fmt(200 * cov)}")
+    print(f"INS per simulated second at 200 Hz: mechanization {fmt(200 * m)}, covariance accumulation {fmt(cov)}"
+          + (f" (per-sample discretization {fmt(cov1)}, ratio {cov1 / cov:.1f})" if cov1 else ""))
+for m_sats in range(5, 13):
+    e, cl = g(f"ins_epoch/one_second/{m_sats}"), g("ins_epoch/clone_baseline")
+    if e:
+        print(f"INS GNSS epoch (1 s of IMU + update, {m_sats} satellites): {fmt(e)}" + (f" ({fmt(e - cl)} without the clone)" if cl else ""))
 PY

@@ -15,10 +15,11 @@
 //!
 //! **Time propagation** (eq. 27–31): every IMU sample (200 Hz) advances the nominal state
 //! with the two-sample strapdown algorithm of [`crate::insmech::Strapdown`] using the
-//! bias-compensated increments, and adds one linearized error transition to a
-//! [`model::TransitionAccumulator`]; at the GNSS epoch the full covariance is propagated
-//! once with the accumulated Φ_k, Q_k (exactly equivalent to per-sample propagation of the
-//! inertial block; see [`model`] for the reasons). The bias estimates follow the expected
+//! bias-compensated increments, and adds its linearization point to a
+//! [`model::TransitionAccumulator`], which discretizes the inertial error dynamics once per
+//! 0.1 s block of samples; at the GNSS epoch the full covariance is propagated once with the
+//! accumulated Φ_k, Q_k (equivalent to propagating the inertial block at every block; see
+//! [`model`] for the reasons). The bias estimates follow the expected
 //! value of their first-order Markov model (b̂ ← e^{−Δt/τ} b̂).
 //!
 //! **Measurements** (eq. 14, 18, 38) are the double differences of [`crate::ddiff`],
