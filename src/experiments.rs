@@ -15,7 +15,9 @@
 //!   trial index only, so the §IX-A corruption of a trial is identical for every filter and
 //!   every γ (and the same draws are scaled across μ: common random numbers). The world
 //!   itself (noise, multipath) is one realization, as in the seed, where outliers were
-//!   added to one recorded data set. Each job also records the outlier-free reference.
+//!   added to one recorded data set. Each job also records the outlier-free reference, which
+//!   depends on the trial and γ only: it is run once per trial and shared by the trial's μ
+//!   jobs (`CleanRuns`).
 //!
 //! Warm-up: statistics use epochs at t > [`WARMUP_S`] = 500 s (seed §VI-A: the line fit's
 //! window L = 500 s must fill first), plus ℓ in the latency sweep (a correction issued at
@@ -39,9 +41,10 @@ use sim::channel::LatencyModel;
 use sim::outliers::OutlierModel;
 use sim::scenario::Scenario;
 use std::collections::BTreeMap;
+use std::collections::VecDeque;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
+use std::sync::{Arc, Mutex, OnceLock};
 
 /// Base-station warm-up excluded from every statistic, s (seed §VI-A: L = 500 s).
 pub const WARMUP_S: f64 = 500.0;
@@ -401,6 +404,42 @@ pub struct OutlierResult {
     pub cells: Vec<OutlierCell>,
 }
 
+/// Trials whose outlier-free reference runs [`CleanRuns`] keeps: enough for every worker
+/// thread's current trial (rayon hands each thread a contiguous, trial-major range of jobs),
+/// and a bound, so the sweep's memory does not grow with the trial count.
+const CLEAN_RUNS_KEPT: usize = 16;
+
+type CleanRows = Result<Vec<Vec<FilterRow>>, String>;
+
+/// The outlier-free reference rows of recent trials (per γ, per filter), shared by the μ
+/// jobs of a trial: the reference is a deterministic function of (trial seed, γ), so
+/// computing it once or once per μ gives the same bits, for any thread count, shard or
+/// resume. An evicted trial is simply recomputed.
+#[derive(Default)]
+struct CleanRuns {
+    recent: Mutex<VecDeque<(usize, Arc<OnceLock<CleanRows>>)>>,
+}
+
+impl CleanRuns {
+    fn get(&self, trial: usize, compute: impl FnOnce() -> CleanRows) -> CleanRows {
+        let cell = {
+            let mut recent = self.recent.lock().unwrap_or_else(|e| e.into_inner());
+            match recent.iter().find(|(t, _)| *t == trial) {
+                Some((_, c)) => c.clone(),
+                None => {
+                    let c = Arc::new(OnceLock::new());
+                    recent.push_back((trial, c.clone()));
+                    if recent.len() > CLEAN_RUNS_KEPT {
+                        recent.pop_front();
+                    }
+                    c
+                }
+            }
+        };
+        cell.get_or_init(compute).clone()
+    }
+}
+
 /// Run (or resume) the outlier Monte Carlo into `out`. Returns the number of jobs run now.
 pub fn outliers(
     loaded: &LoadedScenario,
@@ -448,22 +487,25 @@ pub fn outliers(
         LatencyModel::Fixed { latency_s } => latency_s,
         _ => 0.0,
     };
+    let clean_runs = CleanRuns::default();
     let n = run_jobs(out, &manifest, &jobs, opts, |_i, &(trial, mu_m)| -> Result<OutlierResult, String> {
         let p = data.get()?;
         let d = &p.dataset;
         let seed = run_seed(sc.seed, "outliers/trial", trial);
         let expected = expected_epochs(d, WARMUP_S);
+        let run_with = |gamma: f64, outliers: Option<OutlierModel>| -> Result<Vec<FilterRow>, String> {
+            let mut spec = spec_for(sc, kind, latency_s, seed);
+            spec.outliers = outliers;
+            let mut filters = filter_set(p, gamma).map_err(|e| e.to_string())?;
+            let run = run_rover(d, &spec, &mut filters).map_err(|e| e.to_string())?;
+            filter_rows(&run, WARMUP_S, expected)
+        };
+        // The outlier-free reference depends on the trial and γ only, not on μ.
+        let clean = clean_runs.get(trial, || params.gammas.iter().map(|&g| run_with(g, None)).collect())?;
         let mut cells = Vec::new();
-        for &gamma in &params.gammas {
-            let mut rows = Vec::new();
-            for outliers in [Some(OutlierModel::new(mu_m).map_err(|e| e.to_string())?), None] {
-                let mut spec = spec_for(sc, kind, latency_s, seed);
-                spec.outliers = outliers;
-                let mut filters = filter_set(p, gamma).map_err(|e| e.to_string())?;
-                let run = run_rover(d, &spec, &mut filters).map_err(|e| e.to_string())?;
-                rows.push(filter_rows(&run, WARMUP_S, expected)?);
-            }
-            for (with, clean) in rows[0].iter().zip(&rows[1]) {
+        for (&gamma, clean_rows) in params.gammas.iter().zip(clean.iter()) {
+            let with_rows = run_with(gamma, Some(OutlierModel::new(mu_m).map_err(|e| e.to_string())?))?;
+            for (with, clean) in with_rows.iter().zip(clean_rows) {
                 cells.push(OutlierCell {
                     gamma,
                     filter: with.filter.clone(),
