@@ -1,26 +1,11 @@
 //! The `dgnss` binary: `check`, `sky` and error reporting (one line, exit code 2).
 
+use crate::bin::{dgnss, stderr, stdout};
 use crate::common::absent;
 use estimator::rinex::nav::NavFile;
 use estimator::time::GpsTime;
 use std::path::PathBuf;
-use std::process::{Command, Output};
-
-fn dgnss(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dgnss"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap()
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use std::process::Output;
 
 fn shared(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data").join(rel)

@@ -6,13 +6,10 @@
 
 use crate::common;
 
+use crate::bin::dgnss;
 use dgnss::solution_files::read_pos;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-fn dgnss(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_dgnss")).args(args).output().unwrap()
-}
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("dgnss-cli-run-{}-{name}", std::process::id()));

@@ -2,21 +2,10 @@
 //! with the flag, the limit and the estimate; ranges and duplicates are named; `merge`
 //! rejects absurd or corrupt run files by path; output sets are published whole.
 
+use crate::bin::{dgnss, stderr};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 use std::time::{Duration, Instant};
-
-fn dgnss(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dgnss"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("dgnss-hostile-{}-{name}", std::process::id()));

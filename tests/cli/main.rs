@@ -8,6 +8,7 @@
 mod common;
 
 mod bad_input;
+mod bin;
 mod cli;
 mod cli_run;
 mod experiments_cli;

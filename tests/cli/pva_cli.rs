@@ -2,15 +2,7 @@
 //! Table I rows of both filters over the seed's N_d = 1300 epochs; invalid options are
 //! one-line errors with exit code 2.
 
-use std::process::Command;
-
-fn dgnss(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_dgnss"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap()
-}
+use crate::bin::dgnss;
 
 #[test]
 fn run_prints_horizontal_and_vertical_statistics() {
