@@ -10,6 +10,7 @@ use crate::navigation::double_difference::GnssEpoch;
 use crate::navigation::filter::{Divergence, FilterError, RoverFilter, Solution, SolutionStatus};
 use crate::navigation::lsq::{single_epoch_fix, PointFix};
 use crate::types::frames::{earth_rate_ecef_rad_s, normal_gravity_m_s2, Ecef, Geodetic, Ned};
+use crate::types::time::GpsTime;
 use nalgebra::{DMatrix, Matrix3, UnitQuaternion, Vector3};
 
 /// Alignment progress before the filter runs.
@@ -19,6 +20,9 @@ pub(super) struct Provisional {
     pub(super) nav: NavState,
     /// Tilt σ of the levelling, rad.
     pub(super) tilt_sigma_rad: f64,
+    /// When that σ held: the levelling's epoch. `nav.t` moves on with every IMU sample of the
+    /// propagation, so it cannot tell how long the gyro biases have acted on the tilt since.
+    pub(super) levelled_at: GpsTime,
     /// Whether the tilt comes from accelerometer levelling (bias-correlated).
     pub(super) levelled: bool,
 }
@@ -169,6 +173,7 @@ impl InsFilter {
                     att_ecef_from_body: att,
                 },
                 tilt_sigma_rad: tilt,
+                levelled_at: epoch.t,
                 levelled: true,
             });
             self.mech.reset();
@@ -216,7 +221,7 @@ impl InsFilter {
             let yaw_sigma = ((sigma_v / speed_h).powi(2) + self.cfg.heading_slip_sigma_rad.powi(2)).sqrt();
             // The provisional attitude has been gyro-propagated since levelling; allow for
             // the gyro bias acting over that time on the tilt.
-            let dt_level = epoch.t.seconds_since(pv.nav.t).max(0.0);
+            let dt_level = epoch.t.seconds_since(pv.levelled_at).max(0.0);
             let tilt = (pv.tilt_sigma_rad.powi(2) + (self.cfg.imu.gyro.bias_sigma * dt_level).powi(2)).sqrt();
             AttitudeStart { att, tilt_sigma_rad: tilt, yaw_sigma_rad: yaw_sigma, levelled: pv.levelled }
         });
@@ -340,8 +345,12 @@ impl InsFilter {
             self.acc.reset();
             self.imu_fault = None;
             self.guard.reset();
-            self.provisional =
-                Some(Provisional { nav: self.nav, tilt_sigma_rad: 2f64.to_radians(), levelled: false });
+            self.provisional = Some(Provisional {
+                nav: self.nav,
+                tilt_sigma_rad: 2f64.to_radians(),
+                levelled_at: epoch.t,
+                levelled: false,
+            });
             self.last_gnss_t = Some(epoch.t);
             return Err(FilterError::Aligning { t: epoch.t, after: Some(reason) });
         }
