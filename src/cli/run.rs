@@ -34,8 +34,9 @@ pub struct Args {
     #[arg(long)]
     pub diagonal: bool,
     /// Model the error of aged corrections with per-satellite states whose variance grows
-    /// with the correction's age (the base's monitor statistics): consistent covariances at
-    /// large latency, at some cost in accuracy (estimator::navigation::double_difference::CorrectionErrorModel).
+    /// with the correction's age (the base's monitor statistics, scaled to the scenario's
+    /// line-fit window): consistent covariances at large latency, at some cost in accuracy
+    /// (estimator::navigation::double_difference::CorrectionErrorModel::base_monitor_for_window).
     #[arg(long)]
     pub age_model: bool,
     /// Output directory (default out/<scenario name>/), written whole: staged beside it and
@@ -81,7 +82,9 @@ pub fn run(args: Args) -> Result<(), CliError> {
     let latency_s = spec.fixed_latency_s();
     let covariance = if args.diagonal { DdCovariance::Diagonal } else { DdCovariance::Full };
     let correction_error = if args.age_model {
-        estimator::navigation::double_difference::CorrectionErrorModel::base_monitor()
+        estimator::navigation::double_difference::CorrectionErrorModel::base_monitor_for_window(
+            sc.corrections().window_s(),
+        )
     } else {
         estimator::navigation::double_difference::CorrectionErrorModel::none()
     };

@@ -14,6 +14,7 @@
 
 use dgnss::run::{prepare, run_filters_with_fixes, warmup_s, FilterOptions, Replayed, RunSpec};
 use dgnss::scenario::ScenarioFile;
+use estimator::navigation::double_difference::CorrectionErrorModel;
 use nalgebra::Matrix6;
 use std::path::{Path, PathBuf};
 
@@ -28,11 +29,31 @@ struct Run {
 }
 
 fn run(sc: ScenarioFile) -> Run {
+    run_with(sc, Model::Default)
+}
+
+/// The filters' aged-correction model in a fault case.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Model {
+    /// `dgnss run`'s defaults (no aged-correction states).
+    Default,
+    /// `dgnss run --age-model`: the base-monitor law scaled to the scenario's line-fit window.
+    AgedCorrections,
+}
+
+fn run_with(sc: ScenarioFile, model: Model) -> Run {
     let prepared = prepare(&sc).unwrap();
     let spec =
         RunSpec::for_scenario(&sc, sc.corrections().kind(), None, sim::rng::run_seed(sc.seed, "run", 0))
             .expect("run spec");
-    let mut out = run_filters_with_fixes(&prepared, &spec, FilterOptions::default()).unwrap();
+    let opts = match model {
+        Model::Default => FilterOptions::default(),
+        Model::AgedCorrections => FilterOptions {
+            correction_error: CorrectionErrorModel::base_monitor_for_window(sc.corrections().window_s()),
+            ..FilterOptions::default()
+        },
+    };
+    let mut out = run_filters_with_fixes(&prepared, &spec, opts).unwrap();
     out.records.fault_spans_s = sim::faults::fault_spans_s(&sc);
     Run { warmup_s: warmup_s(&prepared), sc, out }
 }
@@ -137,6 +158,10 @@ fn check_recovery(r: &Run, twin: &Run, fault_start_s: f64, fault_end_s: f64) {
 }
 
 fn fault_case(file: &str, start_s: f64, end_s: f64) {
+    fault_case_with(file, start_s, end_s, Model::Default);
+}
+
+fn fault_case_with(file: &str, start_s: f64, end_s: f64, model: Model) {
     let sc = ScenarioFile::from_file(&path(file)).unwrap();
     let clean = sc
         .clone()
@@ -145,16 +170,28 @@ fn fault_case(file: &str, start_s: f64, end_s: f64) {
             w.channel = w.channel.clone().without_outages();
         })
         .unwrap();
-    let (r, twin) = (run(sc), run(clean));
+    let (r, twin) = (run_with(sc, model), run_with(clean, model));
     check_health(&r);
     check_csv(&r, file);
     check_recovery(&r, &twin, start_s, end_s);
 }
 
 #[test]
-#[ignore = "GNSS/INS not back within its envelope 30 s after a 300 s outage (95th percentile 0.64 m, envelope 0.59 m): issue 18, docs/findings.md"]
+#[ignore = "with the default filters (no aged-correction states) the GNSS/INS is not back within its envelope 30 s after a 300 s outage (95th percentile 0.642 m, envelope 0.589 m): against its fault-free twin it is 0.2-0.35 m further south and down 80-110 s after the outage, an offset the multipath states and the position share and that decays over minutes; with the aged-correction model it holds (next test). The model is not the default: on the default drive it costs the INS 7 mm of H mean at l = 0 (issue 14 item 5, docs/findings.md)"]
 fn correction_outage_of_300_s() {
     fault_case("correction-outage.toml", 180.0, 480.0);
+}
+
+/// With `--age-model` (the base-monitor law scaled to the scenario's 120 s window: 2.4 m of
+/// rate-error growth at an age of 300 s, σ_c ≈ 2.5 m per satellite) the stale code rows carry
+/// little weight during the outage, the filters coast on their Doppler (and IMU), and the
+/// correction-error states, whose variance relaxes to the fresh level only over τ_c = L, take
+/// the step of the renewed corrections instead of the position. Measured: INS 95th percentile 0.391 m against an
+/// envelope of 0.594 m, PVA 0.246 / 0.967 m; with the 500 s law unscaled it failed (INS
+/// 0.628 / 0.594 m). Figures in `docs/findings.md`.
+#[test]
+fn correction_outage_of_300_s_with_the_aged_correction_model() {
+    fault_case_with("correction-outage.toml", 180.0, 480.0, Model::AgedCorrections);
 }
 
 /// Passes since the PVA assumes its manoeuvring mode whenever the Dopplers cannot weigh the

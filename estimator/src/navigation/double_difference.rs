@@ -138,6 +138,10 @@ pub struct CorrectionErrorModel {
     pub tau_s: f64,
 }
 
+/// The line-fit window of the base-monitor statistics behind
+/// [`CorrectionErrorModel::base_monitor`], s (the default scenario's, seed §VI-A: L = 500 s).
+pub const BASE_MONITOR_WINDOW_S: f64 = 500.0;
+
 /// Variance floor of a correction-error state, m² (keeps the covariance positive definite
 /// when the age is unknown; with the model off there are no such states).
 pub const CORRECTION_ERROR_FLOOR_M2: f64 = 1e-6;
@@ -154,6 +158,34 @@ impl CorrectionErrorModel {
     /// σ₀ = 0.118 m, q = 5.49·10⁻⁴ m²/s, k = 9.47·10⁻⁴ m/s, τ_c = 500 s (see the type's docs).
     pub fn base_monitor() -> Self {
         Self { sigma0_m: 0.118, random_walk_m2_s: 5.49e-4, growth_m_s: 9.47e-4, tau_s: 500.0 }
+    }
+
+    /// [`CorrectionErrorModel::base_monitor`] for a line fit over `window_s` instead of the
+    /// [`BASE_MONITOR_WINDOW_S`] its statistics were taken with. A least-squares line through
+    /// N_eff independent residuals of variance σ² over a window L has its end value uncertain
+    /// by 4σ²/N_eff and its slope by 12σ²/(N_eff L²) (Bevington & Robinson, *Data Reduction
+    /// and Error Analysis for the Physical Sciences*, 3rd ed., ch. 6, the straight-line fit's
+    /// coefficient variances, for N_eff ≫ 1); with N_eff ∝ L (the base's residuals decorrelate
+    /// within a fixed time, much shorter than L), σ₀ scales as L^{−1/2} and the rate-error
+    /// growth k as L^{−3/2}. The random walk q is the truth wandering away from any line, not
+    /// a property of the fit, and stays. τ_c = L, the time the window takes to renew. A
+    /// window that is not a positive finite number leaves the reference model.
+    ///
+    /// Why it matters: a short window extrapolated over an outage (a 120 s fit aged by 300 s:
+    /// k·age = 2.4 m against 0.28 m with the 500 s law) carries metres of error that the
+    /// 500 s law would let into the position (`docs/findings.md`, the 300 s correction outage).
+    pub fn base_monitor_for_window(window_s: f64) -> Self {
+        let reference = Self::base_monitor();
+        if !(window_s > 0.0 && window_s.is_finite()) {
+            return reference;
+        }
+        let r = BASE_MONITOR_WINDOW_S / window_s;
+        Self {
+            sigma0_m: reference.sigma0_m * r.sqrt(),
+            random_walk_m2_s: reference.random_walk_m2_s,
+            growth_m_s: reference.growth_m_s * r.powf(1.5),
+            tau_s: window_s,
+        }
     }
 
     /// No correction error (the seed's model): the filters allocate no correction-error
@@ -649,6 +681,25 @@ mod tests {
         let diag = dd.covariance(DdCovariance::Diagonal);
         assert!((diag.diagonal() - want.diagonal()).abs().max() < 1e-12);
         assert_eq!(diag[(0, 1)], 0.0);
+    }
+
+    /// The window scaling: the reference window gives the reference model exactly; a window
+    /// four times shorter doubles σ₀, multiplies k by 8, keeps q, and renews in its own time.
+    #[test]
+    fn base_monitor_scales_with_the_line_fit_window() {
+        let reference = CorrectionErrorModel::base_monitor();
+        assert_eq!(CorrectionErrorModel::base_monitor_for_window(BASE_MONITOR_WINDOW_S), reference);
+        let short = CorrectionErrorModel::base_monitor_for_window(BASE_MONITOR_WINDOW_S / 4.0);
+        assert!((short.sigma0_m - 2.0 * reference.sigma0_m).abs() < 1e-12);
+        assert!((short.growth_m_s - 8.0 * reference.growth_m_s).abs() < 1e-12);
+        assert_eq!(short.random_walk_m2_s, reference.random_walk_m2_s);
+        assert_eq!(short.tau_s, BASE_MONITOR_WINDOW_S / 4.0);
+        // An aged short fit is far worse than an aged long one.
+        assert!(short.variance_m2(Some(300.0)) > 4.0 * reference.variance_m2(Some(300.0)));
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert_eq!(CorrectionErrorModel::base_monitor_for_window(bad), reference);
+        }
+        assert!(short.validate().is_ok());
     }
 
     #[test]
