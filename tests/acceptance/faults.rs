@@ -177,7 +177,7 @@ fn fault_case_with(file: &str, start_s: f64, end_s: f64, model: Model) {
 }
 
 #[test]
-#[ignore = "with the default filters (no aged-correction states) the GNSS/INS is not back within its envelope 30 s after a 300 s outage (95th percentile 0.642 m, envelope 0.589 m): against its fault-free twin it is 0.2-0.35 m further south and down 80-110 s after the outage, an offset the multipath states and the position share and that decays over minutes; with the aged-correction model it holds (next test). The model is not the default: on the default drive it costs the INS 7 mm of H mean at l = 0 (issue 14 item 5, docs/findings.md)"]
+#[ignore = "with the default filters (no aged-correction states) the GNSS/INS is not back within its envelope 30 s after a 300 s outage (95th percentile 0.642 m, envelope 0.589 m): against its fault-free twin it is 0.2-0.35 m further south and down 80-110 s after the outage, an offset that decays over minutes; with the aged-correction model it holds (next test). The model is not the default: on the default drive it costs the INS 7 mm of H mean at l = 0 (issue 14 item 5, docs/findings.md)"]
 fn correction_outage_of_300_s() {
     fault_case("correction-outage.toml", 180.0, 480.0);
 }
@@ -186,9 +186,8 @@ fn correction_outage_of_300_s() {
 /// rate-error growth at an age of 300 s, σ_c ≈ 2.5 m per satellite) the stale code rows carry
 /// little weight during the outage, the filters coast on their Doppler (and IMU), and the
 /// correction-error states, whose variance relaxes to the fresh level only over τ_c = L, take
-/// the step of the renewed corrections instead of the position. Measured: INS 95th percentile 0.391 m against an
-/// envelope of 0.594 m, PVA 0.246 / 0.967 m; with the 500 s law unscaled it failed (INS
-/// 0.628 / 0.594 m). Figures in `docs/findings.md`.
+/// the step of the renewed corrections instead of the position; with the 500 s law unscaled
+/// the GNSS/INS failed. Figures in `docs/findings.md`.
 #[test]
 fn correction_outage_of_300_s_with_the_aged_correction_model() {
     fault_case_with("correction-outage.toml", 180.0, 480.0, Model::AgedCorrections);

@@ -123,8 +123,9 @@ pub struct CompensatedMeasurement {
 /// over which the fit window is renewed. (The base's e_c of seed eq. 40, fresh minus aged fit,
 /// overestimates the aged error: it contains the fresh fit's own error too.)
 ///
-/// Limitations: the parameters belong to the base's receiver, antenna and fit window; a
-/// different base needs its own monitor statistics. The spatial decorrelation over the
+/// Limitations: the parameters belong to the base's receiver and antenna (a different base
+/// needs its own monitor statistics) and to its 500 s fit window
+/// ([`CorrectionErrorModel::base_monitor_for_window`] carries them to another window). The spatial decorrelation over the
 /// baseline is not in the base's statistics.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CorrectionErrorModel {
