@@ -219,10 +219,18 @@ impl InsFilter {
                 .cov_vel_m2_s2
                 .map_or(self.cfg.init_vel_sigma_m_s, |c| (0.5 * (c[(0, 0)] + c[(1, 1)])).sqrt());
             let yaw_sigma = ((sigma_v / speed_h).powi(2) + self.cfg.heading_slip_sigma_rad.powi(2)).sqrt();
-            // The provisional attitude has been gyro-propagated since levelling; allow for
-            // the gyro bias acting over that time on the tilt.
+            // The provisional attitude has been gyro-propagated, uncompensated, since
+            // levelling; allow for the gyro errors acting over that time on the tilt: the
+            // bias b t, its random walk K t^{3/2}/√3 and the angle random walk N √t (the
+            // angle-error growth of the Allan terms, IEEE Std 952-1997 App. C). After a
+            // couple of minutes the random walk dominates for a consumer gyro.
             let dt_level = epoch.t.seconds_since(pv.levelled_at).max(0.0);
-            let tilt = (pv.tilt_sigma_rad.powi(2) + (self.cfg.imu.gyro.bias_sigma * dt_level).powi(2)).sqrt();
+            let gyro = &self.cfg.imu.gyro;
+            let tilt = (pv.tilt_sigma_rad.powi(2)
+                + (gyro.bias_sigma * dt_level).powi(2)
+                + gyro.bias_random_walk_k.powi(2) * dt_level.powi(3) / 3.0
+                + gyro.white_n.powi(2) * dt_level)
+                .sqrt();
             AttitudeStart { att, tilt_sigma_rad: tilt, yaw_sigma_rad: yaw_sigma, levelled: pv.levelled }
         });
         let motion = if self.cfg.motion_level { self.motion_start(&g, &vel_ned, &fix) } else { None };

@@ -404,6 +404,64 @@ fn starts_in_motion_without_a_stop_and_converges() {
     assert!(!f.is_running());
 }
 
+/// A start long after the levelling (the §IX-A outlier runs start minutes late: their
+/// least-squares fixes seldom agree): the stationary levelling at the first stop, carried by
+/// the uncompensated gyros through two minutes of driving without a GNSS start, must come
+/// with a tilt σ grown by the gyro bias over those two minutes. Measured before the fix: the
+/// σ stayed at the levelling's 0.02° while the tilt was off by ~1° here (5–6° after 400 s in
+/// the outlier runs), so the first Doppler rows after the start failed by 20–50σ.
+#[test]
+fn a_late_start_from_an_old_levelling_has_an_honest_tilt_sigma() {
+    let lever = Vector3::new(0.8, -0.3, -1.2);
+    let imu = ImuErrorModel::adis16360();
+    for seed in 0..3u64 {
+        let run = simulate_with(170.0, &lever, 0.3, 0.03, 60 + seed, Some(imu));
+        // Heading from motion only, from the stationary levelling only (no in-motion one).
+        let cfg = InsConfig {
+            imu,
+            lever_arm_b_m: Body(lever),
+            motion_level: false,
+            gyrocompass_max_sigma_rad: 0.0,
+            ..InsConfig::default()
+        };
+        let mut f = InsFilter::new(cfg).unwrap();
+        let mut k = 0;
+        let mut started = false;
+        for (e, ep) in run.gnss.iter().enumerate() {
+            while k < run.imu.len() && run.imu[k].t <= ep.t {
+                f.process_imu_sample(&run.imu[k]).unwrap();
+                k += 1;
+            }
+            // GNSS while parked (levelling), then none from the pull-away at 30 s until
+            // 150 s, past the traffic-light stop (94–134 s) and its restart.
+            let t_s = ep.t.seconds_since(run.gnss[0].t);
+            if (29.0..150.0).contains(&t_s) {
+                continue;
+            }
+            let r = f.process_gnss(ep);
+            let Some(s) = running(&r) else { continue };
+            if s.status != SolutionStatus::Initialized {
+                continue;
+            }
+            assert!(t_s >= 150.0, "seed {seed}: started at {t_s} s, before the data gap ended");
+            let tr = &run.truth[e];
+            let g = tr.nav.pos_m.to_geodetic();
+            let eps = attitude_error_ecef_rad(&tr.nav.att_ecef_from_body, &f.nav_state().att_ecef_from_body);
+            let e_ned = g.rot_ned_from_ecef() * eps;
+            let sig = f.ins_estimate().unwrap().att_sigma_ned_rad;
+            // 120 s of a 1.8e-4 rad/s-class gyro bias: more than 1° of σ, not the 0.02° of a
+            // fresh levelling.
+            assert!(sig.x.min(sig.y).to_degrees() > 0.5, "seed {seed}: tilt σ {sig:?} rad");
+            for i in 0..2 {
+                assert!(e_ned[i].abs() < 3.0 * sig[i], "seed {seed} axis {i}: {} vs σ {}", e_ned[i], sig[i]);
+            }
+            started = true;
+            break;
+        }
+        assert!(started, "seed {seed}: never started");
+    }
+}
+
 /// A spoiled GNSS velocity (0.5 m/s along the track on every Doppler of one epoch, the one
 /// at which the clean run starts) must not start the filter on a window containing it:
 /// the interval-spread check holds the start until that epoch has left the window, and the
