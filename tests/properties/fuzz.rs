@@ -7,8 +7,9 @@
 //! byte edits (replace, delete a span, insert a hostile token, duplicate or drop a line), so
 //! proptest shrinks a failure to the few edits that cause it.
 //!
-//! CI runs a few hundred cases per parser. A long run (README, "Fuzzing"):
-//! `PROPTEST_CASES=1000000 cargo test --release --test properties fuzz::`.
+//! CI runs a few hundred cases per parser. The long run (README, "Fuzzing"), 10⁶ cases of
+//! each of the six file parsers, without `merge` (it renders two figures a case):
+//! `PROPTEST_CASES=1000000 nice -n 19 cargo test --release --test properties fuzz:: -- --skip merge_job`.
 
 use crate::common::data_file;
 use dgnss::sweep::{fingerprint, Manifest};
@@ -20,7 +21,7 @@ use estimator::types::time::GpsTime;
 use proptest::prelude::*;
 use proptest::sample::Index;
 use std::path::{Path, PathBuf};
-use std::sync::mpsc;
+use std::sync::{mpsc, OnceLock};
 use std::time::Duration;
 
 /// Longest a parser may take on one small mutant before it counts as a hang.
@@ -199,7 +200,18 @@ fn names_where(msg: &str) -> bool {
     msg.contains("line ") || msg.contains("END OF HEADER") || msg.contains("gzip") || msg.contains("no ")
 }
 
+/// Seeds are read (and gunzipped) once per test binary: a million-case run would otherwise
+/// spend nearly all its time re-reading the same reference files.
+fn cached<T: Clone>(cell: &'static OnceLock<T>, make: impl FnOnce() -> T) -> T {
+    cell.get_or_init(make).clone()
+}
+
 fn seeds_nav() -> Option<Vec<Vec<u8>>> {
+    static SEEDS: OnceLock<Option<Vec<Vec<u8>>>> = OnceLock::new();
+    cached(&SEEDS, read_seeds_nav)
+}
+
+fn read_seeds_nav() -> Option<Vec<Vec<u8>>> {
     let v2 = shared_text("fuzz nav", "rinex/brdc1820.10n")?;
     let v3 = shared_text("fuzz nav", "rinex/ESBC00DNK_R_20201770000_01D_MN.rnx.gz")?;
     let v2 = excerpt(&v2, "END OF HEADER", 40, |_| true);
@@ -231,6 +243,11 @@ fn mixed_excerpt(text: &str) -> String {
 }
 
 fn seeds_obs() -> Option<Vec<Vec<u8>>> {
+    static SEEDS: OnceLock<Option<Vec<Vec<u8>>>> = OnceLock::new();
+    cached(&SEEDS, read_seeds_obs)
+}
+
+fn read_seeds_obs() -> Option<Vec<Vec<u8>>> {
     let v2 = shared_text("fuzz obs", "rinex/07590920.05o")?;
     let v3 = shared_text("fuzz obs", "spirent/Base-static_MO_Spirent.obs.gz")?;
     let first_epoch = |t: &str| -> String {
@@ -244,6 +261,11 @@ fn seeds_obs() -> Option<Vec<Vec<u8>>> {
 }
 
 fn seeds_sp3() -> Option<Vec<Vec<u8>>> {
+    static SEEDS: OnceLock<Option<Vec<Vec<u8>>>> = OnceLock::new();
+    cached(&SEEDS, read_seeds_sp3)
+}
+
+fn read_seeds_sp3() -> Option<Vec<Vec<u8>>> {
     let t = shared_text("fuzz sp3", "sp3/igs15904.sp3")?;
     let mut out = String::new();
     let mut epochs = 0;
@@ -262,6 +284,11 @@ fn seeds_sp3() -> Option<Vec<Vec<u8>>> {
 }
 
 fn scenario_seeds() -> Vec<(String, Vec<u8>)> {
+    static SEEDS: OnceLock<Vec<(String, Vec<u8>)>> = OnceLock::new();
+    cached(&SEEDS, read_scenario_seeds)
+}
+
+fn read_scenario_seeds() -> Vec<(String, Vec<u8>)> {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios");
     let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(&dir)
         .unwrap()
@@ -278,6 +305,9 @@ fn tmp_file(tag: &str, name: &str, bytes: &[u8]) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("dgnss-fuzz-{}-{tag}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let p = dir.join(name);
+    // Rewriting a file in place makes ext4 flush it on close (auto_da_alloc), 3 ms a case;
+    // a fresh file is not flushed.
+    let _ = std::fs::remove_file(&p);
     std::fs::write(&p, bytes).unwrap();
     p
 }
