@@ -5,6 +5,7 @@
 use estimator::formats::rinex::obs::ObsFile;
 use estimator::formats::rinex::write::{write_obs, write_obs_v3, ObsHeader};
 use estimator::models::ephemeris::EphemerisStore;
+use estimator::navigation::corrections::smoothing::{HatchBank, HatchConfig, RestartReason};
 use estimator::navigation::corrections::{BaseStation, CorrectionConfig, NoTroposphere};
 use estimator::types::frames::GPS_L1_WAVELENGTH_M;
 use estimator::types::observation::ReceiverRole;
@@ -218,4 +219,169 @@ pll_order = 2
         }
     }
     assert!(slipped > 5 && dynamic * 10 >= slipped * 9, "{slipped} slips, {dynamic} under dynamics");
+}
+
+/// Every rover track that starts after the first epoch (a satellite rising, leaving a canyon's
+/// shadow or coming back after a blockage): its first observation sets LLI bit 0 and bit 1
+/// (half-cycle ambiguous until the next preamble), the ledger records no slip (a new track,
+/// not a jump of an old one), and its ambiguity is a new draw. Returns the returning tracks:
+/// (epoch index, satellite, ambiguity before the break, ambiguity after).
+fn check_new_tracks(epochs: &[WorldEpoch]) -> Vec<(usize, SatId, i64, i64)> {
+    let ledger = |e: &WorldEpoch, sat: SatId| {
+        *e.ledger.iter().find(|l| l.receiver == ReceiverRole::Rover && l.sat == sat).unwrap()
+    };
+    let mut last_amb: BTreeMap<SatId, i64> = BTreeMap::new();
+    let mut returns = Vec::new();
+    for (k, e) in epochs.iter().enumerate() {
+        for o in &e.rover.obs {
+            let l = ledger(e, o.sat);
+            let continuing = k > 0 && epochs[k - 1].rover.get(o.sat).is_some();
+            if k > 0 && !continuing {
+                assert!(o.loss_of_lock, "{} new track at {} without LLI bit 0", o.sat, e.t);
+                assert!(o.half_cycle_ambiguous, "{} reacquired at {} without LLI bit 1", o.sat, e.t);
+                assert_eq!(l.slip_half_cycles, 0, "{} at {}", o.sat, e.t);
+                if let Some(&before) = last_amb.get(&o.sat) {
+                    returns.push((k, o.sat, before, l.ambiguity_cycles));
+                }
+            }
+            last_amb.insert(o.sat, l.ambiguity_cycles);
+        }
+    }
+    returns
+}
+
+fn fault_scenario(name: &str) -> Scenario {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/faults").join(name);
+    Scenario::from_file(&p).unwrap()
+}
+
+/// The sky-blockage fault (`scenarios/faults/sky-blockage.toml`: 3 satellites from 240 to
+/// 300 s): every satellite cut off ends its track; its first observation after the blockage
+/// is a new track (new ambiguity, LLI bits 0 and 1), and the ledger's offset explains the
+/// carrier across the break.
+#[test]
+fn a_sky_blockage_ends_tracks_and_each_return_is_a_new_flagged_track() {
+    let sc = fault_scenario("sky-blockage.toml");
+    let b = sc.faults.sky_blockage.unwrap();
+    let dt = 1.0 / sc.time.gnss_rate_hz;
+    let epochs: Vec<WorldEpoch> = World::from_scenario(&sc).unwrap().collect();
+    let k_end = (b.end_s / dt).round() as usize;
+    let before = &epochs[k_end - (b.end_s - b.start_s) as usize - 1];
+    assert!(epochs[k_end - 1].rover.obs.len() <= b.max_satellites);
+    let returns = check_new_tracks(&epochs);
+    let at_end: Vec<_> = returns.iter().filter(|r| r.0 == k_end).collect();
+    let cut = before.rover.obs.len() - b.max_satellites;
+    assert!(cut >= 4 && at_end.len() == cut, "{cut} satellites cut, {} returned at the end", at_end.len());
+    for &&(_, sat, old, new) in &at_end {
+        assert_ne!(old, new, "{sat}: the ambiguity after the blockage is a new one");
+    }
+    // The ledger's ambiguity and half cycle account for the carrier on both sides.
+    for &&(k, sat, _, _) in &at_end {
+        let r: Vec<f64> = epochs[k..k + 3]
+            .iter()
+            .map(|e| carrier_residual_m(e, ReceiverRole::Rover, sat, false).unwrap())
+            .collect();
+        assert!((r[2] - 2.0 * r[1] + r[0]).abs() < 0.01, "{sat}: {r:?}");
+    }
+    // The blockage is the rover's: the base keeps its sky.
+    assert!(epochs[k_end - 1].base.obs.len() >= before.base.obs.len() - 1);
+}
+
+/// A street canyon on the drive: turns swing the canyon's shadow across the sky, so rover
+/// satellites drop out and come back; each return is a new, flagged track.
+#[test]
+fn a_canyon_drive_restarts_every_track_it_blocks() {
+    let text = r#"
+seed = 7
+[time]
+duration_s = 600.0
+[route]
+round_trips = 2
+min_duration_s = 600.0
+[obstruction]
+canyon_elevation_deg = 50.0
+"#;
+    let epochs = world_epochs(text);
+    let returns = check_new_tracks(&epochs);
+    assert!(returns.len() >= 5, "{} returns from the canyon's shadow", returns.len());
+    assert!(returns.iter().all(|r| r.2 != r.3));
+}
+
+/// The blocked satellites come back in RINEX 2 and 3 with LLI bits 0 and 1 set (`1` + `2` =
+/// `3` in the LLI column) on their first epoch after the blockage.
+#[test]
+fn rinex_flags_the_return_after_a_sky_blockage() {
+    let sc = fault_scenario("sky-blockage.toml");
+    let epochs: Vec<WorldEpoch> = World::from_scenario(&sc).unwrap().collect();
+    let returns = check_new_tracks(&epochs);
+    let rover: Vec<_> = epochs.iter().map(|e| e.rover.clone()).collect();
+    let header = ObsHeader {
+        marker_name: "ROVER".into(),
+        marker_type: "GROUND_CRAFT".into(),
+        approx_position_m: epochs[0].rover_antenna_pos_m,
+        interval_s: 1.0,
+        program: "dgnss".into(),
+        comments: vec![],
+    };
+    for text in [write_obs(&header, &rover).unwrap(), write_obs_v3(&header, &rover).unwrap()] {
+        let f = ObsFile::parse(text.as_bytes(), ReceiverRole::Rover).unwrap();
+        assert_eq!(f.epochs.len(), epochs.len());
+        for &(k, sat, _, _) in &returns {
+            let o = f.epochs[k].get(sat).unwrap();
+            assert!(o.loss_of_lock && o.half_cycle_ambiguous, "{sat} at epoch {k}");
+        }
+        let flagged: Vec<bool> = f.epochs.iter().flat_map(|e| e.obs.iter().map(|o| o.loss_of_lock)).collect();
+        let truth: Vec<bool> = rover.iter().flat_map(|e| e.obs.iter().map(|o| o.loss_of_lock)).collect();
+        assert_eq!(flagged, truth);
+    }
+}
+
+/// Carrier smoothing restarts on the return after a blockage shorter than its gap limit
+/// (10 s), where only the LLI flag says that the carrier is not continuous: the rover's
+/// observations through the estimator's Hatch filter (the product smooths only the base's
+/// code; the base is never blocked in the simulator, so the rover's stream stands in for a
+/// blocked station). With the flag cleared, the new ambiguity shows as a code–carrier jump
+/// of kilometres and restarts it too, but as a slip.
+#[test]
+fn hatch_smoothing_restarts_on_the_return_after_a_short_blockage() {
+    let text = r#"
+seed = 18
+[time]
+duration_s = 200.0
+[faults]
+sky_blockage = { start_s = 100.0, end_s = 104.0, max_satellites = 3 }
+"#;
+    let epochs = world_epochs(text);
+    let returns = check_new_tracks(&epochs);
+    let at_end: Vec<SatId> = returns.iter().filter(|r| r.0 == 104).map(|r| r.1).collect();
+    assert!(at_end.len() >= 4, "{at_end:?}");
+    let run = |clear_flags: bool| {
+        let mut bank = HatchBank::new(HatchConfig {
+            tau_s: 100.0,
+            max_gap_s: 10.0,
+            slip_threshold_m: 10.0,
+            iono_aided: false,
+        });
+        let mut at_return = BTreeMap::new();
+        for (k, e) in epochs.iter().enumerate() {
+            for o in &e.rover.obs {
+                let lli = o.loss_of_lock && !clear_flags;
+                let carrier_m = o.carrier_cycles.map(|c| c * GPS_L1_WAVELENGTH_M);
+                let s = bank.update(o.sat, e.t, o.pseudorange_m, carrier_m, lli, 0.0);
+                if k == 104 {
+                    at_return.insert(o.sat, s.restart);
+                }
+            }
+        }
+        at_return
+    };
+    let flagged = run(false);
+    for sat in &at_end {
+        assert_eq!(flagged[sat], Some(RestartReason::LossOfLock), "{sat}");
+    }
+    assert_eq!(flagged.values().filter(|r| r.is_some()).count(), at_end.len(), "{flagged:?}");
+    let blind = run(true);
+    for sat in &at_end {
+        assert_eq!(blind[sat], Some(RestartReason::Slip), "{sat}");
+    }
 }
