@@ -6,8 +6,10 @@
 //! Files and columns (units in the names; `t_s` = seconds since the scenario start, the
 //! receivers' common nominal time tag; `receiver` = `base`/`rover`; `prn` = `G07`):
 //! - `observations.csv`: `t_s, receiver, prn, el_deg, az_deg, pseudorange_m, doppler_hz,
-//!   carrier_cycles, cn0_dbhz` (Doppler positive approaching, carrier growing with range:
-//!   RINEX conventions);
+//!   carrier_cycles, cn0_dbhz, lli` (Doppler positive approaching, carrier growing with range:
+//!   RINEX conventions; `lli` the carrier's loss-of-lock indicator as in the RINEX files
+//!   below, 0–3: bit 0 (1) a new track, a slip or a half-cycle removal, bit 1 (2) the half
+//!   cycle unresolved);
 //! - `errors.csv`: `t_s, receiver, prn, iode, range_m, orbit_m, sat_clock_m, iono_m, tropo_m,
 //!   multipath_m, noise_m, rx_clock_m, iono_klobuchar_m, sisre_m, carrier_multipath_m,
 //!   carrier_noise_m, doppler_noise_hz, ambiguity_cycles, half_cycle, slip_half_cycles` —
@@ -39,6 +41,7 @@
 //!   interval-average specific force and angular rate, body axes).
 
 use crate::output::{ensure_dir, write_atomic, OutputError};
+use estimator::formats::rinex::write::carrier_lli;
 use estimator::models::atmosphere::KlobucharParams;
 use estimator::models::ephemeris::{BroadcastEphemeris, EphemerisStore};
 use estimator::navigation::corrections::RoverReceiver;
@@ -56,7 +59,7 @@ use std::path::{Path, PathBuf};
 
 /// Column header of `observations.csv`.
 pub const OBSERVATIONS_HEADER: &str =
-    "t_s,receiver,prn,el_deg,az_deg,pseudorange_m,doppler_hz,carrier_cycles,cn0_dbhz";
+    "t_s,receiver,prn,el_deg,az_deg,pseudorange_m,doppler_hz,carrier_cycles,cn0_dbhz,lli";
 /// Column header of `errors.csv`.
 pub const ERRORS_HEADER: &str = "t_s,receiver,prn,iode,range_m,orbit_m,sat_clock_m,iono_m,tropo_m,\
 multipath_m,noise_m,rx_clock_m,iono_klobuchar_m,sisre_m,carrier_multipath_m,carrier_noise_m,\
@@ -140,14 +143,15 @@ impl Writers {
                     ledger.get(&(oe.receiver, o.sat)).map_or((f64::NAN, f64::NAN), |l| (l.el_rad, l.az_rad));
                 let _ = writeln!(
                     self.obs,
-                    "{t_s:.3},{r},{},{:.4},{:.4},{:.4},{},{},{}",
+                    "{t_s:.3},{r},{},{:.4},{:.4},{:.4},{},{},{},{}",
                     o.sat,
                     el.to_degrees(),
                     az.to_degrees(),
                     o.pseudorange_m,
                     opt(o.doppler_hz, 4),
                     opt(o.carrier_cycles, 4),
-                    opt(o.cn0_dbhz, 2)
+                    opt(o.cn0_dbhz, 2),
+                    carrier_lli(o)
                 );
             }
         }

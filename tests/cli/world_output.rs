@@ -258,3 +258,77 @@ fn independent_reader_agrees_with_ours() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `observations.csv`'s `lli` against the truth ledger of the same run (`errors.csv`, row by
+/// row): bit 0 exactly where a track starts (the first epoch's too) or its carrier's offset
+/// changed (`slip_half_cycles` ≠ 0), bit 1 wherever the carrier still carries a half cycle
+/// (a receiver cannot have resolved a half cycle that is there); and the same digit as the
+/// RINEX files. Weak signals (slips every minute or two) and a 4 s sky blockage.
+#[test]
+fn observations_csv_lli_follows_the_truth_ledger() {
+    use estimator::formats::rinex::obs::ObsFile;
+    use estimator::types::observation::ReceiverRole;
+    let text = r#"
+seed = 18
+[time]
+duration_s = 300.0
+[noise.rover]
+cn0_zenith_dbhz = 26.0
+cn0_horizon_dbhz = 24.0
+cn0_min_dbhz = 15.0
+[noise.base]
+cn0_zenith_dbhz = 23.0
+cn0_horizon_dbhz = 21.0
+cn0_min_dbhz = 15.0
+[faults]
+sky_blockage = { start_s = 100.0, end_s = 104.0, max_satellites = 3 }
+"#;
+    let sc = sim::scenario::Scenario::from_toml_str(text, std::path::Path::new("lli.toml")).unwrap();
+    let dir = std::env::temp_dir().join(format!("dgnss-lli-{}", std::process::id()));
+    write_run(World::from_scenario(&sc).unwrap(), &dir).unwrap();
+    let read = |name: &str| std::fs::read_to_string(dir.join(name)).unwrap();
+    let (obs, err) = (read("observations.csv"), read("errors.csv"));
+    let col = |header: &str, name: &str| header.split(',').position(|c| c == name).unwrap();
+    let lli_c = col(OBSERVATIONS_HEADER, "lli");
+    let (slip_c, half_c) = (col(ERRORS_HEADER, "slip_half_cycles"), col(ERRORS_HEADER, "half_cycle"));
+    let mut seen: std::collections::BTreeMap<(String, String), String> = Default::default();
+    let mut prev_t = String::new();
+    let mut last_t = String::new();
+    let (mut counts, mut rows) = ([0usize; 4], Vec::new());
+    for (o, e) in obs.lines().skip(1).zip(err.lines().skip(1)) {
+        let (o, e): (Vec<&str>, Vec<&str>) = (o.split(',').collect(), e.split(',').collect());
+        assert_eq!(o[..3], e[..3], "observations.csv and errors.csv rows in the same order");
+        if o[0] != last_t {
+            prev_t = std::mem::replace(&mut last_t, o[0].to_string());
+        }
+        let lli: u8 = o[lli_c].parse().unwrap();
+        let key = (o[1].to_string(), o[2].to_string());
+        let new_track = seen.get(&key) != Some(&prev_t);
+        let slip: i64 = e[slip_c].parse().unwrap();
+        assert_eq!(lli & 1 == 1, new_track || slip != 0, "bit 0 of {o:?} against {e:?}");
+        if e[half_c] == "1" {
+            assert_eq!(lli & 2, 2, "a half cycle in the carrier unflagged: {o:?}");
+        }
+        seen.insert(key, o[0].to_string());
+        counts[usize::from(lli)] += 1;
+        rows.push((o[1].to_string(), lli));
+    }
+    assert_eq!(obs.lines().count(), err.lines().count());
+    assert!(counts.iter().all(|&n| n > 5), "every LLI value occurs: {counts:?}");
+    // The RINEX files carry the same digit, observation by observation.
+    let mut from_rinex = Vec::new();
+    let files = [
+        ObsFile::read(&dir.join("base.obs"), ReceiverRole::Base).unwrap(),
+        ObsFile::read(&dir.join("rover.obs"), ReceiverRole::Rover).unwrap(),
+    ];
+    for k in 0..files[0].epochs.len() {
+        for (f, r) in files.iter().zip(["base", "rover"]) {
+            for o in &f.epochs[k].obs {
+                from_rinex
+                    .push((r.to_string(), u8::from(o.loss_of_lock) | u8::from(o.half_cycle_ambiguous) << 1));
+            }
+        }
+    }
+    assert_eq!(rows, from_rinex);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -127,8 +127,8 @@ pub fn signal_strength_indicator(cn0_dbhz: f64) -> u8 {
 }
 
 /// The LLI digit of the carrier (RINEX 2.11 Table A2, 3.05 Table A3): bit 0 loss of lock,
-/// bit 1 half-cycle ambiguity.
-fn carrier_lli(o: &Observation) -> u8 {
+/// bit 1 half-cycle ambiguity. Also the `lli` column of `dgnss simulate`'s CSV.
+pub fn carrier_lli(o: &Observation) -> u8 {
     u8::from(o.loss_of_lock) | u8::from(o.half_cycle_ambiguous) << 1
 }
 
