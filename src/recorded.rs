@@ -253,6 +253,21 @@ impl Recorded {
         } else {
             None
         };
+        // The window must hold min_samples at the base's own rate, else nothing is published.
+        let capacity = estimator::navigation::corrections::config::limits::window_capacity(
+            corrections.window_s(),
+            1.0 / base_interval_s,
+        );
+        if corrections.min_samples() > capacity {
+            return Err(RecordedError::Obs {
+                path: files.base.clone(),
+                message: format!(
+                    "sampled every {base_interval_s} s, a {} s window (corrections.window_s) holds at most {capacity} samples: corrections.min_samples = {} must be <= {capacity}, or no correction is ever published",
+                    corrections.window_s(),
+                    corrections.min_samples()
+                ),
+            });
+        }
         let klobuchar_in_file = klobuchar.is_some();
         let klobuchar = klobuchar.unwrap_or(KlobucharParams { alpha: [0.0; 4], beta: [0.0; 4] });
         let mut publisher = BasePublisher::new(base_pos, corrections.clone(), klobuchar, b0)?;

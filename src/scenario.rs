@@ -197,8 +197,23 @@ impl ScenarioFile {
     }
 
     /// What only both sides together can check, so that `check` refuses what `run` would
-    /// fail on later: a fixed channel latency must leave epochs to analyse after the warm-up.
+    /// fail on later: a fixed channel latency must leave epochs to analyse after the warm-up,
+    /// and the base's window must be able to hold `min_samples` at the world's GNSS rate
+    /// (else no correction is ever published).
     fn cross_check(&self) -> Result<(), FieldError> {
+        let (c, rate_hz) = (&self.corrections, self.world.time.gnss_rate_hz);
+        let capacity =
+            estimator::navigation::corrections::config::limits::window_capacity(c.window_s(), rate_hz);
+        if c.min_samples() > capacity {
+            return Err(FieldError::new(
+                "corrections.min_samples",
+                format!(
+                    "{} must be <= {capacity}: a {} s window (corrections.window_s) holds at most {capacity} samples at {rate_hz} Hz (time.gnss_rate_hz), so no correction would ever be published",
+                    c.min_samples(),
+                    c.window_s()
+                ),
+            ));
+        }
         if let Some(latency_s) = self.world.channel.fixed_latency_s() {
             self.check_analysis_span(latency_s)
                 .map_err(|m| FieldError::new("channel.latency.latency_s", m))?;

@@ -176,3 +176,60 @@ fn corrections_and_channel_values_have_upper_bounds() {
         assert!(!out.exists(), "{body}: nothing written");
     }
 }
+
+/// Issue 18: `[corrections] min_samples` is bounded by what the window can hold — at the
+/// scenario's GNSS rate (`check` and `run` know it), and at 20 Hz, the highest rate accepted,
+/// for the configuration alone — with the file, the line, the field, the limit and why.
+#[test]
+fn min_samples_is_bounded_by_what_the_window_holds() {
+    use estimator::navigation::corrections::config::limits::MAX_SAMPLE_RATE_HZ;
+    assert_eq!(
+        sim::scenario::GNSS_RATE_RANGE_HZ.1,
+        MAX_SAMPLE_RATE_HZ,
+        "the estimator's rate bound is the scenario's"
+    );
+    let dir = scratch("min-samples");
+    let second = Duration::from_secs(1);
+    let cases: [(&str, &[&str]); 3] = [
+        (
+            "[corrections]\nwindow_s = 500.0\nmin_samples = 20000\n",
+            &[
+                "min-samples0.toml:4:",
+                "corrections.min_samples",
+                "<= 10001",
+                "20 Hz",
+                "would ever be published",
+            ],
+        ),
+        (
+            "[corrections]\nwindow_s = 60.0\nmin_samples = 100\n",
+            &[
+                "min-samples1.toml:4:",
+                "corrections.min_samples",
+                "<= 61",
+                "60 s window",
+                "1 Hz (time.gnss_rate_hz)",
+            ],
+        ),
+        (
+            "[time]\ngnss_rate_hz = 0.1\n[corrections]\nwindow_s = 500.0\n",
+            // The default of 10 samples against 51 at 0.1 Hz is fine; 60 is not.
+            &[],
+        ),
+    ];
+    for (i, (body, needles)) in cases.iter().enumerate() {
+        let f = write(&dir, &format!("min-samples{i}.toml"), &format!("seed = 1\n{body}"));
+        if needles.is_empty() {
+            let (o, _) = dgnss(&["check", &f]);
+            assert!(o.status.success(), "{body}: {}", String::from_utf8_lossy(&o.stderr));
+            let f = write(&dir, "min-samples-slow.toml", &format!("seed = 1\n{body}min_samples = 60\n"));
+            refused(&["check", &f], &["min-samples-slow.toml:6:", "<= 51", "0.1 Hz"], second);
+            continue;
+        }
+        refused(&["check", &f], needles, second);
+        let out = dir.join(format!("out{i}"));
+        refused(&["run", &f, "--quiet", "--out", out.to_str().unwrap()], needles, second);
+        assert!(!out.exists(), "{body}: nothing written");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -406,6 +406,31 @@ fn process_thirty_second_base_with_one_second_rover() {
                 .unwrap();
         (stdout, v)
     };
+    // A min_samples the 30 s base cannot fill in its 500 s window (17 samples): refused up
+    // front, naming the base file, the field and the limit.
+    let settings = dir.join("min-samples.toml");
+    std::fs::write(&settings, "[corrections]\nmin_samples = 20\n").unwrap();
+    let o = dgnss(&[
+        "process",
+        "--rover",
+        &s(&sim.join("rover.obs")),
+        "--base",
+        &s(&sparse),
+        "--nav",
+        &s(&sim.join("brdc.nav")),
+        "--settings",
+        &s(&settings),
+        "--out",
+        &s(&dir.join("refused")),
+        "--quiet",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    for needle in ["base30.obs", "corrections.min_samples = 20", "<= 17", "every 30 s"] {
+        assert!(err.contains(needle), "{needle:?} missing from {err}");
+    }
+    assert!(!dir.join("refused").exists());
     let (stdout, sparse_v) = run(&sparse, "sparse");
     assert!(stdout.contains("the base samples every 30 s"), "{stdout}");
     assert_eq!(sparse_v["base_interval_s"].as_f64(), Some(30.0));

@@ -118,8 +118,23 @@ pub mod limits {
     /// about 30° across the sky in an hour, so the lines on the two sides of a longer gap
     /// are different lines.
     pub const MAX_GAP_S: f64 = 3600.0;
-    /// Most samples a fit may wait for: the longest window at 1 Hz.
-    pub const MAX_MIN_SAMPLES: usize = MAX_WINDOW_S as usize;
+    /// Highest observation rate the project accepts, Hz: the top of a scenario's
+    /// `gnss_rate_hz` range (`sim::scenario::GNSS_RATE_RANGE_HZ`; the estimator does not
+    /// depend on the simulator, so a test in the application checks the two agree). Bounds
+    /// what a window can hold ([`max_min_samples`]).
+    pub const MAX_SAMPLE_RATE_HZ: f64 = 20.0;
+
+    /// Samples a window of `window_s` holds at `rate_hz`: a window keeps the samples of
+    /// [t₀ − L, t₀], both ends included, so ⌊L·f⌋ + 1.
+    pub fn window_capacity(window_s: f64, rate_hz: f64) -> usize {
+        (window_s * rate_hz + 1e-9).floor() as usize + 1
+    }
+
+    /// Most samples a fit of a `window_s` window may wait for: what the window holds at
+    /// [`MAX_SAMPLE_RATE_HZ`]. More would never be reached, and no correction published.
+    pub fn max_min_samples(window_s: f64) -> usize {
+        window_capacity(window_s, MAX_SAMPLE_RATE_HZ)
+    }
     /// Longest RTCM-style rate window, s: the longest window.
     pub const MAX_RTCM_RATE_WINDOW_S: f64 = MAX_WINDOW_S;
     /// Longest Hatch time constant, s: with single-frequency code the code–carrier
@@ -360,7 +375,16 @@ impl TryFrom<RawCorrectionConfig> for CorrectionConfig {
         if r.min_samples < 2 {
             return Err(refused("min_samples", r.min_samples as f64, "a line needs at least 2 samples"));
         }
-        at_most("min_samples", r.min_samples as f64, MAX_MIN_SAMPLES as f64)?;
+        let max_samples = max_min_samples(window_s);
+        if r.min_samples > max_samples {
+            return Err(refused(
+                "min_samples",
+                r.min_samples as f64,
+                format!(
+                    "must be <= {max_samples}: a {window_s} s window (window_s) holds at most {max_samples} samples at {MAX_SAMPLE_RATE_HZ} Hz, the highest rate accepted (corrections::config::limits), so no correction would ever be published"
+                ),
+            ));
+        }
         Ok(Self {
             window_s,
             publish_interval_s: positive("publish_interval_s", r.publish_interval_s, MAX_PUBLISH_INTERVAL_S)?,
@@ -498,6 +522,23 @@ mod tests {
         })
         .unwrap_err();
         assert_eq!(e.field, "min_samples");
+        // The limit follows the window: 500 s at 20 Hz hold 10 001 samples, 30 s hold 601.
+        let with = |window_s: f64, min_samples: usize| {
+            CorrectionConfig::try_from(RawCorrectionConfig {
+                window_s,
+                iode_switch_span_s: Some(window_s),
+                min_samples,
+                ..Default::default()
+            })
+        };
+        assert!(with(500.0, 10_001).is_ok());
+        let e = with(500.0, 10_002).unwrap_err();
+        assert_eq!(e.field, "min_samples");
+        assert!(e.to_string().contains("must be <= 10001") && e.to_string().contains("20 Hz"), "{e}");
+        assert!(with(30.0, 601).is_ok());
+        assert_eq!(with(30.0, 602).unwrap_err().field, "min_samples");
+        assert_eq!(limits::window_capacity(0.5, 1.0), 1);
+        assert_eq!(limits::window_capacity(120.0, 0.1), 13);
     }
 
     /// The builders go through the file's check and keep every other value.
