@@ -145,7 +145,7 @@ fn check_catches_what_run_would_refuse() {
 fn corrections_and_channel_values_have_upper_bounds() {
     let dir = scratch("upper-bounds");
     let second = Duration::from_secs(1);
-    let cases: [(&str, &str, &[&str]); 5] = [
+    let cases: [(&str, &str, &[&str]); 6] = [
         ("[corrections]\nwindow_s = 500000.0\n", ":3:", &["corrections.window_s", "<= 21600"]),
         ("[corrections]\nsmoothing_tau_s = 100000.0\n", ":3:", &["corrections.smoothing_tau_s", "<= 3600"]),
         (
@@ -159,10 +159,15 @@ fn corrections_and_channel_values_have_upper_bounds() {
             &["channel.latency.mean_extra_s", "<= 3600 s"],
         ),
         (
-            // The line of `[channel]`: the locator does not look inside arrays.
+            // The line of the value inside the array, not the `[channel]` header's.
             "[channel]\noutages = [{ start_s = 180000.0, end_s = 480000.0 }]\n",
-            ":2:",
+            ":3:",
             &["channel.outages[0].end_s", "<= 86400 s"],
+        ),
+        (
+            "[channel]\noutages = [\n  { start_s = 10.0, end_s = 20.0 },\n  { start_s = 30.0,\n    end_s = 480000.0 },\n]\n",
+            ":6:",
+            &["channel.outages[1].end_s", "<= 86400 s"],
         ),
     ];
     for (i, (body, line, needles)) in cases.iter().enumerate() {

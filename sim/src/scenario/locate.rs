@@ -1,8 +1,11 @@
 //! Where a field is written in the TOML text: a field path (`multipath.rover.tau_s`) to its
 //! line, a line to its field path, and a toml error to a [`ScenarioError::Parse`] with both.
 //!
-//! Limitations: the lookup understands `[table]` headers and `key = value` lines (not inline
-//! tables or dotted keys); a value omitted from the file has no line.
+//! A field's line comes from the spans of toml's document parser ([`toml::de::DeTable`]), so
+//! values inside inline tables and arrays (`channel.outages[0].end_s`) are found on their own
+//! line; text that does not parse falls back to a line scan that understands `[table]`
+//! headers and `key = value` lines only. A value omitted from the file has no line of its
+//! own: its enclosing table's (the header, or the inline table) stands in.
 
 use super::ScenarioError;
 use std::path::Path;
@@ -80,7 +83,56 @@ fn path_at_line(text: &str, line: usize) -> String {
 }
 
 /// 1-based line where field path `field` is written (its key, else its table header).
+/// Path segments are keys separated by `.`, each optionally indexed, `outages[0]`.
 pub fn key_line(text: &str, field: &str) -> Option<usize> {
+    match toml::de::DeTable::parse(text) {
+        Ok(doc) => spanned_line(text, doc.get_ref(), field),
+        Err(_) => scanned_key_line(text, field),
+    }
+}
+
+/// `name[i][j]` → (`name`, [i, j]); `None` if an index is not a number.
+fn segment(seg: &str) -> Option<(&str, Vec<usize>)> {
+    let (name, mut rest) = seg.split_once('[').unwrap_or((seg, ""));
+    let mut idx = Vec::new();
+    while !rest.is_empty() {
+        let (i, r) = rest.split_once(']')?;
+        idx.push(i.trim().parse().ok()?);
+        rest = r.strip_prefix('[').unwrap_or(r);
+    }
+    Some((name, idx))
+}
+
+/// Walk `field` through the parsed document: the line of the deepest part of the path that
+/// is written (the key itself when present).
+fn spanned_line(text: &str, doc: &toml::de::DeTable<'_>, field: &str) -> Option<usize> {
+    use toml::de::DeValue;
+    let line_of = |pos: usize| text[..pos.min(text.len())].matches('\n').count() + 1;
+    let mut table = doc;
+    let mut found = None;
+    let mut segs = field.split('.').peekable();
+    while let Some(seg) = segs.next() {
+        let Some((name, idx)) = segment(seg) else { break };
+        let Some((key, value)) = table.get_key_value(name) else { break };
+        found = Some(line_of(key.span().start));
+        let mut v = value;
+        for i in idx {
+            let DeValue::Array(a) = v.get_ref() else { return found };
+            let Some(item) = a.get(i) else { return found };
+            found = Some(line_of(item.span().start));
+            v = item;
+        }
+        match v.get_ref() {
+            DeValue::Table(t) => table = t,
+            _ if segs.peek().is_some() => return found,
+            _ => {}
+        }
+    }
+    found
+}
+
+/// [`key_line`] by scanning lines, for text toml cannot parse.
+fn scanned_key_line(text: &str, field: &str) -> Option<usize> {
     let mut table = String::new();
     let mut header_line = None;
     for (i, l) in text.lines().enumerate() {
@@ -98,7 +150,7 @@ pub fn key_line(text: &str, field: &str) -> Option<usize> {
     header_line.or_else(|| {
         // The field is absent: point at its section header if there is one.
         let parent = field.rsplit_once('.').map(|(p, _)| p)?;
-        key_line(text, parent)
+        scanned_key_line(text, parent)
     })
 }
 
@@ -114,5 +166,25 @@ mod tests {
         assert_eq!(key_line(text, "time.start"), Some(5));
         assert_eq!(key_line(text, "base.h_m"), None);
         assert_eq!(path_at_line(text, 4), "multipath.rover.tau_s");
+        assert_eq!(scanned_key_line(text, "multipath.rover.tau_s"), Some(4));
+        assert_eq!(scanned_key_line(text, "time.start"), Some(5));
+    }
+
+    /// Values inside inline tables and arrays are found on their own line.
+    #[test]
+    fn line_lookup_enters_arrays_and_inline_tables() {
+        let text = "seed = 1\n[channel]\noutages = [\n  { start_s = 1.0, end_s = 2.0 },\n  { start_s = 5.0,\n    end_s = 9.0 },\n]\n[faults]\nimu_gap = { start_s = 3.0, end_s = 4.0 }\n[[x.y]]\nz = 1\n[[x.y]]\nz = 2\n";
+        assert_eq!(key_line(text, "channel.outages"), Some(3));
+        assert_eq!(key_line(text, "channel.outages[0].end_s"), Some(4));
+        assert_eq!(key_line(text, "channel.outages[1].start_s"), Some(5));
+        assert_eq!(key_line(text, "channel.outages[1].end_s"), Some(6));
+        assert_eq!(key_line(text, "channel.outages[1]"), Some(5));
+        // Absent: the deepest part written stands in.
+        assert_eq!(key_line(text, "channel.outages[7].end_s"), Some(3));
+        assert_eq!(key_line(text, "channel.loss"), Some(2));
+        assert_eq!(key_line(text, "faults.imu_gap.end_s"), Some(9));
+        assert_eq!(key_line(text, "x.y[1].z"), Some(13));
+        assert_eq!(key_line(text, "base.h_m"), None);
+        assert_eq!(key_line(text, "seed"), Some(1));
     }
 }
