@@ -18,6 +18,7 @@ mod experiments_scenarios;
 mod faults;
 mod free_inertial;
 mod ins_street;
+mod outlier_starts;
 mod pipeline_smoke;
 mod pva_e2e;
 mod scenario_errors;

@@ -1,0 +1,48 @@
+//! The outlier Monte Carlo's hardest point for the INS (seed §IX, Fig. 3; issue 14 item 4):
+//! μ = 6 m, γ = 3, two pseudorange outliers at every epoch. Under them the least-squares
+//! fixes scatter by metres, the start consensus is met minutes late, and the INS then
+//! starts from a stationary levelling carried by uncompensated gyros for that long. Its
+//! tilt σ must have grown with the time since the levelling (`ins::start`); while it stayed
+//! at the levelling's 0.02° the first Doppler rows after a late start failed by 20–50σ, the
+//! INS coasted off by tens of metres, and its mean error over the scored 300 s was 3.5×
+//! its outlier-free twin's (docs/findings.md, session 9).
+
+use dgnss::experiments::{filter_set, prepared_for};
+use dgnss::run::{load_scenario, run_rover, RunSpec};
+use sim::outliers::OutlierModel;
+
+/// Ten trials of `dgnss outliers`' default scenario and trial seeds at μ = 6 m, γ = 3: the
+/// INS's mean horizontal error over the scored span, summed over the trials, against its
+/// outlier-free twin's. Measured 1.2× (trials 0–9, 20 trials 1.4×); 3.5× before the tilt σ
+/// fix, so the 2× bound separates the two with margin either way.
+#[test]
+fn ins_under_mu6_outliers_stays_within_twice_its_outlier_free_error() {
+    let loaded = load_scenario(None).expect("default scenario");
+    let sc = &loaded.scenario;
+    let warmup = sc.warmup_s();
+    let p = prepared_for(sc, warmup + 300.0).expect("prepare");
+    let kind = sc.corrections().kind();
+    let latency = sc.channel.fixed_latency_s().unwrap_or(0.0);
+    let (mut clean_sum, mut dirty_sum) = (0.0, 0.0);
+    for trial in 0..10u64 {
+        let seed = sim::rng::run_seed(sc.seed, "outliers/trial", trial);
+        let mean_h = |outliers: Option<OutlierModel>| -> f64 {
+            let mut spec = RunSpec::for_scenario(sc, kind, Some(latency), seed).expect("spec");
+            spec.outliers = outliers;
+            let mut filters = filter_set(&p, 3.0).expect("filters");
+            let run = run_rover(&p.dataset, &spec, &mut filters).expect("run");
+            let ins = run.filters.iter().position(|f| f == "INS").expect("an INS");
+            let h: Vec<f64> =
+                run.records[ins].iter().filter(|r| r.t_s > warmup).map(|r| r.horizontal_m()).collect();
+            assert!(h.len() > 200, "trial {trial}: INS solved only {} scored epochs", h.len());
+            h.iter().sum::<f64>() / h.len() as f64
+        };
+        let (clean, dirty) = (mean_h(None), mean_h(Some(OutlierModel::new(6.0).unwrap())));
+        println!("trial {trial}: INS mean H {dirty:.3} m with outliers, {clean:.3} m without");
+        clean_sum += clean;
+        dirty_sum += dirty;
+    }
+    let ratio = dirty_sum / clean_sum;
+    println!("INS mean H with / without μ = 6 m outliers: {ratio:.2}");
+    assert!(ratio < 2.0, "INS degraded {ratio:.2}× by μ = 6 m outliers at γ = 3");
+}
