@@ -209,14 +209,29 @@ pub struct TransmitState {
 
 /// Signal transmission geometry for a receiver at `rx_pos_m` receiving at GPS time
 /// `t_rx` (true system time, i.e. receiver clock already removed). Iterates the light time
-/// τ = |p_r − R_3(ω_e τ) p^s(t_rx − τ)| / c to convergence (< 1 ps), rotating the satellite
+/// τ = |p_r − R_3(ω_e τ) p^s(t_rx − τ)|/c to convergence (< 1 ps), rotating the satellite
 /// position by the Earth's rotation during flight (Farrell §8.2, IS-GPS-200 §20.3.3.4.3.4).
+///
+/// Once an iterate moves the transmit time by at most [`TAYLOR_STEP_MAX_S`] from the last
+/// ephemeris evaluation (from the second iterate on: the first guess is off by milliseconds,
+/// the second by ~10 ns), the state there is the second-order Taylor step of that evaluation
+/// ([`SatState::shifted`]) instead of a third evaluation of the ephemeris.
 pub fn transmit_state(eph: &BroadcastEphemeris, t_rx: GpsTime, rx_pos_m: &Ecef) -> TransmitState {
     let mut tau = 0.075;
     let mut out = None;
+    let mut evaluated: Option<(GpsTime, SatState)> = None;
     for _ in 0..10 {
         let t_tx = t_rx.add_seconds(-tau);
-        let s = eph.state_at(t_tx);
+        let s = match evaluated {
+            Some((t0, s0)) if t_tx.seconds_since(t0).abs() <= TAYLOR_STEP_MAX_S => {
+                s0.shifted(eph, t0, t_tx.seconds_since(t0))
+            }
+            _ => {
+                let s = eph.state_at(t_tx);
+                evaluated = Some((t_tx, s));
+                s
+            }
+        };
         let rot = earth_rotation(tau);
         let pos = Ecef(rot * s.pos_m.0);
         // Velocity in the reception frame: rotate, ignoring the tiny frame-rate term that
@@ -240,6 +255,46 @@ pub fn transmit_state(eph: &BroadcastEphemeris, t_rx: GpsTime, rx_pos_m: &Ecef) 
     }
     // The loop always runs at least once.
     out.unwrap_or_else(|| unreachable!())
+}
+
+/// Largest time step, s, that [`transmit_state`] takes by Taylor expansion rather than by
+/// evaluating the ephemeris. What the step neglects over δ: the J2 part of the acceleration
+/// (≈ 2·10⁻⁴ m/s² at GPS altitude), times δ²/2 in position and δ in velocity, and the jerk
+/// (≈ 10⁻⁴ m/s³) times δ³/6. At δ = 1 µs that is < 10⁻¹⁶ m and < 10⁻⁹ m/s; the light-time
+/// iteration's own steps are ~10 ns, where the velocity term is ~10⁻¹² m/s: below the
+/// rounding of the evaluation itself (an ulp of a GPS orbit's coordinates is 3.7·10⁻⁹ m).
+pub const TAYLOR_STEP_MAX_S: f64 = 1e-6;
+
+impl SatState {
+    /// The state `dt_s` later by a second-order Taylor step from this one, evaluated at `t`
+    /// from `eph`: the acceleration in the rotating ECEF frame is the point-mass gravity plus
+    /// the Coriolis and centrifugal terms, a = −μ r/|r|³ − 2 ω×v − ω×(ω×r) (Montenbruck &
+    /// Gill, *Satellite Orbits*, §2.2 and §5.2.1, ω = ω_e ẑ), and the clock follows its own
+    /// drift and drift rate (IS-GPS-200 §20.3.3.3.3.1). Only for steps of at most
+    /// [`TAYLOR_STEP_MAX_S`], see there.
+    fn shifted(&self, eph: &BroadcastEphemeris, t: GpsTime, dt_s: f64) -> SatState {
+        let r = self.pos_m.0;
+        let v = self.vel_m_s.0;
+        let w = wgs84::OMEGA_E_RAD_S;
+        let r_norm = r.norm();
+        let gravity = -wgs84::GM_M3_S2 / (r_norm * r_norm * r_norm);
+        // −ω×(ω×r) = ω²(x, y, 0); −2ω×v = 2ω(v_y, −v_x, 0).
+        let acc = nalgebra::Vector3::new(
+            gravity * r.x + w * w * r.x + 2.0 * w * v.y,
+            gravity * r.y + w * w * r.y - 2.0 * w * v.x,
+            gravity * r.z,
+        );
+        // The relativistic term's rate is the drift minus the polynomial's.
+        let tc = t.seconds_since(eph.toc);
+        let rel_rate = self.clock_drift_s_s - (eph.af1_s_s + 2.0 * eph.af2_s_s2 * tc);
+        SatState {
+            pos_m: Ecef(r + v * dt_s + acc * (0.5 * dt_s * dt_s)),
+            vel_m_s: Ecef(v + acc * dt_s),
+            clock_s: self.clock_s + self.clock_drift_s_s * dt_s + eph.af2_s_s2 * dt_s * dt_s,
+            clock_drift_s_s: self.clock_drift_s_s + 2.0 * eph.af2_s_s2 * dt_s,
+            relativistic_s: self.relativistic_s + rel_rate * dt_s,
+        }
+    }
 }
 
 /// Rotation of ECEF coordinates by the Earth's rotation over `dt_s` (frame at t → frame at
@@ -398,6 +453,99 @@ pub(crate) mod tests {
         let ts = transmit_state(&eph, t, &rx);
         assert!((ts.light_time_s * SPEED_OF_LIGHT_M_S - ts.range_m).abs() < 1e-3);
         assert!((t.seconds_since(ts.transmit_time) - ts.light_time_s).abs() < 1e-9);
+    }
+
+    /// The light-time iteration with every iterate evaluated from the ephemeris (the form
+    /// before the Taylor step): the reference for the two tests below.
+    fn transmit_state_evaluated(eph: &BroadcastEphemeris, t_rx: GpsTime, rx: &Ecef) -> TransmitState {
+        let mut tau = 0.075;
+        let mut out = None;
+        for _ in 0..10 {
+            let t_tx = t_rx.add_seconds(-tau);
+            let s = eph.state_at(t_tx);
+            let rot = earth_rotation(tau);
+            let (pos, vel) = (Ecef(rot * s.pos_m.0), Ecef(rot * s.vel_m_s.0));
+            let d = rx.0 - pos.0;
+            let range = d.norm();
+            let new_tau = range / SPEED_OF_LIGHT_M_S;
+            out = Some(TransmitState {
+                sat: SatState { pos_m: pos, vel_m_s: vel, ..s },
+                transmit_time: t_tx,
+                light_time_s: tau,
+                range_m: range,
+                los_sat_to_rx: Ecef(d / range),
+            });
+            if (new_tau - tau).abs() < 1e-12 {
+                break;
+            }
+            tau = new_tau;
+        }
+        out.unwrap()
+    }
+
+    /// The rounding noise of the ephemeris evaluation itself: the largest departure of
+    /// p(t + 1 ns) from p(t) + v·1 ns (the true second-order term is 10⁻¹⁸ m). It comes mostly
+    /// from Ω_k, which carries ω_e·t_oe (tens of radians, so one ulp is ~10⁻¹⁴ rad, ~10⁻⁷ m
+    /// along the orbit).
+    fn evaluation_noise_m(eph: &BroadcastEphemeris) -> f64 {
+        (0..200)
+            .map(|k| {
+                let t = eph.toe.add_seconds(-7000.0 + 70.0 * k as f64);
+                let (a, b) = (eph.state_at(t), eph.state_at(t.add_seconds(1e-9)));
+                (b.pos_m.0 - a.pos_m.0 - a.vel_m_s.0 * 1e-9).norm()
+            })
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn taylor_step_matches_the_ephemeris_within_rounding_at_its_largest_step() {
+        let eph = sample();
+        let noise = evaluation_noise_m(&eph);
+        assert!(noise > 0.0 && noise < 3e-7, "{noise}");
+        let mut worst = (0.0f64, 0.0f64, 0.0f64);
+        for k in 0..200 {
+            let t = eph.toe.add_seconds(-7000.0 + 70.0 * k as f64);
+            let s = eph.state_at(t);
+            for dt in [TAYLOR_STEP_MAX_S, -TAYLOR_STEP_MAX_S, 1.3e-8] {
+                let exact = eph.state_at(t.add_seconds(dt));
+                let step = s.shifted(&eph, t, dt);
+                worst.0 = worst.0.max((exact.pos_m.0 - step.pos_m.0).norm());
+                worst.1 = worst.1.max((exact.vel_m_s.0 - step.vel_m_s.0).norm());
+                worst.2 = worst.2.max((exact.clock_s - step.clock_s).abs());
+            }
+        }
+        // Without the acceleration the velocity would be off by ~1e-6 m/s at 1 µs.
+        assert!(worst.0 <= 2.0 * noise && worst.1 < 1e-9 && worst.2 < 1e-18, "{worst:?}, noise {noise}");
+    }
+
+    #[test]
+    fn light_time_with_taylor_steps_equals_the_evaluated_iteration_within_rounding() {
+        let eph = sample();
+        let sites = [
+            crate::types::frames::Geodetic::from_deg(34.0, -117.0, 0.0).to_ecef(),
+            crate::types::frames::Geodetic::from_deg(-60.0, 20.0, 3000.0).to_ecef(),
+            crate::types::frames::Geodetic::from_deg(80.0, 150.0, -50.0).to_ecef(),
+            // The receiver's first guess, the Earth's centre.
+            Ecef::zeros(),
+        ];
+        let noise = evaluation_noise_m(&eph);
+        let mut worst = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        for rx in &sites {
+            for k in 0..300 {
+                let t = eph.toe.add_seconds(-7000.0 + 46.7 * k as f64);
+                let (a, b) = (transmit_state(&eph, t, rx), transmit_state_evaluated(&eph, t, rx));
+                assert_eq!(a.transmit_time, b.transmit_time);
+                worst.0 = worst.0.max((a.sat.pos_m.0 - b.sat.pos_m.0).norm());
+                worst.1 = worst.1.max((a.sat.vel_m_s.0 - b.sat.vel_m_s.0).norm());
+                worst.2 = worst.2.max((a.range_m - b.range_m).abs());
+                worst.3 = worst.3.max((a.sat.clock_s - b.sat.clock_s).abs());
+            }
+        }
+        // Within the evaluation's own rounding noise, far below the nanosecond rounding of
+        // the transmit time (≈ 4 µm along the orbit).
+        let pass = worst.0 <= 2.0 * noise && worst.1 < 1e-10 && worst.2 <= 2.0 * noise && worst.3 < 1e-18;
+        assert!(pass, "{worst:?}, noise {noise}");
+        eprintln!("worst differences (pos m, vel m/s, range m, clock s): {worst:?}, noise {noise} m");
     }
 
     #[test]
