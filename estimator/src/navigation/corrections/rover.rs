@@ -66,7 +66,7 @@
 //! variance estimate (a fit of fewer than 3 samples) is not applied.
 
 use super::message::{CorrectionKind, CorrectionMessage};
-use super::{IonoModel, StandardTroposphere, TropoModel};
+use super::IonoModel;
 use crate::models::atmosphere::TropoSite;
 use crate::models::ephemeris::{transmit_state, EphemerisStore, TransmitState};
 use crate::navigation::double_difference::{CompensatedMeasurement, GnssEpoch, NoiseModel};
@@ -475,17 +475,37 @@ impl AtmosphereRates {
         if !self.tropo && !self.iono {
             return (0.0, 0.0);
         }
-        let geo = rx.to_geodetic();
+        let site = ReceiverSite::new(rx, t);
+        self.delay_rates_at(
+            &[site.shifted(RATE_STEP_S), site.shifted(-RATE_STEP_S)],
+            sat_pos_m,
+            sat_vel_m_s,
+            iono,
+        )
+    }
+
+    /// [`Self::delay_rates_m_s`] with the receiver site at t + h and t − h already prepared
+    /// (once per epoch for all its satellites; the prepared troposphere is the free
+    /// function's, bit for bit).
+    fn delay_rates_at(
+        &self,
+        sites: &[ReceiverSite; 2],
+        sat_pos_m: &Ecef,
+        sat_vel_m_s: &Ecef,
+        iono: &impl IonoModel,
+    ) -> (f64, f64) {
+        if !self.tropo && !self.iono {
+            return (0.0, 0.0);
+        }
         let h = RATE_STEP_S;
-        let delays = |dt: f64| {
+        let delays = |site: &ReceiverSite, dt: f64| {
             let sat = Ecef(sat_pos_m.0 + sat_vel_m_s.0 * dt);
-            let (az, el) = azimuth_elevation(&geo, rx, &sat);
-            let tt = t.add_seconds(dt);
-            let tropo = if self.tropo { StandardTroposphere.slant_delay_m(tt, &geo, el) } else { 0.0 };
-            let iono = if self.iono { iono.l1_delay_m(tt, &geo, az, el) } else { 0.0 };
+            let (az, el) = azimuth_elevation(&site.geo, &site.pos_m, &sat);
+            let tropo = if self.tropo { site.tropo_m(el) } else { 0.0 };
+            let iono = if self.iono { iono.l1_delay_m(site.t, &site.geo, az, el) } else { 0.0 };
             (tropo, iono)
         };
-        let ((t1, i1), (t0, i0)) = (delays(h), delays(-h));
+        let ((t1, i1), (t0, i0)) = (delays(&sites[0], h), delays(&sites[1], -h));
         ((t1 - t0) / (2.0 * h), (i1 - i0) / (2.0 * h))
     }
 }
@@ -647,12 +667,12 @@ impl RoverCorrector {
             m.atmosphere_rate_m_s = match m.rate_rule {
                 CorrectionRate::NotApplied => self.rates.phase_rate_at(&sites, sat_pos, sat_vel, iono),
                 CorrectionRate::LineFit { tropo_modelled } => {
-                    let (tropo, iono) = all.delay_rates_m_s(t_rx, rx_approx, sat_pos, sat_vel, iono);
+                    let (tropo, iono) = all.delay_rates_at(&sites, sat_pos, sat_vel, iono);
                     let tropo = if tropo_modelled { tropo } else { 0.0 };
                     tropo + (1.0 - flip) * iono
                 }
                 CorrectionRate::Rtcm => {
-                    let (_, iono) = all.delay_rates_m_s(t_rx, rx_approx, sat_pos, sat_vel, iono);
+                    let (_, iono) = all.delay_rates_at(&sites, sat_pos, sat_vel, iono);
                     -flip * iono
                 }
             };
