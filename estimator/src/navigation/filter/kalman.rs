@@ -379,6 +379,28 @@ pub fn is_positive_definite(p: &DMatrix<f64>) -> bool {
     p.iter().all(|v| v.is_finite()) && p.clone().cholesky().is_some()
 }
 
+impl Workspace {
+    /// [`is_positive_definite`] with the factorization done in this workspace's n × n buffer
+    /// (free between the prediction and the update, which overwrite it) instead of a fresh
+    /// copy of `p`: the same factorization, so the same answer, without an allocation per
+    /// epoch once the dimension is steady.
+    pub fn is_positive_definite(&mut self, p: &DMatrix<f64>) -> bool {
+        let n = p.nrows();
+        if p.ncols() != n || !p.iter().all(|v| v.is_finite()) {
+            return false;
+        }
+        fit(&mut self.tmp_nn, n, n);
+        self.tmp_nn.copy_from(p);
+        match std::mem::take(&mut self.tmp_nn).cholesky() {
+            Some(chol) => {
+                self.tmp_nn = chol.unpack_dirty();
+                true
+            }
+            None => false,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -441,6 +463,36 @@ mod tests {
             prop_assert!((&p - &want).abs().max() < 1e-12 * want.abs().max().max(1.0));
             prop_assert!(is_positive_definite(&p));
         }
+    }
+
+    /// The workspace's check gives the allocating check's answer, on positive definite,
+    /// indefinite, singular and non-finite matrices of changing sizes, after an update has
+    /// used the same buffer, and keeps working after a refusal.
+    #[test]
+    fn workspace_positive_definiteness_equals_the_allocating_check() {
+        let v: Vec<f64> = (0..37).map(|k| ((k * 7919) % 113) as f64 / 56.5 - 1.0).collect();
+        let mut ws = Workspace::default();
+        let (mut p, meas) = problem(9, 4, &v);
+        update(&mut p, &meas, &NpTest::disabled(), &mut ws).unwrap();
+        let mut indefinite = spd(6, &v, 0.1);
+        indefinite[(2, 2)] = -1.0;
+        let mut nan = spd(5, &v, 0.1);
+        nan[(1, 3)] = f64::NAN;
+        let cases = [
+            (p.clone(), true),
+            (indefinite, false),
+            (spd(4, &v, 0.3), true),
+            (DMatrix::zeros(7, 7), false),
+            (nan, false),
+            (spd(12, &v, 1e-3), true),
+            (DMatrix::from_element(3, 3, 1.0), false),
+            (p, true),
+        ];
+        for (k, (m, want)) in cases.iter().enumerate() {
+            assert_eq!(is_positive_definite(m), *want, "case {k}");
+            assert_eq!(ws.is_positive_definite(m), *want, "case {k}");
+        }
+        assert!(!ws.is_positive_definite(&DMatrix::zeros(2, 3)));
     }
 
     proptest! {

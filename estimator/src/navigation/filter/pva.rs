@@ -449,14 +449,14 @@ impl PvaFilter {
         Ok(upd)
     }
 
-    fn check_health(&self) -> Result<(), Divergence> {
+    fn check_health(&mut self) -> Result<(), Divergence> {
         if let Some(index) = self.x.iter().position(|v| !v.is_finite()) {
             return Err(Divergence::NonFiniteState { index });
         }
         if !self.biases.is_finite() {
             return Err(Divergence::NonFiniteState { index: MP });
         }
-        if !kalman::is_positive_definite(&self.p) {
+        if !self.ws.is_positive_definite(&self.p) {
             return Err(Divergence::CovarianceNotPositiveDefinite);
         }
         Ok(())

@@ -216,7 +216,7 @@ impl InsFilter {
         Ok(upd)
     }
 
-    pub(super) fn check_health(&self) -> Result<(), Divergence> {
+    pub(super) fn check_health(&mut self) -> Result<(), Divergence> {
         let nav_vals = self
             .nav
             .pos_m
@@ -229,7 +229,7 @@ impl InsFilter {
         if let Some(index) = nav_vals.enumerate().find(|(_, v)| !v.is_finite()).map(|(i, _)| i) {
             return Err(Divergence::NonFiniteState { index });
         }
-        if !kalman::is_positive_definite(&self.p) {
+        if !self.ws.is_positive_definite(&self.p) {
             return Err(Divergence::CovarianceNotPositiveDefinite);
         }
         Ok(())
