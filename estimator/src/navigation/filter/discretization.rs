@@ -48,20 +48,84 @@ pub fn taylor<const N: usize>(
     order: usize,
 ) -> (SMatrix<f64, N, N>, SMatrix<f64, N, N>) {
     let fdt = f * dt_s;
+    let sparse = SparseFactor::new(&fdt);
     let mut phi = SMatrix::<f64, N, N>::identity();
     let mut term = SMatrix::<f64, N, N>::identity();
     let mut a = w * dt_s;
     let mut q = a;
     for k in 1..=order {
-        term = term * fdt / k as f64;
+        term = sparse.right_of(&term) / k as f64;
         phi += term;
         if k < order {
-            let fa = fdt * a;
+            let fa = sparse.left_of(&a);
             a = (fa + fa.transpose()) / (k + 1) as f64;
             q += a;
         }
     }
     (phi, q)
+}
+
+/// The positions of the nonzero entries of a square matrix with many exact zeros (an
+/// error-state F: most of the INS's 15 × 15 blocks are zero), for its products with dense
+/// matrices. Each element is summed as nalgebra sums a fixed-size product, over k = 0, 1, …
+/// with a separate multiply and add, skipping the terms with an exact zero factor: such a term
+/// adds a zero, so for finite operands the result equals nalgebra's `*` bit for bit (up to the
+/// sign of an exact-zero sum). Why: the series' products go over the factor's nonzeros only
+/// (about a quarter of the entries for the INS).
+struct SparseFactor<'a, const N: usize> {
+    m: &'a SMatrix<f64, N, N>,
+    /// For column j, the rows k with m_kj ≠ 0, ascending: `by_col[j][..col_len[j]]`.
+    by_col: [[usize; N]; N],
+    col_len: [usize; N],
+    /// For row i, the columns k with m_ik ≠ 0, ascending.
+    by_row: [[usize; N]; N],
+    row_len: [usize; N],
+}
+
+impl<'a, const N: usize> SparseFactor<'a, N> {
+    fn new(m: &'a SMatrix<f64, N, N>) -> Self {
+        let (mut by_col, mut col_len) = ([[0; N]; N], [0; N]);
+        let (mut by_row, mut row_len) = ([[0; N]; N], [0; N]);
+        for j in 0..N {
+            for k in 0..N {
+                if m[(k, j)] != 0.0 {
+                    by_col[j][col_len[j]] = k;
+                    col_len[j] += 1;
+                    by_row[k][row_len[k]] = j;
+                    row_len[k] += 1;
+                }
+            }
+        }
+        Self { m, by_col, col_len, by_row, row_len }
+    }
+
+    /// A M, each c_ij = Σ_k a_ik m_kj in ascending k.
+    fn right_of(&self, a: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
+        let mut c = SMatrix::<f64, N, N>::zeros();
+        for j in 0..N {
+            for &k in &self.by_col[j][..self.col_len[j]] {
+                let v = self.m[(k, j)];
+                for i in 0..N {
+                    c[(i, j)] += a[(i, k)] * v;
+                }
+            }
+        }
+        c
+    }
+
+    /// M A, each c_ij = Σ_k m_ik a_kj in ascending k.
+    fn left_of(&self, a: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
+        let mut c = SMatrix::<f64, N, N>::zeros();
+        for i in 0..N {
+            for &k in &self.by_row[i][..self.row_len[i]] {
+                let v = self.m[(i, k)];
+                for j in 0..N {
+                    c[(i, j)] += v * a[(k, j)];
+                }
+            }
+        }
+        c
+    }
 }
 
 #[cfg(test)]
@@ -82,6 +146,45 @@ mod tests {
             let q_exact = q * Matrix2::new(dt.powi(3) / 3.0, dt * dt / 2.0, dt * dt / 2.0, dt);
             assert!((phi - phi_exact).abs().max() < 1e-12, "{phi}");
             assert!((qd - q_exact).abs().max() < 1e-12 * q_exact.abs().max(), "{qd} vs {q_exact}");
+        }
+    }
+
+    /// The products over the nonzeros equal nalgebra's dense products bit for bit (`==`, so
+    /// an exact zero may differ in sign only), on an INS-like pattern of zero blocks and on a
+    /// dense matrix; and so does the whole series.
+    #[test]
+    fn sparse_products_equal_the_dense_ones_bit_for_bit() {
+        let val = |i: usize, j: usize| ((i * 31 + j * 17) % 23) as f64 / 7.0 - 1.5;
+        let pattern = |i: usize, j: usize| {
+            let (bi, bj) = (i / 3, j / 3);
+            matches!((bi, bj), (0, 1) | (1, 0) | (1, 2) | (1, 3) | (2, 2) | (2, 4) | (3, 3) | (4, 4))
+        };
+        let sparse = SMatrix::<f64, 15, 15>::from_fn(|i, j| if pattern(i, j) { val(i, j) } else { 0.0 });
+        let dense = SMatrix::<f64, 15, 15>::from_fn(|i, j| val(j, i) + 0.25);
+        let a = SMatrix::<f64, 15, 15>::from_fn(|i, j| (val(i, j) * 1e-3).sin() + 1e-7 * (i + j) as f64);
+        for m in [&sparse, &dense] {
+            let f = SparseFactor::new(m);
+            assert!(f.right_of(&a) == a * m);
+            assert!(f.left_of(&a) == m * a);
+        }
+        let w = SMatrix::<f64, 15, 15>::from_fn(|i, j| if i == j { 1e-4 * (1 + i) as f64 } else { 0.0 });
+        let dense_series = |f: &SMatrix<f64, 15, 15>, dt: f64| {
+            let fdt = f * dt;
+            let (mut phi, mut term, mut a) = (SMatrix::identity(), SMatrix::identity(), w * dt);
+            let mut q = a;
+            for k in 1..=5 {
+                term = term * fdt / k as f64;
+                phi += term;
+                if k < 5 {
+                    let fa = fdt * a;
+                    a = (fa + fa.transpose()) / (k + 1) as f64;
+                    q += a;
+                }
+            }
+            (phi, q)
+        };
+        for dt in [0.005, 0.1, 1.0] {
+            assert!(taylor(&sparse, &w, dt, 5) == dense_series(&sparse, dt), "dt {dt}");
         }
     }
 
