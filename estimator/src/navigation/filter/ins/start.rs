@@ -10,6 +10,7 @@ use crate::navigation::double_difference::GnssEpoch;
 use crate::navigation::filter::{Divergence, FilterError, RoverFilter, Solution, SolutionStatus};
 use crate::navigation::lsq::{single_epoch_fix, PointFix};
 use crate::types::frames::{earth_rate_ecef_rad_s, normal_gravity_m_s2, Ecef, Geodetic, Ned};
+use crate::types::time::GpsTime;
 use nalgebra::{DMatrix, Matrix3, UnitQuaternion, Vector3};
 
 /// Alignment progress before the filter runs.
@@ -19,6 +20,9 @@ pub(super) struct Provisional {
     pub(super) nav: NavState,
     /// Tilt σ of the levelling, rad.
     pub(super) tilt_sigma_rad: f64,
+    /// When that σ held: the levelling's epoch. `nav.t` moves on with every IMU sample of the
+    /// propagation, so it cannot tell how long the gyro biases have acted on the tilt since.
+    pub(super) levelled_at: GpsTime,
     /// Whether the tilt comes from accelerometer levelling (bias-correlated).
     pub(super) levelled: bool,
 }
@@ -169,6 +173,7 @@ impl InsFilter {
                     att_ecef_from_body: att,
                 },
                 tilt_sigma_rad: tilt,
+                levelled_at: epoch.t,
                 levelled: true,
             });
             self.mech.reset();
@@ -214,10 +219,18 @@ impl InsFilter {
                 .cov_vel_m2_s2
                 .map_or(self.cfg.init_vel_sigma_m_s, |c| (0.5 * (c[(0, 0)] + c[(1, 1)])).sqrt());
             let yaw_sigma = ((sigma_v / speed_h).powi(2) + self.cfg.heading_slip_sigma_rad.powi(2)).sqrt();
-            // The provisional attitude has been gyro-propagated since levelling; allow for
-            // the gyro bias acting over that time on the tilt.
-            let dt_level = epoch.t.seconds_since(pv.nav.t).max(0.0);
-            let tilt = (pv.tilt_sigma_rad.powi(2) + (self.cfg.imu.gyro.bias_sigma * dt_level).powi(2)).sqrt();
+            // The provisional attitude has been gyro-propagated, uncompensated, since
+            // levelling; allow for the gyro errors acting over that time on the tilt: the
+            // bias b t, its random walk K t^{3/2}/√3 and the angle random walk N √t (the
+            // angle-error growth of the Allan terms, IEEE Std 952-1997 App. C). After a
+            // couple of minutes the random walk dominates for a consumer gyro.
+            let dt_level = epoch.t.seconds_since(pv.levelled_at).max(0.0);
+            let gyro = &self.cfg.imu.gyro;
+            let tilt = (pv.tilt_sigma_rad.powi(2)
+                + (gyro.bias_sigma * dt_level).powi(2)
+                + gyro.bias_random_walk_k.powi(2) * dt_level.powi(3) / 3.0
+                + gyro.white_n.powi(2) * dt_level)
+                .sqrt();
             AttitudeStart { att, tilt_sigma_rad: tilt, yaw_sigma_rad: yaw_sigma, levelled: pv.levelled }
         });
         let motion = if self.cfg.motion_level { self.motion_start(&g, &vel_ned, &fix) } else { None };
@@ -340,8 +353,12 @@ impl InsFilter {
             self.acc.reset();
             self.imu_fault = None;
             self.guard.reset();
-            self.provisional =
-                Some(Provisional { nav: self.nav, tilt_sigma_rad: 2f64.to_radians(), levelled: false });
+            self.provisional = Some(Provisional {
+                nav: self.nav,
+                tilt_sigma_rad: 2f64.to_radians(),
+                levelled_at: epoch.t,
+                levelled: false,
+            });
             self.last_gnss_t = Some(epoch.t);
             return Err(FilterError::Aligning { t: epoch.t, after: Some(reason) });
         }
