@@ -182,13 +182,35 @@ pub(super) struct Section {
     /// Heading at the start, rad.
     pub(super) psi0: f64,
     pub(super) u_turn: bool,
+    /// `(sin ψ0, cos ψ0)` and `(sin ψ0/2, cos ψ0/2)`, by the same calls as at each evaluation
+    /// (so the same bits): the heading of a straight pass is fixed, and the 200 Hz IMU
+    /// quadrature would otherwise recompute them at every node.
+    pub(super) sin_cos_psi0: (f64, f64),
+    pub(super) sin_cos_half_psi0: (f64, f64),
+}
+
+impl Section {
+    pub(super) fn new(s0_m: f64, len_m: f64, p0: Vector2<f64>, psi0: f64, u_turn: bool) -> Self {
+        Self {
+            s0_m,
+            len_m,
+            p0,
+            psi0,
+            u_turn,
+            sin_cos_psi0: psi0.sin_cos(),
+            sin_cos_half_psi0: (psi0 * 0.5).sin_cos(),
+        }
+    }
 }
 
 /// Horizontal path state at arc length s.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct PathPoint {
     pub(super) ne: Vector2<f64>,
-    pub(super) psi: f64,
+    /// `ψ.sin_cos()` and `(ψ / 2).sin_cos()` of the heading ψ (cached per section on
+    /// straight passes).
+    pub(super) sin_cos_psi: (f64, f64),
+    pub(super) sin_cos_half_psi: (f64, f64),
     pub(super) kappa: f64,
     pub(super) dkappa_ds: f64,
 }
@@ -200,20 +222,28 @@ impl StreetTrajectory {
         let i = self.sections.partition_point(|sec| sec.s0_m <= s).saturating_sub(1);
         let sec = &self.sections[i];
         let sig = s - sec.s0_m;
-        let (c, sn) = (sec.psi0.cos(), sec.psi0.sin());
+        let (sn, c) = sec.sin_cos_psi0;
         let fwd = Vector2::new(c, sn);
         let right = Vector2::new(-sn, c);
         if sec.u_turn {
             let local = self.u_turn.pos(sig);
             let (kappa, dk) = self.u_turn.curvature(sig);
+            let psi = sec.psi0 + self.u_turn.dpsi(sig);
             PathPoint {
                 ne: sec.p0 + fwd * local.x + right * local.y,
-                psi: sec.psi0 + self.u_turn.dpsi(sig),
+                sin_cos_psi: psi.sin_cos(),
+                sin_cos_half_psi: (psi * 0.5).sin_cos(),
                 kappa,
                 dkappa_ds: dk,
             }
         } else {
-            PathPoint { ne: sec.p0 + fwd * sig, psi: sec.psi0, kappa: 0.0, dkappa_ds: 0.0 }
+            PathPoint {
+                ne: sec.p0 + fwd * sig,
+                sin_cos_psi: sec.sin_cos_psi0,
+                sin_cos_half_psi: sec.sin_cos_half_psi0,
+                kappa: 0.0,
+                dkappa_ds: 0.0,
+            }
         }
     }
 
@@ -222,7 +252,7 @@ impl StreetTrajectory {
         let c = &self.cfg;
         let u = self.street_u;
         let x = u.dot(ne);
-        let k = TAU / c.undulation_wavelength_m;
+        let k = self.undulation_wavenumber_rad_m;
         let (sk, ck) = (k * x).sin_cos();
         let h = c.grade * x + c.undulation_m * sk;
         let dh = c.grade + c.undulation_m * k * ck;

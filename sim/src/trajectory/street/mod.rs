@@ -48,10 +48,10 @@ use super::{Trajectory, TruthState};
 use estimator::types::frames::{Body, Ecef, Geodetic};
 use estimator::types::time::GpsTime;
 use geometry::{Primitive, Section, UTurn};
-use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector2, Vector3};
 use planner::u_turn_speed_and_transition;
 use rand::Rng;
-use std::f64::consts::PI;
+use std::f64::consts::{PI, TAU};
 
 /// Why the car stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -103,9 +103,15 @@ pub struct StreetTrajectory {
     r_m: f64,
     r_n: f64,
     street_u: Vector2<f64>,
+    /// `2π / undulation_wavelength_m`, rad/m.
+    undulation_wavenumber_rad_m: f64,
     u_turn: UTurn,
     sections: Vec<Section>,
     prims: Vec<Primitive>,
+    /// Per primitive: the truth while the car holds still (a hold's longitudinal state does
+    /// not depend on time, so neither does anything but `t`), `None` for a moving one. Most
+    /// of a parked or light-stopped stretch's IMU quadrature nodes land here.
+    hold_states: Vec<Option<TruthState>>,
     breakpoints_s: Vec<f64>,
     u_turn_count: usize,
     drive_end_s: f64,
@@ -141,11 +147,11 @@ impl StreetTrajectory {
             let p0 = if outward { Vector2::zeros() } else { street_u * c.length_m - right * width_m };
             // Pass k runs with heading h0 − kπ (each left U-turn turns by −π).
             let psi0 = h0 - PI * k as f64;
-            sections.push(Section { s0_m: s_acc, len_m: c.length_m, p0, psi0, u_turn: false });
+            sections.push(Section::new(s_acc, c.length_m, p0, psi0, false));
             s_acc += c.length_m;
             if k + 1 < passes {
                 let p_end = p0 + Vector2::new(psi0.cos(), psi0.sin()) * c.length_m;
-                sections.push(Section { s0_m: s_acc, len_m: u_turn.len_m, p0: p_end, psi0, u_turn: true });
+                sections.push(Section::new(s_acc, u_turn.len_m, p_end, psi0, true));
                 s_acc += u_turn.len_m;
             }
         }
@@ -160,9 +166,11 @@ impl StreetTrajectory {
             r_m: origin.meridian_radius_m() + origin.h_m,
             r_n: origin.prime_vertical_radius_m() + origin.h_m,
             street_u,
+            undulation_wavenumber_rad_m: TAU / c.undulation_wavelength_m,
             u_turn,
             sections,
             prims: Vec::new(),
+            hold_states: Vec::new(),
             breakpoints_s: Vec::new(),
             u_turn_count: passes - 1,
             drive_end_s: 0.0,
@@ -171,6 +179,14 @@ impl StreetTrajectory {
             cfg: c,
         };
         traj.plan(rng)?;
+        traj.hold_states = traj
+            .prims
+            .iter()
+            .map(|p| {
+                let holds = p.v0_m_s == 0.0 && p.dv_m_s == 0.0;
+                holds.then(|| traj.state_from_longitudinal(p.eval(0.0), start))
+            })
+            .collect();
         Ok(traj)
     }
 
@@ -192,14 +208,16 @@ impl StreetTrajectory {
         Some(p.t0_s + 0.5 * (lo + hi))
     }
 
-    fn prim_at(&self, tau_s: f64) -> &Primitive {
-        let i = self.prims.partition_point(|p| p.t0_s <= tau_s).saturating_sub(1);
-        &self.prims[i]
+    /// Index of the primitive covering route time `tau_s` (already clamped to the route).
+    fn prim_index(&self, tau_s: f64) -> usize {
+        self.prims.partition_point(|p| p.t0_s <= tau_s).saturating_sub(1)
     }
 
-    fn longitudinal(&self, tau_s: f64) -> [f64; 4] {
+    /// (s, ṡ, s̈, s⃛) at route time `tau_s` from primitive `i` (that of the clamped time);
+    /// outside the route the car is parked.
+    fn longitudinal(&self, i: usize, tau_s: f64) -> [f64; 4] {
         let tau = tau_s.clamp(0.0, self.duration_s);
-        let p = self.prim_at(tau);
+        let p = &self.prims[i];
         let mut e = p.eval((tau - p.t0_s).clamp(0.0, p.dur_s));
         if tau_s < 0.0 || tau_s > self.duration_s {
             e[1] = 0.0;
@@ -212,9 +230,18 @@ impl StreetTrajectory {
     /// Full truth at route time `tau_s` (seconds after [`Trajectory::start`]), without the
     /// nanosecond rounding of [`GpsTime`]; used for the IMU quadrature.
     pub fn state_at_offset(&self, tau_s: f64) -> TruthState {
-        let [s, sd, sdd, sddd] = self.longitudinal(tau_s);
+        let i = self.prim_index(tau_s.clamp(0.0, self.duration_s));
+        let t = self.start.add_seconds(tau_s);
+        if let Some(held) = self.hold_states.get(i).copied().flatten().filter(|_| !tau_s.is_nan()) {
+            return TruthState { t, ..held };
+        }
+        self.state_from_longitudinal(self.longitudinal(i, tau_s), t)
+    }
+
+    /// The truth at time tag `t` for the longitudinal state (s, ṡ, s̈, s⃛).
+    fn state_from_longitudinal(&self, [s, sd, sdd, sddd]: [f64; 4], t: GpsTime) -> TruthState {
         let pp = self.path_at(s);
-        let (sp, cp) = pp.psi.sin_cos();
+        let (sp, cp) = pp.sin_cos_psi;
         let t_hat = Vector2::new(cp, sp);
         let n_hat = Vector2::new(-sp, cp);
         let (d, grad, hess) = self.road_down(&pp.ne);
@@ -237,15 +264,19 @@ impl StreetTrajectory {
         let phi = -kr * sd * sd * pp.kappa;
         let phi_dot = -kr * (2.0 * sd * sdd * pp.kappa + sd * sd * sd * pp.dkappa_ds);
         let psi_dot = pp.kappa * sd;
-        let (sf, cf) = phi.sin_cos();
+        // sin(±0) = ±0 and cos(±0) = 1 exactly (IEEE 754): on straight passes φ is a signed
+        // zero and its sine and cosine need no call.
+        let (sf, cf) = if phi == 0.0 { (phi, 1.0) } else { phi.sin_cos() };
+        let half_phi = phi * 0.5;
+        let sin_cos_half_phi = if half_phi == 0.0 { (half_phi, 1.0) } else { half_phi.sin_cos() };
         let (st, ct) = theta.sin_cos();
         let omega_eb_b = Body::new(
             phi_dot - psi_dot * st,
             theta_dot * cf + psi_dot * sf * ct,
             -theta_dot * sf + psi_dot * cf * ct,
         );
-        let q_n0_b = UnitQuaternion::from_euler_angles(phi, theta, pp.psi);
-        let t = self.start.add_seconds(tau_s);
+        let q_n0_b =
+            quat_from_half_angle_sin_cos(sin_cos_half_phi, (theta * 0.5).sin_cos(), pp.sin_cos_half_psi);
         TruthState {
             t,
             pos_m: Ecef(self.origin_ecef.0 + self.c_e_n0 * pos_n0),
@@ -287,6 +318,23 @@ impl StreetTrajectory {
     }
 }
 
+/// `R_z(ψ) R_y(θ) R_x(φ)` as a unit quaternion from the sines and cosines of the half angles
+/// (φ/2, θ/2, ψ/2): nalgebra 0.34's `UnitQuaternion::from_euler_angles`, term for term in the
+/// same order (so the same bits), with the sines and cosines supplied by the caller so that
+/// the fixed heading of a straight pass and a zero roll cost no trigonometric call.
+fn quat_from_half_angle_sin_cos(
+    (sr, cr): (f64, f64),
+    (sp, cp): (f64, f64),
+    (sy, cy): (f64, f64),
+) -> UnitQuaternion<f64> {
+    UnitQuaternion::new_unchecked(Quaternion::new(
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    ))
+}
+
 impl Trajectory for StreetTrajectory {
     fn start(&self) -> GpsTime {
         self.start
@@ -310,12 +358,140 @@ impl Trajectory for StreetTrajectory {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Matrix2;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
     fn default_route(seed: u64) -> StreetTrajectory {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         StreetTrajectory::new(GpsTime::from_week_tow(2000, 0.0), &RouteConfig::default(), &mut rng).unwrap()
+    }
+
+    /// The evaluation as it was before the per-section trigonometry, the held-state cache and
+    /// the half-angle quaternion (verbatim), to check that those are the same bits.
+    fn reference_state_at_offset(r: &StreetTrajectory, tau_s: f64) -> TruthState {
+        let longitudinal = |tau_s: f64| {
+            let tau = tau_s.clamp(0.0, r.duration_s);
+            let i = r.prims.partition_point(|p| p.t0_s <= tau).saturating_sub(1);
+            let p = &r.prims[i];
+            let mut e = p.eval((tau - p.t0_s).clamp(0.0, p.dur_s));
+            if tau_s < 0.0 || tau_s > r.duration_s {
+                e[1] = 0.0;
+                e[2] = 0.0;
+                e[3] = 0.0;
+            }
+            e
+        };
+        let path_at = |s_m: f64| {
+            let s_max = r.sections.last().map(|s| s.s0_m + s.len_m).unwrap_or(0.0);
+            let s = s_m.clamp(0.0, s_max);
+            let i = r.sections.partition_point(|sec| sec.s0_m <= s).saturating_sub(1);
+            let sec = &r.sections[i];
+            let sig = s - sec.s0_m;
+            let (c, sn) = (sec.psi0.cos(), sec.psi0.sin());
+            let fwd = Vector2::new(c, sn);
+            let right = Vector2::new(-sn, c);
+            if sec.u_turn {
+                let local = r.u_turn.pos(sig);
+                let (kappa, dk) = r.u_turn.curvature(sig);
+                (sec.p0 + fwd * local.x + right * local.y, sec.psi0 + r.u_turn.dpsi(sig), kappa, dk)
+            } else {
+                (sec.p0 + fwd * sig, sec.psi0, 0.0, 0.0)
+            }
+        };
+        let road_down = |ne: &Vector2<f64>| {
+            let c = &r.cfg;
+            let u = r.street_u;
+            let x = u.dot(ne);
+            let k = TAU / c.undulation_wavelength_m;
+            let (sk, ck) = (k * x).sin_cos();
+            let h = c.grade * x + c.undulation_m * sk;
+            let dh = c.grade + c.undulation_m * k * ck;
+            let d2h = -c.undulation_m * k * k * sk;
+            let d = -h + ne.x * ne.x / (2.0 * r.r_m) + ne.y * ne.y / (2.0 * r.r_n);
+            let grad = -dh * u + Vector2::new(ne.x / r.r_m, ne.y / r.r_n);
+            let hess = -d2h * u * u.transpose() + Matrix2::new(1.0 / r.r_m, 0.0, 0.0, 1.0 / r.r_n);
+            (d, grad, hess)
+        };
+        let [s, sd, sdd, sddd] = longitudinal(tau_s);
+        let (ne, psi, kappa, dkappa_ds) = path_at(s);
+        let (sp, cp) = psi.sin_cos();
+        let t_hat = Vector2::new(cp, sp);
+        let n_hat = Vector2::new(-sp, cp);
+        let (d, grad, hess) = road_down(&ne);
+        let v_h = t_hat * sd;
+        let a_h = t_hat * sdd + n_hat * (sd * sd * kappa);
+        let tht = (hess * t_hat).dot(&t_hat);
+        let d_dot = grad.dot(&v_h);
+        let d_ddot = sd * sd * tht + grad.dot(&a_h);
+        let pos_n0 = Vector3::new(ne.x, ne.y, d);
+        let vel_n0 = Vector3::new(v_h.x, v_h.y, d_dot);
+        let acc_n0 = Vector3::new(a_h.x, a_h.y, d_ddot);
+        let ds = grad.dot(&t_hat);
+        let dds_dt = sd * (tht + grad.dot(&n_hat) * kappa);
+        let kp = r.cfg.pitch_gain_rad_per_m_s2;
+        let kr = r.cfg.roll_gain_rad_per_m_s2;
+        let theta = (-ds).atan() + kp * sdd;
+        let theta_dot = -dds_dt / (1.0 + ds * ds) + kp * sddd;
+        let phi = -kr * sd * sd * kappa;
+        let phi_dot = -kr * (2.0 * sd * sdd * kappa + sd * sd * sd * dkappa_ds);
+        let psi_dot = kappa * sd;
+        let (sf, cf) = phi.sin_cos();
+        let (st, ct) = theta.sin_cos();
+        let omega_eb_b = Body::new(
+            phi_dot - psi_dot * st,
+            theta_dot * cf + psi_dot * sf * ct,
+            -theta_dot * sf + psi_dot * cf * ct,
+        );
+        let q_n0_b = UnitQuaternion::from_euler_angles(phi, theta, psi);
+        TruthState {
+            t: r.start.add_seconds(tau_s),
+            pos_m: Ecef(r.origin_ecef.0 + r.c_e_n0 * pos_n0),
+            vel_m_s: Ecef(r.c_e_n0 * vel_n0),
+            acc_m_s2: Ecef(r.c_e_n0 * acc_n0),
+            att_ecef_from_body: r.q_e_n0 * q_n0_b,
+            omega_eb_b_rad_s: omega_eb_b,
+        }
+    }
+
+    /// Every number of a truth state as bits (so −0 ≠ +0 and NaN = NaN).
+    fn bits(s: &TruthState) -> (i64, Vec<u64>) {
+        let q = s.att_ecef_from_body.quaternion().coords;
+        let v = [s.pos_m.0, s.vel_m_s.0, s.acc_m_s2.0, s.omega_eb_b_rad_s.0];
+        (s.t.nanos(), v.iter().flat_map(|x| x.iter()).chain(q.iter()).map(|x| x.to_bits()).collect())
+    }
+
+    #[test]
+    fn cached_evaluation_equals_the_plain_one_bit_for_bit() {
+        for seed in [3, 11] {
+            let r = default_route(seed);
+            assert!(r.hold_states.iter().any(Option::is_some) && r.hold_states.iter().any(Option::is_none));
+            // The IMU quadrature's own nodes (4-point Gauss-Legendre on 5 ms samples) over the
+            // whole route, every breakpoint and its neighbours, and times outside the route.
+            let mut taus = Vec::new();
+            let gl4 = [
+                -0.861_136_311_594_052_6,
+                -0.339_981_043_584_856_3,
+                0.339_981_043_584_856_3,
+                0.861_136_311_594_052_6,
+            ];
+            let n = (r.duration_s / 0.005) as i64;
+            for k in (1..=n).step_by(7) {
+                let (a, b) = (((k - 1) * 5_000_000) as f64 * 1e-9, (k * 5_000_000) as f64 * 1e-9);
+                taus.extend(gl4.iter().map(|x| 0.5 * (a + b) + 0.5 * (b - a) * x));
+            }
+            for &b in &r.breakpoints_s {
+                taus.extend([b, b.next_down(), b.next_up(), b - 1e-6, b + 1e-6]);
+            }
+            taus.extend([-5.0, -0.0, 0.0, r.duration_s, r.duration_s + 3.0, f64::NAN]);
+            let mut turning = 0;
+            for &tau in &taus {
+                let (new, old) = (r.state_at_offset(tau), reference_state_at_offset(&r, tau));
+                assert_eq!(bits(&new), bits(&old), "seed {seed}, tau {tau}: {new:?} vs {old:?}");
+                turning += usize::from(new.omega_eb_b_rad_s.z.abs() > 0.1);
+            }
+            assert!(turning > 100, "the U-turns are covered ({turning} nodes)");
+        }
     }
 
     #[test]
