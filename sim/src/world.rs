@@ -355,18 +355,23 @@ pub fn true_geometry(
     rx_vel_m_s: &Ecef,
 ) -> TrueGeometry {
     let mut tau = 0.075;
-    let mut t_tx = t_rx.add_seconds(-tau);
-    for _ in 0..10 {
-        t_tx = t_rx.add_seconds(-tau);
-        let (s, _) = true_state(orbit, switches, eph, t_tx);
-        let pos = earth_rotation(tau) * s.pos_m.0;
+    let mut iterations = 0;
+    // The loop hands out the state at its last transmit time: the geometry below refers to
+    // that same time, and evaluating it again would give the same bits.
+    let (t_tx, (s, offset, bc)) = loop {
+        let t_tx = t_rx.add_seconds(-tau);
+        let state = true_state_full(orbit, switches, eph, t_tx);
+        let pos = earth_rotation(tau) * state.0.pos_m.0;
         let new_tau = (rx_pos_m.0 - pos).norm() / SPEED_OF_LIGHT_M_S;
+        iterations += 1;
         if (new_tau - tau).abs() < 1e-12 {
-            break;
+            break (t_tx, state);
         }
         tau = new_tau;
-    }
-    let (s, offset, bc) = true_state_full(orbit, switches, eph, t_tx);
+        if iterations == 10 {
+            break (t_tx, state);
+        }
+    };
     let rot = earth_rotation(tau);
     let pos = rot * s.pos_m.0;
     let d = rx_pos_m.0 - pos;
@@ -388,16 +393,6 @@ pub fn true_geometry(
         broadcast_clock_s: bc.clock_s,
         offset,
     }
-}
-
-fn true_state(
-    orbit: &OrbitClockTruth,
-    switches: &ErrorSwitches,
-    eph: &BroadcastEphemeris,
-    t: GpsTime,
-) -> (estimator::models::ephemeris::SatState, OrbitClockOffset) {
-    let (s, o, _) = true_state_full(orbit, switches, eph, t);
-    (s, o)
 }
 
 fn true_state_full(
@@ -685,6 +680,9 @@ impl Iterator for World {
     }
 }
 
+/// Half the span of the central difference of the atmosphere rates of [`Ctx::observe`], s.
+const RATE_HALF_SPAN_S: f64 = 0.5;
+
 /// Shared read-only state of one epoch.
 struct Ctx<'a> {
     /// The scenario's first epoch (its tracks were acquired before it).
@@ -720,6 +718,12 @@ impl Ctx<'_> {
         let mask_rad = rx.config().elevation_mask_deg.to_radians();
         let cn0_min = rx.config().tracking.cn0_min_dbhz;
         let role = rx.role();
+        // Where the receiver is half a span before and after the reception instant (for the
+        // atmosphere rates below): the same for every satellite, so converted once.
+        let rate_sites = [-RATE_HALF_SPAN_S, RATE_HALF_SPAN_S].map(|dt| {
+            let here = Ecef(pos_m.0 + vel_m_s.0 * dt);
+            (here, here.to_geodetic())
+        });
         let mut obs = Vec::new();
         for (&sat, eph) in self.sats.iter().zip(self.in_use) {
             let Some(eph) = eph else {
@@ -774,21 +778,19 @@ impl Ctx<'_> {
             // ionosphere), from the true models along the satellite's and the receiver's
             // tracks over ±0.5 s (Misra & Enge §5.3–5.4). Up to ~1 cm/s below 10° elevation.
             let atmosphere_rate_m_s = if sw.iono || sw.tropo {
-                let h = 0.5;
-                let slant = |dt: f64| {
+                let h = RATE_HALF_SPAN_S;
+                let slant = |dt: f64, (here, g_here): &(Ecef, Geodetic)| {
                     let sat = eph.state_at(t_true.add_seconds(dt)).pos_m;
-                    let here = Ecef(pos_m.0 + vel_m_s.0 * dt);
-                    let g_here = here.to_geodetic();
-                    let (az_h, el_h) = azimuth_elevation(&g_here, &here, &sat);
+                    let (az_h, el_h) = azimuth_elevation(g_here, here, &sat);
                     let i = if sw.iono {
-                        self.iono.delay(t_true.add_seconds(dt), &g_here, az_h, el_h).slant_m
+                        self.iono.delay(t_true.add_seconds(dt), g_here, az_h, el_h).slant_m
                     } else {
                         0.0
                     };
-                    let tr = if sw.tropo { self.tropo.delay(&g_here, el_h).slant_m } else { 0.0 };
+                    let tr = if sw.tropo { self.tropo.delay(g_here, el_h).slant_m } else { 0.0 };
                     tr - i
                 };
-                (slant(h) - slant(-h)) / (2.0 * h)
+                (slant(h, &rate_sites[1]) - slant(-h, &rate_sites[0])) / (2.0 * h)
             } else {
                 0.0
             };
@@ -850,4 +852,89 @@ fn quantize_observables(o: &mut Observation) {
     o.doppler_hz = o.doppler_hz.map(q);
     o.carrier_cycles = o.carrier_cycles.map(q);
     o.cn0_dbhz = o.cn0_dbhz.map(q);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::constellation::nominal_ephemerides;
+
+    /// The light-time iteration as it was before it kept its last state (verbatim): the
+    /// state at the final transmit time evaluated once more after the loop.
+    fn reference_true_geometry(
+        orbit: &OrbitClockTruth,
+        switches: &ErrorSwitches,
+        eph: &BroadcastEphemeris,
+        t_rx: GpsTime,
+        rx_pos_m: &Ecef,
+        rx_vel_m_s: &Ecef,
+    ) -> TrueGeometry {
+        let mut tau = 0.075;
+        let mut t_tx = t_rx.add_seconds(-tau);
+        for _ in 0..10 {
+            t_tx = t_rx.add_seconds(-tau);
+            let (s, _, _) = true_state_full(orbit, switches, eph, t_tx);
+            let pos = earth_rotation(tau) * s.pos_m.0;
+            let new_tau = (rx_pos_m.0 - pos).norm() / SPEED_OF_LIGHT_M_S;
+            if (new_tau - tau).abs() < 1e-12 {
+                break;
+            }
+            tau = new_tau;
+        }
+        let (s, offset, bc) = true_state_full(orbit, switches, eph, t_tx);
+        let rot = earth_rotation(tau);
+        let pos = rot * s.pos_m.0;
+        let d = rx_pos_m.0 - pos;
+        let range_m = d.norm();
+        let u = d / range_m;
+        let rv = rot * s.vel_m_s.0;
+        let dp = earth_rotation_derivative(tau) * s.pos_m.0;
+        let range_rate_m_s = u.dot(&(rx_vel_m_s.0 - rv))
+            / (1.0 - (u.dot(&rv) - wgs84::OMEGA_E_RAD_S * u.dot(&dp)) / SPEED_OF_LIGHT_M_S);
+        let broadcast_range_m = (rx_pos_m.0 - rot * bc.pos_m.0).norm();
+        TrueGeometry {
+            transmit_time: t_tx,
+            range_m,
+            range_rate_m_s,
+            sat_pos_m: Ecef(pos),
+            sat_clock_s: s.clock_s,
+            sat_clock_drift_s_s: s.clock_drift_s_s,
+            broadcast_range_m,
+            broadcast_clock_s: bc.clock_s,
+            offset,
+        }
+    }
+
+    #[test]
+    fn light_time_keeping_its_last_state_equals_the_reevaluation_bit_for_bit() {
+        let start = GpsTime::from_calendar(2026, 3, 20, 18, 0, 0.0);
+        let store = nominal_ephemerides(start, 1800.0).unwrap();
+        let orbit = OrbitClockTruth::new(&store, OrbitErrorConfig::default(), 7).unwrap();
+        let rx = default_rover_site().to_ecef();
+        let vel = Ecef::new(3.0, -12.5, 0.4);
+        let all_off = ErrorSwitches {
+            orbit: false,
+            sat_clock: false,
+            iono: false,
+            tropo: false,
+            multipath: false,
+            noise: false,
+            cycle_slips: false,
+        };
+        let mut compared = 0;
+        for sat in store.satellites() {
+            for k in 0..7 {
+                let t_rx = start.add_seconds(300.0 * k as f64 + 0.123_456_789);
+                let Ok(eph) = store.select(sat, t_rx) else { continue };
+                for sw in [ErrorSwitches::default(), all_off] {
+                    let new = true_geometry(&orbit, &sw, eph, t_rx, &rx, &vel);
+                    let old = reference_true_geometry(&orbit, &sw, eph, t_rx, &rx, &vel);
+                    // Debug prints every f64 in full (shortest round trip, signed zeros).
+                    assert_eq!(format!("{new:?}"), format!("{old:?}"), "{sat:?} at {t_rx:?}");
+                    compared += 1;
+                }
+            }
+        }
+        assert!(compared > 100, "{compared}");
+    }
 }
