@@ -473,13 +473,14 @@ pub fn true_increments<T: Trajectory + ?Sized>(
     tau1_s: f64,
 ) -> (Body, Body) {
     let first = bps.partition_point(|&b| b <= tau0_s);
-    let mut edges = vec![tau0_s];
-    edges.extend(bps[first..].iter().copied().take_while(|&b| b < tau1_s));
-    edges.push(tau1_s);
+    // The pieces' edges: tau0, the breakpoints inside, tau1 (walked in place: this runs at
+    // every 200 Hz sample, and a vector per sample cost an allocation each).
+    let inner = bps[first..].iter().copied().take_while(|&b| b < tau1_s);
     let mut dth = nalgebra::Vector3::zeros();
     let mut dv = nalgebra::Vector3::zeros();
-    for w in edges.windows(2) {
-        let (a, b) = (w[0], w[1]);
+    let mut edge = tau0_s;
+    for b in inner.chain(std::iter::once(tau1_s)) {
+        let a = std::mem::replace(&mut edge, b);
         if b <= a {
             continue;
         }
@@ -719,6 +720,59 @@ mod tests {
         let row = imu_csv_row(&span[0].measured, start);
         assert_eq!(row.split(',').count(), IMU_CSV_HEADER.split(',').count());
         assert!(row.starts_with("300.005,"));
+    }
+
+    /// `true_increments` as it was before it walked the edges in place (verbatim).
+    fn reference_true_increments<T: Trajectory + ?Sized>(
+        traj: &T,
+        bps: &[f64],
+        tau0_s: f64,
+        tau1_s: f64,
+    ) -> (Body, Body) {
+        let first = bps.partition_point(|&b| b <= tau0_s);
+        let mut edges = vec![tau0_s];
+        edges.extend(bps[first..].iter().copied().take_while(|&b| b < tau1_s));
+        edges.push(tau1_s);
+        let mut dth = nalgebra::Vector3::zeros();
+        let mut dv = nalgebra::Vector3::zeros();
+        for w in edges.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            if b <= a {
+                continue;
+            }
+            let (m, h) = (0.5 * (a + b), 0.5 * (b - a));
+            for i in 0..4 {
+                let st = traj.state_at_offset_s(m + h * GL4_X[i]);
+                dth += GL4_W[i] * h * st.omega_ib_b_rad_s().0;
+                dv += GL4_W[i] * h * st.f_ib_b_m_s2().0;
+            }
+        }
+        (Body(dth), Body(dv))
+    }
+
+    #[test]
+    fn increments_walked_in_place_equal_the_edge_vector_bit_for_bit() {
+        use crate::trajectory::street::{RouteConfig, StreetTrajectory};
+        let start = GpsTime::from_week_tow(2000, 0.0);
+        let route =
+            StreetTrajectory::new(start, &RouteConfig::default(), &mut ChaCha8Rng::seed_from_u64(5)).unwrap();
+        let bps = route.breakpoints_s();
+        let bits =
+            |(a, b): (Body, Body)| a.0.iter().chain(b.0.iter()).map(|x| x.to_bits()).collect::<Vec<_>>();
+        let mut intervals =
+            vec![(0.0, 0.005), (-1.0, 0.0), (10.0, 10.0), (12.0, 11.0), (0.0, route.duration_s())];
+        for w in bps.windows(3) {
+            // Ending on, starting on, straddling one and spanning two breakpoints.
+            intervals.extend([(w[1] - 0.005, w[1]), (w[1], w[1] + 0.005), (w[1] - 0.003, w[1] + 0.002)]);
+            intervals.push((w[0] - 0.001, w[2] + 0.001));
+        }
+        let mut split = 0;
+        for &(a, b) in &intervals {
+            let new = true_increments(&route, &bps, a, b);
+            assert_eq!(bits(new), bits(reference_true_increments(&route, &bps, a, b)), "[{a}, {b}]");
+            split += usize::from(bps.iter().any(|&t| a < t && t < b));
+        }
+        assert!(split > bps.len(), "{split} intervals contain a breakpoint");
     }
 
     #[test]
