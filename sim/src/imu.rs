@@ -440,20 +440,56 @@ impl Default for ImuConfig {
 /// specific force and angular rate, body axes forward-right-down.
 pub const IMU_CSV_HEADER: &str = "t_s,fx_m_s2,fy_m_s2,fz_m_s2,wx_rad_s,wy_rad_s,wz_rad_s";
 
-/// One CSV row for `sample`, time as seconds since `t0` (e.g. the scenario start).
+/// One CSV row for `sample`, time as seconds since `t0` (e.g. the scenario start): the text
+/// of `format!("{:.3},{:.9},{:.9},{:.9},{:.12},{:.12},{:.12}", t, f.x, f.y, f.z, w.x, w.y, w.z)`.
 pub fn imu_csv_row(sample: &ImuSample, t0: GpsTime) -> String {
     let f = sample.f_ib_b_m_s2();
     let w = sample.omega_ib_b_rad_s();
-    format!(
-        "{:.3},{:.9},{:.9},{:.9},{:.12},{:.12},{:.12}",
-        sample.t.seconds_since(t0),
-        f.x,
-        f.y,
-        f.z,
-        w.x,
-        w.y,
-        w.z
-    )
+    let mut row = String::with_capacity(128);
+    push_fixed(&mut row, sample.t.seconds_since(t0), 3);
+    for (x, prec) in [(f.x, 9), (f.y, 9), (f.z, 9), (w.x, 12), (w.y, 12), (w.z, 12)] {
+        row.push(',');
+        push_fixed(&mut row, x, prec);
+    }
+    row
+}
+
+/// Appends `x` with `prec` (≤ 12) fractional digits, the same text as `format!("{x:.prec$}")`
+/// (the exact binary value rounded half to even, the sign of negative values and −0 kept),
+/// by integer arithmetic on the significand: `x·10^prec = m·10^prec·2^e` exactly in 128 bits.
+/// The standard library's exact mode falls back to bignum arithmetic (Dragon4) for a large
+/// share of the IMU record's numbers, which made the two IMU files most of `dgnss simulate`'s
+/// time. Non-finite values and those beyond the 128-bit range take `format!`.
+fn push_fixed(out: &mut String, x: f64, prec: usize) {
+    use std::fmt::Write;
+    debug_assert!(prec <= 12);
+    let bits = x.to_bits();
+    let biased = ((bits >> 52) & 0x7ff) as i32;
+    let fraction = bits & ((1u64 << 52) - 1);
+    let (m, e) = if biased == 0 { (fraction, -1074) } else { (fraction | 1u64 << 52, biased - 1075) };
+    // m < 2^53 and 10^12 < 2^40: the product has at most 93 bits.
+    let scale = 10u128.pow(prec as u32);
+    let scaled = u128::from(m) * scale;
+    let units = if biased == 0x7ff || e > 34 {
+        let _ = write!(out, "{x:.prec$}");
+        return;
+    } else if e >= 0 {
+        scaled << e
+    } else if -e >= 94 {
+        // Below half a unit of the last digit (scaled < 2^93 ≤ 2^(s−1)): rounds to zero.
+        0
+    } else {
+        let shift = (-e) as u32;
+        let (q, r, half) = (scaled >> shift, scaled & ((1u128 << shift) - 1), 1u128 << (shift - 1));
+        q + u128::from(r > half || (r == half && q & 1 == 1))
+    };
+    if bits >> 63 == 1 {
+        out.push('-');
+    }
+    let _ = write!(out, "{}", units / scale);
+    if prec > 0 {
+        let _ = write!(out, ".{:0prec$}", units % scale);
+    }
 }
 
 const GL4_X: [f64; 4] =
@@ -773,6 +809,69 @@ mod tests {
             split += usize::from(bps.iter().any(|&t| a < t && t < b));
         }
         assert!(split > bps.len(), "{split} intervals contain a breakpoint");
+    }
+
+    #[test]
+    fn fixed_point_text_equals_format_for_every_kind_of_value() {
+        let check = |x: f64, prec: usize| {
+            let mut mine = String::new();
+            push_fixed(&mut mine, x, prec);
+            assert_eq!(mine, format!("{x:.prec$}"), "{x:e} ({:#018x}) at .{prec}", x.to_bits());
+        };
+        let special = [
+            0.0,
+            -0.0,
+            0.5,
+            1.5,
+            2.5,
+            -2.5,
+            0.125,
+            0.375,
+            -0.000_4,
+            0.000_5,
+            0.000_500_000_000_1,
+            1e-13,
+            -4e-13,
+            5e-13,
+            9.999_999_999_999_5,
+            f64::MIN_POSITIVE,
+            -5e-324,
+            f64::EPSILON,
+            9_007_199_254_740_993.0,
+            1.7e10,
+            -3.4e20,
+            1e300,
+            f64::MAX,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        for &x in &special {
+            for prec in 0..=12 {
+                check(x, prec);
+            }
+        }
+        // Exact ties at the last digit: k/2^j with j ≤ prec + 1 digits of 5.
+        for k in 0..4000 {
+            for j in 1..12 {
+                let x = f64::from(k) / f64::from(1u32 << j);
+                for prec in [0, 1, 2, 3, 9, 12] {
+                    check(x, prec);
+                    check(-x, prec);
+                }
+            }
+        }
+        // Random bit patterns over the magnitudes the IMU record and the tests meet.
+        let mut rng = ChaCha8Rng::seed_from_u64(16);
+        for _ in 0..300_000 {
+            let x = rng.random_range(-1.0..1.0) * 10f64.powi(rng.random_range(-16..12));
+            for prec in [3, 9, 12] {
+                check(x, prec);
+            }
+        }
+        for _ in 0..100_000 {
+            check(f64::from_bits(rng.random()), rng.random_range(0..=12));
+        }
     }
 
     #[test]
