@@ -461,6 +461,21 @@ pub fn imu_csv_row(sample: &ImuSample, t0: GpsTime) -> String {
 /// share of the IMU record's numbers, which made the two IMU files most of `dgnss simulate`'s
 /// time. Non-finite values and those beyond the 128-bit range take `format!`.
 fn push_fixed(out: &mut String, x: f64, prec: usize) {
+    const POW10: [u64; 13] = [
+        1,
+        10,
+        100,
+        1_000,
+        10_000,
+        100_000,
+        1_000_000,
+        10_000_000,
+        100_000_000,
+        1_000_000_000,
+        10_000_000_000,
+        100_000_000_000,
+        1_000_000_000_000,
+    ];
     use std::fmt::Write;
     debug_assert!(prec <= 12);
     let bits = x.to_bits();
@@ -468,7 +483,7 @@ fn push_fixed(out: &mut String, x: f64, prec: usize) {
     let fraction = bits & ((1u64 << 52) - 1);
     let (m, e) = if biased == 0 { (fraction, -1074) } else { (fraction | 1u64 << 52, biased - 1075) };
     // m < 2^53 and 10^12 < 2^40: the product has at most 93 bits.
-    let scale = 10u128.pow(prec as u32);
+    let scale = u128::from(POW10[prec]);
     let scaled = u128::from(m) * scale;
     let units = if biased == 0x7ff || e > 34 {
         let _ = write!(out, "{x:.prec$}");
@@ -486,9 +501,40 @@ fn push_fixed(out: &mut String, x: f64, prec: usize) {
     if bits >> 63 == 1 {
         out.push('-');
     }
-    let _ = write!(out, "{}", units / scale);
-    if prec > 0 {
-        let _ = write!(out, ".{:0prec$}", units % scale);
+    match u64::try_from(units) {
+        // The IMU record's numbers (|x| < 2^64 / 10^prec): 64-bit division and digits by hand
+        // (the generic integer formatting was half the remaining time).
+        Ok(units) => {
+            let scale = POW10[prec];
+            // Filled from the end: fraction (zero-padded to prec), point, integer part.
+            let mut digits = [0u8; 40];
+            let mut at = digits.len();
+            let mut prepend = |mut v: u64, min_len: usize, point: bool| {
+                let end = at;
+                while v > 0 || end - at < min_len {
+                    at -= 1;
+                    digits[at] = b'0' + (v % 10) as u8;
+                    v /= 10;
+                }
+                if point {
+                    at -= 1;
+                    digits[at] = b'.';
+                }
+                at
+            };
+            if prec > 0 {
+                prepend(units % scale, prec, true);
+            }
+            let first = prepend(units / scale, 1, false);
+            // ASCII digits, a point and nothing else: always valid UTF-8.
+            out.push_str(std::str::from_utf8(&digits[first..]).unwrap_or_default());
+        }
+        Err(_) => {
+            let _ = write!(out, "{}", units / scale);
+            if prec > 0 {
+                let _ = write!(out, ".{:0prec$}", units % scale);
+            }
+        }
     }
 }
 
