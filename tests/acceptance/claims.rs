@@ -361,7 +361,7 @@ fn latency_claim(filter: &str) {
 /// until the world's Doppler gained the atmosphere's rate; seed 9012's tail is the rover's code
 /// multipath, not that rate (figures in `docs/findings.md`).
 #[test]
-#[ignore = "fails by 0.2 % in 1 of 16 seeds: % within 1 m H min 97.77 (seed 9012), mean 99.72, max 100 (V 100 % in every seed; measured on 8aee5a6). Seed 9012's epochs over 1 m are one stretch, 1194-1235 s, where both filters are 0.9-1.0 m north (sigma_N 0.31 m): the rover's code multipath on several satellites at once (G01 at 16 deg -2.2 m DD, G27, G22; 1.5-1.9 sigma of the world's own model), which puts the measurements at the truth 1.17 m north under the filters' weights (rover part 0.93 m); the Doppler's atmosphere-rate mismatch moves it 0.3 mm/s. An honest 3-sigma excursion, not an estimator defect (seed 9012 with the rover code multipath off: 100 %; examples/dd_north_budget, docs/findings.md)"]
+#[ignore = "fails by 0.2 % in 1 of 16 seeds: % within 1 m H min 97.77 (seed 9012), mean 99.73, max 100 (V 100 % in every seed; measured on e37ee67). Seed 9012's epochs over 1 m are one stretch, 1194-1235 s, where both filters are 0.9-1.0 m north (sigma_N 0.31 m): the rover's code multipath on several satellites at once (G01 at 16 deg -2.2 m DD, G27, G22; 1.5-1.9 sigma of the world's own model), which puts the measurements at the truth 1.17 m north under the filters' weights (rover part 0.93 m); the Doppler's atmosphere-rate mismatch moves it 0.3 mm/s. An honest 3-sigma excursion, not an estimator defect (seed 9012 with the rover code multipath off: 100 %; examples/dd_north_budget, docs/findings.md)"]
 fn ins_consumer_imu_latency_0_at_least_98pct_within_1m_horizontal_and_95pct_within_2m_vertical() {
     percent_claim("INS", 98.0, 95.0);
 }
