@@ -52,7 +52,7 @@ use crate::navigation::outlier::NpTest;
 use crate::types::frames::Ecef;
 use crate::types::sat::SatId;
 use crate::types::time::GpsTime;
-use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use nalgebra::{DMatrix, DVector, Vector3};
 
 /// Fewest Doppler rows that weigh the motion modes (the likelihood ratio leaves one out; with
 /// two rows, one faulty pivot Doppler corrupts both). With fewer, the filter assumes the
@@ -660,12 +660,7 @@ pub struct StartConsensus {
     history: Vec<(GpsTime, Ecef, Option<Ecef>)>,
     last_interval_s: Option<f64>,
     rate_s: f64,
-    /// The last [`START_AVERAGE`] fixes, for [`StartConsensus::start`].
-    recent: Vec<PointFix>,
 }
-
-/// Fixes the start averages ([`StartConsensus::start`]).
-pub const START_AVERAGE: usize = 10;
 
 impl StartConsensus {
     /// Require `needed` (≥ 1) agreeing fixes within `radius_m`, spread over at most
@@ -674,15 +669,7 @@ impl StartConsensus {
     /// consecutive intervals agree within 10 %, so that one gap is not mistaken for a rate.
     pub fn new(needed: usize, radius_m: f64, step_s: f64) -> Self {
         let needed = needed.max(1);
-        Self {
-            needed,
-            radius_m,
-            step_s,
-            history: Vec::new(),
-            last_interval_s: None,
-            rate_s: 0.0,
-            recent: Vec::new(),
-        }
+        Self { needed, radius_m, step_s, history: Vec::new(), last_interval_s: None, rate_s: 0.0 }
     }
 
     /// Fixes needed.
@@ -699,18 +686,7 @@ impl StartConsensus {
             }
             self.last_interval_s = Some(dt);
         }
-        let step = self.step_s.max(self.rate_s);
-        // The averaging window: a chain of fixes at the data rate with their velocities.
-        if self.recent.last().is_some_and(|r| {
-            r.vel_m_s.is_none() || fix.vel_m_s.is_none() || t.seconds_since(r.t) > 1.5 * step || r.t >= t
-        }) {
-            self.recent.clear();
-        }
-        self.recent.push(fix.clone());
-        if self.recent.len() > START_AVERAGE {
-            self.recent.remove(0);
-        }
-        let max_span_s = self.needed as f64 * step;
+        let max_span_s = self.needed as f64 * self.step_s.max(self.rate_s);
         self.history.retain(|(tf, _, _)| t.seconds_since(*tf) <= max_span_s && *tf < t);
         self.history.push((t, fix.pos_m, fix.vel_m_s));
         while self.history.len() > self.needed {
@@ -736,68 +712,8 @@ impl StartConsensus {
         self.push(fix) >= self.needed
     }
 
-    /// The start the recent fixes support at the newest one, `fix` (added, and agreed with):
-    /// each of the last [`START_AVERAGE`] fixes carried to its epoch along the chain of their
-    /// Doppler velocities (trapezoidal), those within 3 robust σ (1.4826 × the median
-    /// absolute deviation, per axis) of the component-wise median averaged. Under the seed's
-    /// §IX-A outliers each snapshot carries other satellites' outliers, so single fixes
-    /// scatter by metres and three of them agree within the consensus radius by chance; the
-    /// average of ten does not. Its covariance is the sample covariance of the mean plus the
-    /// fixes' own mean covariance over their number (the errors that do not average out are
-    /// common to both). Fewer than three fixes in the chain: `fix` itself.
-    pub fn start(&self, fix: &PointFix) -> PointFix {
-        let n = self.recent.len();
-        if n < 3 || self.recent.last().map(|r| r.t) != Some(fix.t) {
-            return fix.clone();
-        }
-        let mut carried = vec![Vector3::zeros(); n];
-        carried[n - 1] = self.recent[n - 1].pos_m.0;
-        let mut shift = Vector3::zeros();
-        for i in (0..n - 1).rev() {
-            let (a, b) = (&self.recent[i], &self.recent[i + 1]);
-            let (Some(va), Some(vb)) = (a.vel_m_s, b.vel_m_s) else { return fix.clone() };
-            shift += 0.5 * (va.0 + vb.0) * b.t.seconds_since(a.t);
-            carried[i] = a.pos_m.0 + shift;
-        }
-        let median = |v: &mut Vec<f64>| {
-            v.sort_by(f64::total_cmp);
-            let m = v.len();
-            if m % 2 == 1 {
-                v[m / 2]
-            } else {
-                0.5 * (v[m / 2 - 1] + v[m / 2])
-            }
-        };
-        let mut centre = Vector3::zeros();
-        let mut gate = Vector3::zeros();
-        for k in 0..3 {
-            let mut c: Vec<f64> = carried.iter().map(|p| p[k]).collect();
-            centre[k] = median(&mut c);
-            let mut dev: Vec<f64> = carried.iter().map(|p| (p[k] - centre[k]).abs()).collect();
-            gate[k] = 3.0 * 1.4826 * median(&mut dev);
-        }
-        let inliers: Vec<usize> = (0..n)
-            .filter(|&i| (0..3).all(|k| (carried[i][k] - centre[k]).abs() <= gate[k].max(1e-3)))
-            .collect();
-        let m = inliers.len() as f64;
-        if inliers.len() < 3 {
-            return fix.clone();
-        }
-        let mean = inliers.iter().map(|&i| carried[i]).sum::<Vector3<f64>>() / m;
-        let mut scatter = Matrix3::zeros();
-        let mut own = Matrix3::zeros();
-        for &i in &inliers {
-            let d = carried[i] - mean;
-            scatter += d * d.transpose();
-            own += self.recent[i].cov_pos_m2;
-        }
-        let cov = scatter / (m * (m - 1.0)) + own / (m * m);
-        PointFix { pos_m: Ecef(mean), cov_pos_m2: cov, ..fix.clone() }
-    }
-
     /// Forget the fixes.
     pub fn clear(&mut self) {
-        self.recent.clear();
         self.history.clear();
         self.last_interval_s = None;
         self.rate_s = 0.0;
@@ -958,39 +874,6 @@ mod tests {
         let mut c = StartConsensus::new(3, 3.0, 10.0);
         let n: Vec<usize> = [0.0, 30.0, 60.0, 90.0].iter().map(|&t| c.push(&fix(t, 0.0, 0.0))).collect();
         assert_eq!(n, [1, 2, 3, 3]);
-    }
-
-    /// The start averages the chain of recent fixes carried along their velocities and leaves
-    /// out the one that is metres off: a car at 10 m/s, fixes off by ±1 m alternately and one
-    /// by 20 m. The mean of the others is exact to the alternation's residue, the far one
-    /// does not enter, and the covariance is that of a mean (smaller than one fix's).
-    #[test]
-    fn start_averages_the_carried_fixes_and_drops_the_far_one() {
-        let mut c = StartConsensus::new(3, 3.0, 1.0);
-        let truth = |t: f64| 10.0 * t;
-        for k in 0..START_AVERAGE {
-            let t = k as f64;
-            let err = if k == 4 {
-                20.0
-            } else if k % 2 == 0 {
-                1.0
-            } else {
-                -1.0
-            };
-            c.push(&fix(t, truth(t) + err, 10.0));
-        }
-        let newest = fix((START_AVERAGE - 1) as f64, truth((START_AVERAGE - 1) as f64) - 1.0, 10.0);
-        let s = c.start(&newest);
-        // Nine fixes remain: four at +1 (k = 0, 2, 6, 8) and five at −1 (k odd): mean −1/9 m.
-        let e = s.pos_m.0.x - truth(newest.t.seconds_since(GpsTime::from_week_tow(2000, 0.0)));
-        assert!(e.abs() <= 1.0 / 9.0 + 1e-9, "start error {e} m");
-        assert!(s.cov_pos_m2[(0, 0)] < 1.0 && s.cov_pos_m2[(0, 0)] > 0.0, "{}", s.cov_pos_m2);
-        // Too short a chain (a restarted window): the newest fix itself.
-        let mut short = StartConsensus::new(3, 3.0, 1.0);
-        short.push(&fix(0.0, 0.0, 10.0));
-        let f1 = fix(1.0, 10.5, 10.0);
-        short.push(&f1);
-        assert_eq!(short.start(&f1), f1);
     }
 
     #[test]

@@ -54,9 +54,6 @@ impl InsFilter {
         start: AttitudeStart,
         reinit: Option<Divergence>,
     ) -> Result<Solution, FilterError> {
-        // Every caller has just seen the consensus agree on `fix`: start from what it supports.
-        let combined = self.consensus.start(fix);
-        let fix = &combined;
         let AttitudeStart { att, tilt_sigma_rad, yaw_sigma_rad, levelled } = start;
         let l = self.cfg.lever_arm_b_m.0;
         let w_eb = self.last_omega_ib_b - att.inverse() * earth_rate_ecef_rad_s().0;
@@ -94,9 +91,7 @@ impl InsFilter {
         }
         let vel_var = if fix.vel_m_s.is_some() { self.cfg.init_vel_sigma_m_s.powi(2) } else { 40f64.powi(2) };
         for k in 0..3 {
-            for l in 0..3 {
-                self.p[(POS + k, POS + l)] = fix.cov_pos_m2[(k, l)];
-            }
+            self.p[(POS + k, POS + k)] = self.cfg.init_pos_sigma_m.powi(2);
             self.p[(VEL + k, VEL + k)] = vel_var;
             self.p[(BA + k, BA + k)] = var_ba;
             self.p[(BG + k, BG + k)] = self.cfg.imu.gyro.bias_sigma.powi(2).max(1e-16);
