@@ -72,8 +72,9 @@
 //!
 //! Limitations: an *unflagged* slip of a few cycles (≲ 1 m) is below the code noise and goes
 //! undetected; real receivers flag slips with the loss-of-lock indicator, which the RINEX reader
-//! returns, and the simulator sets it only on the first epoch of a track (it has no slips within
-//! a track). The smoothed code is returned for the epoch's time tag; nothing is predicted.
+//! returns, as the simulator's receiver does on every new track, slip and half-cycle removal
+//! (`tests/acceptance/cycle_slips.rs`). The smoothed code is returned for the epoch's time tag;
+//! nothing is predicted.
 
 use crate::types::sat::SatId;
 use crate::types::time::GpsTime;
