@@ -284,6 +284,12 @@ impl ReceiverSite {
         Self { t, season_cos: self.tropo.season_cos(t), ..*self }
     }
 
+    /// The site at t + h and t − h (h = `RATE_STEP_S`): the two ends of the central
+    /// difference of the atmosphere rates.
+    fn rate_sites(&self) -> [Self; 2] {
+        [self.shifted(RATE_STEP_S), self.shifted(-RATE_STEP_S)]
+    }
+
     /// [`super::StandardTroposphere`]'s slant delay at `el_rad`, m.
     fn tropo_m(&self, el_rad: f64) -> f64 {
         self.tropo.slant_delay_m(el_rad, self.season_cos)
@@ -430,13 +436,7 @@ impl AtmosphereRates {
         if !self.tropo && !self.iono {
             return 0.0;
         }
-        let site = ReceiverSite::new(rx, t);
-        self.phase_rate_at(
-            &[site.shifted(RATE_STEP_S), site.shifted(-RATE_STEP_S)],
-            sat_pos_m,
-            sat_vel_m_s,
-            iono,
-        )
+        self.phase_rate_at(&ReceiverSite::new(rx, t).rate_sites(), sat_pos_m, sat_vel_m_s, iono)
     }
 
     /// [`Self::phase_rate_m_s`] with the receiver site at t + h and t − h already prepared
@@ -475,13 +475,7 @@ impl AtmosphereRates {
         if !self.tropo && !self.iono {
             return (0.0, 0.0);
         }
-        let site = ReceiverSite::new(rx, t);
-        self.delay_rates_at(
-            &[site.shifted(RATE_STEP_S), site.shifted(-RATE_STEP_S)],
-            sat_pos_m,
-            sat_vel_m_s,
-            iono,
-        )
+        self.delay_rates_at(&ReceiverSite::new(rx, t).rate_sites(), sat_pos_m, sat_vel_m_s, iono)
     }
 
     /// [`Self::delay_rates_m_s`] with the receiver site at t + h and t − h already prepared
@@ -660,8 +654,7 @@ impl RoverCorrector {
         // The carrier's ionosphere has the code's sign flipped, if the world has one.
         let flip = if self.rates.iono { 2.0 } else { 0.0 };
         // The receiver site at t ± h, once per epoch for all its satellites.
-        let site = ReceiverSite::new(rx_approx, t_rx);
-        let sites = [site.shifted(RATE_STEP_S), site.shifted(-RATE_STEP_S)];
+        let sites = ReceiverSite::new(rx_approx, t_rx).rate_sites();
         for m in &mut comp.measurements {
             let (sat_pos, sat_vel) = (&m.sat_pos_m, &m.sat_vel_m_s);
             m.atmosphere_rate_m_s = match m.rate_rule {
