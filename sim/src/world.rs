@@ -912,15 +912,7 @@ mod tests {
         let orbit = OrbitClockTruth::new(&store, OrbitErrorConfig::default(), 7).unwrap();
         let rx = default_rover_site().to_ecef();
         let vel = Ecef::new(3.0, -12.5, 0.4);
-        let all_off = ErrorSwitches {
-            orbit: false,
-            sat_clock: false,
-            iono: false,
-            tropo: false,
-            multipath: false,
-            noise: false,
-            cycle_slips: false,
-        };
+        let all_off = ErrorSwitches::all_off();
         let mut compared = 0;
         for sat in store.satellites() {
             for k in 0..7 {
