@@ -16,8 +16,9 @@
 //! - `gamma` = 3: the NP threshold the seed recommends for its Fig. 3 trade-off (§IX-B);
 //! - rover noise, C/N0 law σ² = σ0² 10^{(C0 − C/N0)/10} (Kaplan & Hegarty, *Understanding
 //!   GPS*, 2nd ed., eq. 5.78 leading term and eq. 5.98 for the FLL): σ0 = 0.45 m code and
-//!   0.02 m/s Doppler at C0 = 47 dB-Hz, the DLL (B_L = 0.5 Hz, 0.5-chip correlator) and FLL
-//!   (B = 2 Hz, 20 ms) jitter of a consumer L1 C/A receiver at that C/N0;
+//!   [`DOPPLER_SIGMA0_M_S`] = 0.0191 m/s Doppler at C0 = 47 dB-Hz, the DLL (B_L = 0.5 Hz,
+//!   0.5-chip correlator) and FLL (B = 2 Hz, 20 ms) jitter of a consumer L1 C/A receiver at
+//!   that C/N0;
 //! - rover multipath: τ_M = 30 s, σ_M0 = 0.4 m, a = 1 (σ_M = 0.57 m at zenith, 2.3 m at 10°):
 //!   the order of a car-roof patch antenna's code multipath (Kaplan & Hegarty §6.2.2;
 //!   shorter correlation than a static antenna's 100–150 s because the reflectors move);
@@ -36,6 +37,15 @@ use crate::navigation::double_difference::{DdOptions, NoiseModel};
 use crate::navigation::outlier::{NpTest, DEFAULT_GAMMA};
 use crate::types::frames::Body;
 use serde::{Deserialize, Serialize};
+
+/// The default rover Doppler σ0 at C0 = 47 dB-Hz, m/s: the FLL thermal jitter of Kaplan &
+/// Hegarty, *Understanding GPS*, 2nd ed., eq. 5.98, σ_f = 1/(2πT) √(4 F B_n/(C/N0) ·
+/// (1 + 1/(T C/N0))) Hz with F = 1 (above ~35 dB-Hz), B_n = 2 Hz, T = 20 ms, times λ_L1:
+/// 0.1006 Hz, 0.0191 m/s (checked in a test). It was 0.02, a rounding up of the same
+/// figure that made the Doppler rows, the best-modelled rows a receiver has, 9 % too
+/// conservative in variance: the GNSS/INS's Doppler NIS per row 0.92 instead of 0.99
+/// (docs/findings.md, session 10).
+pub const DOPPLER_SIGMA0_M_S: f64 = 0.0191;
 
 /// An invalid `[filter]` value.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -109,7 +119,7 @@ impl Default for RawFilterSettings {
             elevation_mask_deg: 10.0,
             gamma: DEFAULT_GAMMA,
             code_sigma_m: 0.45,
-            doppler_sigma_m_s: 0.02,
+            doppler_sigma_m_s: DOPPLER_SIGMA0_M_S,
             noise_cn0_ref_dbhz: 47.0,
             multipath_tau_s: MultipathModel::default().tau_s,
             multipath_sigma_m: MultipathModel::default().sigma0_m,
@@ -324,6 +334,19 @@ mod tests {
         assert_eq!(s.pva(), PvaConfig::default());
         let ins = s.ins(Body::zeros(), 0.005);
         assert_eq!(ins, InsConfig::default());
+    }
+
+    /// The default Doppler σ0 is Kaplan & Hegarty's eq. 5.98 FLL jitter at the module docs'
+    /// loop parameters, to its printed precision.
+    #[test]
+    fn default_doppler_sigma_is_the_fll_jitter_of_the_stated_loop() {
+        let (b_n_hz, t_s, cn0_dbhz) = (2.0, 0.02, 47.0);
+        let cn0 = 10f64.powf(cn0_dbhz / 10.0);
+        let sigma_hz =
+            (4.0 * b_n_hz / cn0 * (1.0 + 1.0 / (t_s * cn0))).sqrt() / (2.0 * std::f64::consts::PI * t_s);
+        let sigma_m_s = sigma_hz * crate::types::frames::GPS_L1_WAVELENGTH_M;
+        assert!((sigma_m_s - DOPPLER_SIGMA0_M_S).abs() < 5e-5, "{sigma_m_s}");
+        assert_eq!(RawFilterSettings::default().doppler_sigma_m_s, DOPPLER_SIGMA0_M_S);
     }
 
     #[test]
