@@ -84,6 +84,9 @@ struct Case {
     route: bool,
     grade: Grade,
     seed0: u64,
+    /// The aged-correction error states on ([`CorrectionErrorModel::base_monitor`],
+    /// `--age-model`) or off (the default).
+    age_states: bool,
 }
 
 impl Case {
@@ -109,9 +112,10 @@ impl Case {
 
     /// PVA and INS as `dgnss::run::filters` builds them, with this case's mask.
     fn filters(&self, p: &Prepared) -> Vec<Box<dyn RoverFilter + Send>> {
-        // The consistency claim is the filters' with the aged-correction error model on
-        // (`dgnss run --age-model`); off, as by default, they are optimistic at large ℓ.
-        let correction_error = CorrectionErrorModel::base_monitor();
+        // The random variations' claim is the filters' with the aged-correction error model on
+        // (`dgnss run --age-model`); the anchors of the default-settings test run without.
+        let correction_error =
+            if self.age_states { CorrectionErrorModel::base_monitor() } else { CorrectionErrorModel::none() };
         let mut pva = PvaConfig { correction_error, ..PvaConfig::default() };
         pva.step.dd.elevation_mask_rad = self.mask_deg.to_radians();
         let mut ins = InsConfig {
@@ -358,6 +362,7 @@ fn variations() -> Vec<Case> {
             route: rng.random_bool(0.5),
             grade: if rng.random_bool(0.5) { Grade::Consumer } else { Grade::Navigation },
             seed0: rng.random_range(1u64..1_000_000),
+            age_states: true,
         })
         .collect()
 }
@@ -445,13 +450,265 @@ fn both_filters_monte_carlo_average_nees_and_nis_inside_two_sided_95pct_chi2_ban
     assert!(ok, "{lines:#?}");
 }
 
+/// Issue 14 item 5 for the GNSS/INS with default settings (no aged-correction states): on the
+/// route at ℓ = 0 and 500 s, seeds 100–105, its time-averaged Monte Carlo NEES (position,
+/// position + velocity) and NIS per row lie inside their two-sided 95 % bands; at ℓ = 0 also
+/// with at least [`MIN_FRACTION_INSIDE`] of the epochs inside the per-epoch band. At ℓ = 500 s
+/// the position NEES has only 77 % of its epochs inside (mean 1.47 in [0.53, 1.62], K_eff
+/// 1.4: the aged-correction error the default filters do not model is a few long
+/// excursions), so there only the mean is asserted; the fraction is printed. Before the Doppler σ0
+/// was the FLL jitter of its stated loop (0.0191 m/s, was 0.02) the NIS per row was 0.95
+/// (band [0.98, 1.02]). The PVA's NIS stays conservative (its quiet Singer level,
+/// docs/findings.md), so it is not asserted here.
+#[test]
+fn ins_default_settings_monte_carlo_nees_and_nis_inside_two_sided_95pct_band() {
+    let mut lines = Vec::new();
+    let mut ok = true;
+    for latency_s in [0.0, 500.0] {
+        let case = Case {
+            latency_s,
+            mask_deg: 10.0,
+            route: true,
+            grade: Grade::Consumer,
+            seed0: 100,
+            age_states: false,
+        };
+        for m in measure(&case).into_iter().filter(|m| m.filter == "INS") {
+            for (what, s) in [("NEES pos", &m.pos), ("NEES pos+vel", &m.pv), ("NIS/row", &m.nis)] {
+                let pass = s.as_ref().is_some_and(|s| {
+                    if latency_s == 0.0 {
+                        s.ok()
+                    } else {
+                        s.mean >= s.band.0 && s.mean <= s.band.1
+                    }
+                });
+                ok &= pass;
+                let text = s.as_ref().map_or("no epochs".to_string(), |s| s.to_string());
+                let line =
+                    format!("INS {}: {what} {text} [{}]", case.label(), if pass { "pass" } else { "FAIL" });
+                println!("{line}");
+                lines.push(line);
+            }
+        }
+    }
+    assert!(ok, "{lines:#?}");
+}
+
 /// Fixed anchors for diagnosis (not asserted): ℓ ∈ {0, 500} s, route and parked.
 #[test]
 #[ignore = "diagnostic grid, prints measured values"]
 fn consistency_grid() {
     let mut cases = Vec::new();
     for (latency_s, route) in [(0.0, true), (500.0, true), (0.0, false), (500.0, false)] {
-        cases.push(Case { latency_s, mask_deg: 10.0, route, grade: Grade::Consumer, seed0: 100 });
+        cases.push(Case {
+            latency_s,
+            mask_deg: 10.0,
+            route,
+            grade: Grade::Consumer,
+            seed0: 100,
+            age_states: true,
+        });
     }
     let _ = report(&cases, Scope::TwoSided);
+}
+
+/// A filter wrapper that keeps, per GNSS epoch, the rows used with their elevation, for the
+/// per-row-type diagnosis of the NIS ([`consistency_rows`]).
+struct RowTap {
+    inner: Box<dyn RoverFilter + Send>,
+    log: std::sync::Arc<std::sync::Mutex<Vec<TapEpoch>>>,
+    t0: Option<estimator::types::time::GpsTime>,
+}
+
+/// One epoch as [`RowTap`] saw it.
+#[derive(Debug, Clone)]
+struct TapEpoch {
+    t_s: f64,
+    /// (kind is code, elevation of the non-pivot satellite rad, dz² / S_ii) per used row.
+    rows: Vec<(bool, f64, f64)>,
+    /// Block NIS (code, Doppler) with each block's own S sub-block, and row counts.
+    block: [(f64, usize); 2],
+    rejected: [usize; 2],
+    available: [usize; 2],
+}
+
+impl RoverFilter for RowTap {
+    fn name(&self) -> &'static str {
+        self.inner.name()
+    }
+    fn process_gnss(
+        &mut self,
+        epoch: &estimator::navigation::double_difference::GnssEpoch,
+    ) -> Result<estimator::navigation::filter::Solution, estimator::navigation::filter::FilterError> {
+        let sol = self.inner.process_gnss(epoch)?;
+        let t0 = *self.t0.get_or_insert(epoch.t);
+        let el = |s| epoch.meas.iter().find(|m| m.sat == s).map_or(f64::NAN, |m| m.el_rad);
+        let mut e = TapEpoch {
+            t_s: epoch.t.seconds_since(t0),
+            rows: Vec::new(),
+            block: [(0.0, 0); 2],
+            rejected: [sol.counts.pr_rejected, sol.counts.rr_rejected],
+            available: [sol.counts.pr_available, sol.counts.rr_available],
+        };
+        let labels = &sol.innovation_labels;
+        for (i, l) in labels.iter().enumerate() {
+            let code = l.kind == estimator::navigation::double_difference::DdKind::Pseudorange;
+            let z2 = sol.innovations[i].powi(2) / sol.innovation_cov[(i, i)];
+            e.rows.push((code, el(l.sat), z2));
+        }
+        for (b, code) in [true, false].into_iter().enumerate() {
+            let idx: Vec<usize> = labels
+                .iter()
+                .enumerate()
+                .filter(|(_, l)| {
+                    (l.kind == estimator::navigation::double_difference::DdKind::Pseudorange) == code
+                })
+                .map(|(i, _)| i)
+                .collect();
+            if idx.is_empty() {
+                continue;
+            }
+            let s = sol.innovation_cov.select_rows(&idx).select_columns(&idx);
+            let dz = sol.innovations.select_rows(&idx);
+            if let Some(ch) = s.cholesky() {
+                let y = ch.l().solve_lower_triangular(&dz).expect("triangular");
+                e.block[b] = (y.norm_squared(), idx.len());
+            }
+        }
+        self.log.lock().expect("log").push(e);
+        Ok(sol)
+    }
+    fn process_imu(
+        &mut self,
+        t: estimator::types::time::GpsTime,
+        f: &estimator::types::frames::Body,
+        w: &estimator::types::frames::Body,
+    ) -> Result<(), estimator::navigation::filter::FilterError> {
+        self.inner.process_imu(t, f, w)
+    }
+    fn is_initialized(&self) -> bool {
+        self.inner.is_initialized()
+    }
+    fn reset(&mut self) {
+        self.inner.reset()
+    }
+}
+
+/// Diagnosis of the NIS per row type and elevation bin (not asserted): the default filters
+/// (no correction-error states), ℓ = 0, route and parked, seeds 100–105.
+#[test]
+#[ignore = "diagnostic, prints measured values"]
+fn consistency_rows() {
+    let latency_s: f64 = std::env::var("DIAG_LATENCY").ok().and_then(|v| v.parse().ok()).unwrap_or(0.0);
+    // `[filter]` keys to try instead of the defaults, e.g. DIAG_FILTER='doppler_sigma_m_s = 0.03'.
+    let raw: estimator::navigation::filter::settings::RawFilterSettings =
+        toml::from_str(&std::env::var("DIAG_FILTER").unwrap_or_default()).expect("DIAG_FILTER");
+    let settings = FilterSettings::try_from(raw).expect("DIAG_FILTER");
+    for route in [true, false] {
+        let case =
+            Case { latency_s, mask_deg: 10.0, route, grade: Grade::Consumer, seed0: 100, age_states: false };
+        let t0 = full_window_s() + case.latency_s;
+        let logs: Vec<Vec<(String, Vec<TapEpoch>, Vec<dgnss::run::EpochRecord>)>> = (0..RUNS)
+            .into_par_iter()
+            .map(|i| {
+                let seed = case.seed0 + i;
+                let p = case.prepared(seed);
+                let mut spec =
+                    RunSpec::with_latency(CorrectionKind::LineFit, case.latency_s, seed).expect("run spec");
+                spec.noise = settings.noise();
+                let mut pva = settings.pva();
+                pva.step.dd.elevation_mask_rad = case.mask_deg.to_radians();
+                let mut ins =
+                    settings.ins(p.scenario.imu.antenna_lever_arm_b_m, 1.0 / p.scenario.time.imu_rate_hz);
+                ins.step.dd.elevation_mask_rad = case.mask_deg.to_radians();
+                let inner: Vec<Box<dyn RoverFilter + Send>> = vec![
+                    Box::new(PvaFilter::new(pva).expect("pva")),
+                    Box::new(ImuReplay::new(InsFilter::new(ins).expect("ins"), p.imu.clone())),
+                ];
+                let taps: Vec<_> = (0..inner.len())
+                    .map(|_| std::sync::Arc::new(std::sync::Mutex::new(Vec::new())))
+                    .collect();
+                let mut filters: Vec<Box<dyn RoverFilter + Send>> = inner
+                    .into_iter()
+                    .zip(&taps)
+                    .map(|(f, log)| {
+                        Box::new(RowTap { inner: f, log: log.clone(), t0: Some(p.dataset.start) }) as _
+                    })
+                    .collect();
+                let run = run_rover(&p.dataset, &spec, &mut filters).expect("run");
+                run.filters
+                    .iter()
+                    .zip(&taps)
+                    .zip(&run.records)
+                    .map(|((n, l), r)| (n.clone(), std::mem::take(&mut *l.lock().expect("log")), r.clone()))
+                    .collect()
+            })
+            .collect();
+        for f in 0..logs[0].len() {
+            let name = &logs[0][f].0;
+            let eps: Vec<&TapEpoch> = logs
+                .iter()
+                .flat_map(|r| r[f].1.iter())
+                .filter(|e| e.t_s >= t0 - 0.5 && e.t_s < t0 + SPAN_S - 0.5 && !e.rows.is_empty())
+                .collect();
+            let mut line = format!("{name} ℓ={latency_s} {}:", if route { "route" } else { "parked" });
+            for (b, kind) in ["code", "Doppler"].into_iter().enumerate() {
+                let (s, m) = eps.iter().fold((0.0, 0), |(a, c), e| (a + e.block[b].0, c + e.block[b].1));
+                let rej: usize = eps.iter().map(|e| e.rejected[b]).sum();
+                let av: usize = eps.iter().map(|e| e.available[b]).sum();
+                line += &format!(
+                    " {kind} block NIS/row {:.3} ({} rows, {:.2}% rejected);",
+                    s / m.max(1) as f64,
+                    m,
+                    100.0 * rej as f64 / av.max(1) as f64
+                );
+                let bins = [10.0, 15.0, 20.0, 30.0, 45.0, 60.0, 90.1];
+                line += " z² by el";
+                for w in bins.windows(2) {
+                    let v: Vec<f64> = eps
+                        .iter()
+                        .flat_map(|e| e.rows.iter())
+                        .filter(|r| (r.0 == (b == 0)) && r.1.to_degrees() >= w[0] && r.1.to_degrees() < w[1])
+                        .map(|r| r.2)
+                        .collect();
+                    line += &format!(
+                        " [{:.0},{:.0}) {:.3} n{}",
+                        w[0],
+                        w[1],
+                        v.iter().sum::<f64>() / v.len().max(1) as f64,
+                        v.len()
+                    );
+                }
+                line += ";";
+            }
+            let (s, m) = eps.iter().fold((0.0, 0), |(a, c), e| {
+                (a + e.block[0].0 + e.block[1].0, c + e.block[0].1 + e.block[1].1)
+            });
+            line += &format!(" blocks summed {:.3};", s / m.max(1) as f64);
+            let span = |r: &dgnss::run::EpochRecord| r.t_s >= t0 - 0.5 && r.t_s < t0 + SPAN_S - 0.5;
+            let series = |get: fn(&dgnss::run::EpochRecord) -> Option<f64>| -> Vec<Vec<f64>> {
+                logs.iter()
+                    .map(|r| r[f].2.iter().filter(|e| span(e)).map(|e| get(e).unwrap_or(f64::NAN)).collect())
+                    .collect()
+            };
+            let show = |s: Option<Stat>| s.map_or("-".to_string(), |s| s.to_string());
+            line += &format!(
+                " NEES pos {}; pos+vel {};",
+                show(nees_stat(&series(|e| e.nees_pos), 3)),
+                show(nees_stat(&series(|e| e.nees_pos_vel), 6))
+            );
+            let h: Vec<f64> = logs
+                .iter()
+                .flat_map(|r| r[f].2.iter().filter(|e| span(e)).map(|e| e.horizontal_m()))
+                .collect();
+            let v: Vec<f64> =
+                logs.iter().flat_map(|r| r[f].2.iter().filter(|e| span(e)).map(|e| e.vertical_m())).collect();
+            line += &format!(
+                " H mean {:.3} m, V mean {:.3} m",
+                h.iter().sum::<f64>() / h.len().max(1) as f64,
+                v.iter().sum::<f64>() / v.len().max(1) as f64
+            );
+            println!("{line}");
+        }
+    }
 }
