@@ -108,8 +108,8 @@ pub enum RunError {
     MissingCorrections(CorrectionKind),
 }
 
-/// A validated scenario with the text it came from (the sweeps' fingerprint covers the text,
-/// so shards of one sweep cannot be merged with another's).
+/// A validated scenario with the text it came from (the sweeps' fingerprint covers its
+/// values, so shards of one sweep cannot be merged with another's).
 #[derive(Debug, Clone)]
 pub struct LoadedScenario {
     /// Validated scenario: the world and the estimator's sections.
@@ -119,9 +119,13 @@ pub struct LoadedScenario {
 }
 
 impl LoadedScenario {
-    /// Fingerprint of text + seed.
+    /// Fingerprint of the scenario's values + seed. It is taken over the TOML document as
+    /// re-serialized with sorted keys, so that editing a comment, the layout or the order of
+    /// keys does not orphan a half-finished sweep, while every change of a value does.
     pub fn fingerprint(&self) -> String {
-        crate::sweep::fingerprint(&self.text, self.scenario.seed)
+        let canonical = self.text.parse::<toml::Table>().map(|t| t.to_string());
+        // The text was validated, so it parses; the raw text is a safe fallback all the same.
+        crate::sweep::fingerprint(canonical.as_deref().unwrap_or(&self.text), self.scenario.seed)
     }
 }
 
@@ -137,4 +141,31 @@ pub fn load_scenario(path: Option<&Path>) -> Result<LoadedScenario, ScenarioErro
     };
     let scenario = ScenarioFile::from_toml_str(&text, label)?;
     Ok(LoadedScenario { scenario, text })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn loaded(text: &str) -> LoadedScenario {
+        LoadedScenario {
+            scenario: ScenarioFile::from_toml_str(text, Path::new("t.toml")).unwrap(),
+            text: text.into(),
+        }
+    }
+
+    #[test]
+    fn the_fingerprint_follows_values_not_comments_or_layout() {
+        let base = loaded(DEFAULT_SCENARIO_TOML);
+        let commented = DEFAULT_SCENARIO_TOML.replace("# length of the run", "#   length of this run");
+        let spaced = DEFAULT_SCENARIO_TOML.replace("gnss_rate_hz = 1.0", "gnss_rate_hz   =   1.0");
+        assert_ne!(commented, DEFAULT_SCENARIO_TOML);
+        assert_ne!(spaced, DEFAULT_SCENARIO_TOML);
+        assert_eq!(loaded(&commented).fingerprint(), base.fingerprint());
+        assert_eq!(loaded(&spaced).fingerprint(), base.fingerprint());
+        let value = DEFAULT_SCENARIO_TOML.replace("gnss_rate_hz = 1.0", "gnss_rate_hz = 2.0");
+        let seed = DEFAULT_SCENARIO_TOML.replace("seed = 20190613", "seed = 20190614");
+        assert_ne!(loaded(&value).fingerprint(), base.fingerprint());
+        assert_ne!(loaded(&seed).fingerprint(), base.fingerprint());
+    }
 }

@@ -167,3 +167,95 @@ fn syntax_error_has_a_line() {
     assert!(matches!(e, ScenarioError::Parse { .. }), "{e}");
     assert_eq!(e.line(), Some(2), "{e}");
 }
+
+/// A documented interval `in [lo, hi]` (either end may be open) in a comment.
+#[derive(Debug)]
+struct Interval {
+    lo: f64,
+    lo_closed: bool,
+    hi: f64,
+    hi_closed: bool,
+}
+
+/// The first numeric interval after "in " in `comment`, if there is one.
+fn documented_interval(comment: &str) -> Option<Interval> {
+    for (at, _) in comment.match_indices("in ") {
+        let rest = &comment[at + 3..];
+        let lo_closed = match rest.chars().next() {
+            Some('[') => true,
+            Some('(') => false,
+            _ => continue,
+        };
+        let Some(end) = rest.find([']', ')']) else { continue };
+        let hi_closed = rest.as_bytes()[end] == b']';
+        let mut ends = rest[1..end].split(',').map(|v| v.trim().parse::<f64>());
+        if let (Some(Ok(lo)), Some(Ok(hi)), None) = (ends.next(), ends.next(), ends.next()) {
+            return Some(Interval { lo, lo_closed, hi, hi_closed });
+        }
+    }
+    None
+}
+
+/// Bounds that cannot be reached alone because another field's rule applies first, each with
+/// that rule; the value just outside is still checked.
+const CROSS_FIELD: &[(&str, &str, &str)] = &[
+    ("time", "duration_s", "86400 s at 200 Hz is more IMU samples than the limit"),
+    ("filter", "acc_sigma_horizontal_m_s2", "the manoeuvring level must not be below the quiet one"),
+    ("filter", "manoeuvre_acc_sigma_m_s2", "the manoeuvring level must not be below the quiet one"),
+    ("errors.iono", "tid_wavelength_min_km", "the minimum must not exceed the maximum"),
+    ("errors.iono", "tid_period_min_s", "the minimum must not exceed the maximum"),
+    ("corrections", "window_s", "a shorter window than min_samples at 20 Hz, or a longer one than the run"),
+    ("channel.latency", "latency_s", "the warm-up plus the latency must leave epochs to analyse"),
+];
+
+/// The default scenario is also the schema's documentation: every range its comments state is
+/// the one `check`/`run` enforce. At each closed end the value is accepted, at each open end
+/// and just outside it is refused with an error naming the field; a stale "(> 0)" is refused.
+#[test]
+fn the_ranges_in_the_default_scenario_comments_are_the_enforced_ones() {
+    let text = default_text();
+    let mut table = String::new();
+    let mut checked = 0;
+    for line in text.lines() {
+        let t = line.trim();
+        if t.starts_with('[') {
+            table = t.trim_matches(['[', ']']).to_string();
+            continue;
+        }
+        let Some((assign, comment)) = t.split_once('#') else { continue };
+        let Some((key, value)) = assign.split_once('=') else { continue };
+        let (key, value) = (key.trim(), value.trim());
+        assert!(
+            !comment.contains("(> 0") && !comment.contains("(>= 0"),
+            "[{table}] {key}: state the range as an interval, not '{comment}'"
+        );
+        if value.parse::<f64>().is_err() {
+            continue;
+        }
+        let Some(iv) = documented_interval(comment) else { continue };
+        let at = |v: f64| {
+            let (edited, _) = edit(&text, &table, key, &format!("{key} = {v:e}"));
+            load(&edited)
+        };
+        let beyond = |b: f64, sign: f64| b + sign * if b == 0.0 { 1e-9 } else { b.abs() * 1e-3 };
+        let cross = CROSS_FIELD.iter().any(|(tb, k, _)| *tb == table && *k == key);
+        for (bound, closed, sign) in [(iv.lo, iv.lo_closed, -1.0), (iv.hi, iv.hi_closed, 1.0)] {
+            let Err(e) = at(beyond(bound, sign)) else {
+                panic!("[{table}] {key} = {} is outside its documented range, accepted", beyond(bound, sign))
+            };
+            assert!(
+                e.to_string().contains(key),
+                "[{table}] {key} outside its range: error '{e}' does not name it"
+            );
+            match (closed, at(bound)) {
+                (true, Err(e)) if !cross => {
+                    panic!("[{table}] {key} = {bound} documented valid, refused: {e}")
+                }
+                (false, Ok(_)) => panic!("[{table}] {key} = {bound} documented as an open end, accepted"),
+                _ => {}
+            }
+        }
+        checked += 1;
+    }
+    assert!(checked >= 60, "only {checked} documented ranges found");
+}
