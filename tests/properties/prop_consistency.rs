@@ -520,6 +520,9 @@ struct RowTap {
     t0: Option<estimator::types::time::GpsTime>,
 }
 
+/// One filter's run in [`consistency_rows`]: its name, what [`RowTap`] saw, its records.
+type TappedRun = (String, Vec<TapEpoch>, Vec<dgnss::run::EpochRecord>);
+
 /// One epoch as [`RowTap`] saw it.
 #[derive(Debug, Clone)]
 struct TapEpoch {
@@ -608,7 +611,7 @@ fn consistency_rows() {
         let case =
             Case { latency_s, mask_deg: 10.0, route, grade: Grade::Consumer, seed0: 100, age_states: false };
         let t0 = full_window_s() + case.latency_s;
-        let logs: Vec<Vec<(String, Vec<TapEpoch>, Vec<dgnss::run::EpochRecord>)>> = (0..RUNS)
+        let logs: Vec<Vec<TappedRun>> = (0..RUNS)
             .into_par_iter()
             .map(|i| {
                 let seed = case.seed0 + i;
