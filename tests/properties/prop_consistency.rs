@@ -38,7 +38,9 @@
 //! INS position 2.30, bound 1.56). Measured wall time: 32 s on the shared 2 cores
 //! (`time cargo test --release --test properties prop_consistency::`). The two-sided band, the fraction
 //! criterion and the NIS of both filters are the ignored test, with the measured values and
-//! the reasons in its ignore text. Parked, the GNSS/INS never leaves alignment (no heading
+//! the reasons in its ignore text; with the default settings (no correction-error states) the
+//! GNSS/INS's two-sided bands are asserted on fixed anchors
+//! ([`ins_default_settings_monte_carlo_nees_and_nis_inside_two_sided_95pct_band`]). Parked, the GNSS/INS never leaves alignment (no heading
 //! without motion), so it has no filter epochs there; nothing is asserted for it.
 
 use dgnss::run::{load_scenario, prepare, run_rover, Prepared, RunSpec};
