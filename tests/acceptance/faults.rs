@@ -203,6 +203,27 @@ fn fewer_than_four_satellites_for_60_s() {
     fault_case("sky-blockage.toml", 240.0, 300.0);
 }
 
+/// Inside the blockage (3 satellites: two DD code and two DD Doppler rows) the height is held by
+/// the road, not by the satellites: a car's manoeuvres are horizontal, so the PVA's
+/// manoeuvring mode leaves the vertical Singer noise at its quiet level, and the rows left
+/// fix the horizontal position. Inflating the vertical noise too let the PVA drift 45 m H and
+/// 88 m V in the 60 s (docs/findings.md); 5 m H / 10 m V is a lane and a storey, twice what
+/// is measured now.
+#[test]
+fn fewer_than_four_satellites_for_60_s_the_pva_stays_on_the_road() {
+    let sc = ScenarioFile::from_file(&path("sky-blockage.toml")).unwrap();
+    let r = run(sc);
+    for (f, name) in r.out.records.filters.iter().enumerate() {
+        let inside: Vec<_> =
+            r.out.records.records[f].iter().filter(|e| e.t_s >= 240.0 && e.t_s < 300.0).collect();
+        assert!(inside.len() >= 55, "{name}: {} epochs in the blockage", inside.len());
+        let h = inside.iter().map(|e| e.horizontal_m()).fold(0.0, f64::max);
+        let v = inside.iter().map(|e| e.err_ned_m[2].abs()).fold(0.0, f64::max);
+        eprintln!("{name} in the sky blockage: max H {h:.2} m, max |V| {v:.2} m");
+        assert!(h < 5.0 && v < 10.0, "{name}: max H {h:.2} m, max |V| {v:.2} m inside the blockage");
+    }
+}
+
 #[test]
 fn imu_gap_of_2_s() {
     fault_case("imu-gap.toml", 240.0, 242.0);

@@ -252,6 +252,9 @@ pub struct PvaFilter {
     mode: gnss_step::ManoeuvreMode,
     phi: DMatrix<f64>,
     q: DMatrix<f64>,
+    /// The horizontal part of the last interval's [p, v, a] noise, which the manoeuvring mode
+    /// inflates (`jerk_psd_ecef`).
+    q_manoeuvre: DMatrix<f64>,
     /// Cached single-axis discretization for the last dt.
     disc: Option<(f64, Matrix3<f64>, Matrix3<f64>)>,
     guard: RejectionGuard,
@@ -271,6 +274,7 @@ impl PvaFilter {
             mode: gnss_step::ManoeuvreMode::default(),
             phi: DMatrix::zeros(0, 0),
             q: DMatrix::zeros(0, 0),
+            q_manoeuvre: DMatrix::zeros(0, 0),
             disc: None,
             guard: RejectionGuard::new(cfg.max_rejection_epochs),
             consensus: StartConsensus::new(
@@ -324,17 +328,25 @@ impl PvaFilter {
         MP + self.biases.n_states()
     }
 
-    /// ECEF jerk PSD matrix Q_c at the current position.
-    fn jerk_psd_ecef(&self) -> Matrix3<f64> {
+    /// ECEF jerk PSD matrices at the current position: Q_c, and its horizontal part
+    /// Cᵀ diag(q_h, q_h, 0) C, the part a manoeuvre inflates. A car brakes and turns in the
+    /// road plane; its vertical acceleration follows the road profile (grade changes) whatever
+    /// the driver does, so the manoeuvring mode leaves q_v at its quiet level. Inflating it
+    /// too let a coasting PVA drift by the 400× vertical noise wherever too few satellites
+    /// pinned the height (issue 18's sky blockage).
+    fn jerk_psd_ecef(&self) -> (Matrix3<f64>, Matrix3<f64>) {
         let pos = self.pos_m();
         let c = pos.to_geodetic().rot_ned_from_ecef();
-        let d = Matrix3::from_diagonal(&Vector3::new(
-            self.cfg.acc_psd_horizontal_m2_s5,
-            self.cfg.acc_psd_horizontal_m2_s5,
-            self.cfg.acc_psd_vertical_m2_s5,
-        ));
-        let q = c.transpose() * d * c;
-        0.5 * (q + q.transpose())
+        let rotate = |v: f64| {
+            let d = Matrix3::from_diagonal(&Vector3::new(
+                self.cfg.acc_psd_horizontal_m2_s5,
+                self.cfg.acc_psd_horizontal_m2_s5,
+                v,
+            ));
+            let q = c.transpose() * d * c;
+            0.5 * (q + q.transpose())
+        };
+        (rotate(self.cfg.acc_psd_vertical_m2_s5), rotate(0.0))
     }
 
     /// Time propagation over `dt_s` (eq. 22–23).
@@ -348,13 +360,16 @@ impl PvaFilter {
                 (phi1, q1)
             }
         };
-        let qc = self.jerk_psd_ecef();
+        let (qc, qc_h) = self.jerk_psd_ecef();
         if self.phi.shape() != (n, n) || self.q.shape() != (n, n) {
             self.phi = DMatrix::zeros(n, n);
             self.q = DMatrix::zeros(n, n);
         } else {
             self.phi.fill(0.0);
             self.q.fill(0.0);
+        }
+        if self.q_manoeuvre.shape() != (MP, MP) {
+            self.q_manoeuvre = DMatrix::zeros(MP, MP);
         }
         // PVA block: Φ = Φ₁ ⊗ I₃, Q = Q₁ ⊗ Q_c (blocks i, j ∈ {p, v, a}).
         for bi in 0..3 {
@@ -363,6 +378,7 @@ impl PvaFilter {
                     self.phi[(3 * bi + ax, 3 * bj + ax)] = phi1[(bi, bj)];
                     for ay in 0..3 {
                         self.q[(3 * bi + ax, 3 * bj + ay)] = q1[(bi, bj)] * qc[(ax, ay)];
+                        self.q_manoeuvre[(3 * bi + ax, 3 * bj + ay)] = q1[(bi, bj)] * qc_h[(ax, ay)];
                     }
                 }
             }
@@ -413,6 +429,7 @@ impl PvaFilter {
         }
         self.disc = None;
         self.q = DMatrix::zeros(0, 0);
+        self.q_manoeuvre = DMatrix::zeros(0, 0);
         self.t = Some(epoch.t);
         self.guard.reset();
         Ok(fix.excluded)
@@ -431,14 +448,14 @@ impl PvaFilter {
     /// The shared GNSS step, then x += δx.
     fn measurement_update(&mut self, epoch: &GnssEpoch, adapt: bool) -> Result<GnssUpdate, FilterError> {
         let antenna = self.antenna_prior();
-        // The Singer model's [p, v, a] noise is what a manoeuvre inflates.
+        // The Singer model's horizontal [p, v, a] noise is what a manoeuvre inflates.
         let upd = gnss_step::update_with_process_noise(
             epoch,
             &antenna,
             &mut self.biases,
             &mut self.p,
             &self.cfg.step,
-            (&self.q, MP, adapt),
+            (&self.q_manoeuvre, MP, adapt),
             &mut self.mode,
             &mut self.ws,
         )?;
