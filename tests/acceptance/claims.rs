@@ -361,7 +361,7 @@ fn latency_claim(filter: &str) {
 /// until the world's Doppler gained the atmosphere's rate; seed 9012's tail is the rover's code
 /// multipath, not that rate (figures in `docs/findings.md`).
 #[test]
-#[ignore = "fails by 0.2 % in 1 of 16 seeds: % within 1 m H min 97.77 (seed 9012), mean 99.65, max 100 (V 100 % in every seed; measured on 5a3fe27, mean 99.73 before its Doppler sigma0 of 0.0191 m/s). Seed 9012's epochs over 1 m are one stretch, 1194-1235 s, where both filters are 0.9-1.0 m north (sigma_N 0.31 m): the rover's code multipath on several satellites at once (G01 at 16 deg -2.2 m DD, G27, G22; 1.5-1.9 sigma of the world's own model), which puts the measurements at the truth 1.17 m north under the filters' weights (rover part 0.93 m); the Doppler's atmosphere-rate mismatch moves it 0.3 mm/s. An honest 3-sigma excursion, not an estimator defect (seed 9012 with the rover code multipath off: 100 %; examples/dd_north_budget, docs/findings.md)"]
+#[ignore = "fails by 0.2 % in 1 of 16 seeds: % within 1 m H min 97.77 (seed 9012), mean 99.65, max 100 (V 100 % in every seed; measured on 5a3fe27 and 4c6c7b4, mean 99.73 before the Doppler sigma0 of 0.0191 m/s). Seed 9012's epochs over 1 m are one stretch, 1194-1235 s, where both filters are 0.9-1.0 m north (sigma_N 0.31 m): the rover's code multipath on several satellites at once (G01 at 16 deg -2.2 m DD, G27, G22; 1.5-1.9 sigma of the world's own model), which puts the measurements at the truth 1.17 m north under the filters' weights (rover part 0.93 m); the Doppler's atmosphere-rate mismatch moves it 0.3 mm/s. An honest 3-sigma excursion, not an estimator defect (seed 9012 with the rover code multipath off: 100 %; examples/dd_north_budget, docs/findings.md)"]
 fn ins_consumer_imu_latency_0_at_least_98pct_within_1m_horizontal_and_95pct_within_2m_vertical() {
     percent_claim("INS", 98.0, 95.0);
 }
@@ -425,7 +425,7 @@ fn ins_latency_up_to_500s_mean_plus_1sigma_horizontal_below_1m() {
 /// while the INS waited for a stop to level, is now 0.27 m (mean) and 0.59 m (p95) better
 /// than PVA with the in-motion levelling.
 #[test]
-#[ignore = "claim fails on honest data since the PVA survives manoeuvres (issue 14): PVA - INS mean H per seed at l = 0 from -0.112 to +0.067 m (PVA better in 4 of 16 seeds: 9000, 9003, 9006, 9012; seed means INS 0.337 m, PVA 0.340 m; measured on 5a3fe27), similar at 120/300/500 s (two-mode PVA; with the earlier one-mode PVA and decade inflation -0.067 to +0.112 m, INS 0.328, PVA 0.364). Reason: with the light-time factor and the two-mode motion model the PVA no longer loses metres at U-turns; on straight cruising both are limited by the same rover code multipath, which the INS's land-vehicle constraints (non-holonomic on, ZUPT optional) do not reach: they measured neutral within 1 cm (docs/findings.md)"]
+#[ignore = "claim fails on honest data since the PVA survives manoeuvres (issue 14): PVA - INS mean H per seed at l = 0 from -0.125 to +0.070 m (PVA better in 4 of 16 seeds: 9000, 9003, 9006, 9012; seed means INS 0.337 m, PVA 0.340 m; measured on 4c6c7b4), similar at 120/300/500 s (two-mode PVA; with the earlier one-mode PVA and decade inflation -0.067 to +0.112 m, INS 0.328, PVA 0.364). Reason: with the light-time factor and the two-mode motion model the PVA no longer loses metres at U-turns; on straight cruising both are limited by the same rover code multipath, which the INS's land-vehicle constraints (non-holonomic on, ZUPT optional) do not reach: they measured neutral within 1 cm (docs/findings.md)"]
 fn ins_better_than_pva_on_identical_data() {
     let mut msgs = Vec::new();
     let mut bad = Vec::new();
@@ -493,7 +493,7 @@ fn line_fit_corrections_better_than_rtcm_style_baseline_at_latency_300s_and_more
 
 /// The seed's claim at ℓ = 120 s, raw base code as above.
 #[test]
-#[ignore = "fails on honest data since the two-mode PVA (issue 14): at l = 120 s seed-mean H line fit 0.368 m vs RTCM-style 0.382 m (5a3fe27), but the line fit better in only 9/16 seeds (needs 12; 12/16 at an earlier state of the filter, docs/findings.md). The difference of the two kinds' 120 s extrapolation errors in position (0.014 m in the seed mean) is now smaller than the seed-to-seed spread of the rover multipath error; not isolated further. At 300 s (16/16) and 500 s (15/16) the claim holds"]
+#[ignore = "fails on honest data since the two-mode PVA (issue 14): at l = 120 s seed-mean H line fit 0.369 m vs RTCM-style 0.382 m (4c6c7b4), but the line fit better in only 9/16 seeds (needs 12; 12/16 at an earlier state of the filter, docs/findings.md). The difference of the two kinds' 120 s extrapolation errors in position (0.014 m in the seed mean) is now smaller than the seed-to-seed spread of the rover multipath error; not isolated further. At 300 s (16/16) and 500 s (15/16) the claim holds"]
 fn line_fit_better_than_rtcm_style_at_latency_120s() {
     let (ok, msgs) = line_fit_beats_rtcm(true, &RTCM_LATENCIES_S[..1]);
     assert!(ok, "{msgs:#?}");
