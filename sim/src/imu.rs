@@ -576,7 +576,8 @@ pub fn true_increments<T: Trajectory + ?Sized>(
     (Body(dth), Body(dv))
 }
 
-/// Generator of the rover's IMU output: true increments of a trajectory at a fixed rate,
+/// Generator of the rover's IMU output: true increments of a trajectory at a fixed rate (one
+/// trajectory evaluation per sample where the motion is smooth, see `true_sample`),
 /// aligned with the trajectory start (sample k covers `[start + (k−1)T, start + kT]`, so with
 /// T = 5 ms every 200th sample ends on a 1 Hz GNSS epoch if the start is on one), and the
 /// measured ones from an [`ImuErrorModel`].
@@ -588,6 +589,17 @@ pub struct ImuSimulator<'a, T: Trajectory + ?Sized, R: Rng> {
     model: ImuErrorModel,
     rng: R,
     next_k: i64,
+    /// The inertial truth at the midpoints of the last samples, slot `k mod 3` for sample k:
+    /// each midpoint serves three consecutive samples of [`ImuSimulator::true_sample`].
+    mids: [Option<Midpoint>; 3],
+}
+
+/// The ideal gyro and accelerometer outputs `ω_ib^b`, `f^b` at the midpoint of sample `k`.
+#[derive(Debug, Clone, Copy)]
+struct Midpoint {
+    k: i64,
+    omega_ib_b_rad_s: nalgebra::Vector3<f64>,
+    f_ib_b_m_s2: nalgebra::Vector3<f64>,
 }
 
 /// A true IMU sample and its measured (corrupted) counterpart.
@@ -620,7 +632,54 @@ impl<'a, T: Trajectory + ?Sized, R: Rng> ImuSimulator<'a, T, R> {
         }
         let dt_ns = period_ns.round() as i64;
         let model = ImuErrorModel::new(spec, dt_ns as f64 * 1e-9, &mut rng)?;
-        Ok(Self { traj, bps: traj.breakpoints_s(), dt_ns, model, rng, next_k: 1 })
+        Ok(Self { traj, bps: traj.breakpoints_s(), dt_ns, model, rng, next_k: 1, mids: [None; 3] })
+    }
+
+    /// Route time `k` periods after the start (the end of sample `k`'s interval), s.
+    fn tau_s(&self, k: i64) -> f64 {
+        (k * self.dt_ns) as f64 * 1e-9
+    }
+
+    /// The ideal sensor outputs at the midpoint of sample `k` (evaluated once, then cached).
+    fn midpoint(&mut self, k: i64) -> Midpoint {
+        let slot = k.rem_euclid(3) as usize;
+        if let Some(m) = self.mids[slot].filter(|m| m.k == k) {
+            return m;
+        }
+        let st = self.traj.state_at_offset_s(0.5 * (self.tau_s(k - 1) + self.tau_s(k)));
+        let m = Midpoint { k, omega_ib_b_rad_s: st.omega_ib_b_rad_s().0, f_ib_b_m_s2: st.f_ib_b_m_s2().0 };
+        self.mids[slot] = Some(m);
+        m
+    }
+
+    /// True increments `(Δθ, Δv)` of sample `k` over `[tau0_s, tau1_s]`.
+    ///
+    /// Where the motion is smooth over the sample and its two neighbours (no breakpoint of
+    /// the trajectory within one period of the interval, and inside the route), the
+    /// interval average of an integrand g is the midpoint value plus the midpoint rule's
+    /// leading error term, `ḡ = g_k + T² g″/24 + T⁴ g⁗/1920 + …` (Taylor expansion about the
+    /// midpoint), with `T² g″` from the central second difference of the neighbouring
+    /// samples' midpoints, `g_{k−1} − 2g_k + g_{k+1} = T² g″ + T⁴ g⁗/12 + …`. The integral's
+    /// error is then `−17 T⁵ g⁗/5760`, fourth order like two-point Gauss–Legendre, for one
+    /// trajectory evaluation per sample instead of four (each midpoint serves three
+    /// samples). Elsewhere (the few samples near a breakpoint, and trajectories whose
+    /// breakpoints are denser than the samples, e.g. a recorded motion) the four-point
+    /// Gauss–Legendre of [`true_increments`] on each smooth piece.
+    fn true_sample(&mut self, k: i64, tau0_s: f64, tau1_s: f64) -> (Body, Body) {
+        let t_s = tau1_s - tau0_s;
+        let (lo, hi) = (tau0_s - t_s, tau1_s + t_s);
+        let smooth = lo >= 0.0
+            && hi <= self.traj.duration_s()
+            && self.bps.partition_point(|&b| b < lo) == self.bps.partition_point(|&b| b <= hi);
+        if !smooth {
+            return true_increments(self.traj, &self.bps, tau0_s, tau1_s);
+        }
+        let (prev, mid, next) = (self.midpoint(k - 1), self.midpoint(k), self.midpoint(k + 1));
+        let average = |g: fn(&Midpoint) -> nalgebra::Vector3<f64>| {
+            let second_difference = g(&prev) - 2.0 * g(&mid) + g(&next);
+            t_s * (g(&mid) + second_difference / 24.0)
+        };
+        (Body(average(|m| m.omega_ib_b_rad_s)), Body(average(|m| m.f_ib_b_m_s2)))
     }
 
     /// Sample period, s.
@@ -632,13 +691,13 @@ impl<'a, T: Trajectory + ?Sized, R: Rng> ImuSimulator<'a, T, R> {
     pub fn next_pair(&mut self) -> Option<ImuPair> {
         let k = self.next_k;
         let dt_s = self.dt_s();
-        let tau1 = (k * self.dt_ns) as f64 * 1e-9;
+        let tau1 = self.tau_s(k);
         if tau1 > self.traj.duration_s() + 1e-12 {
             return None;
         }
         self.next_k += 1;
-        let tau0 = ((k - 1) * self.dt_ns) as f64 * 1e-9;
-        let (dth, dv) = true_increments(self.traj, &self.bps, tau0, tau1);
+        let tau0 = self.tau_s(k - 1);
+        let (dth, dv) = self.true_sample(k, tau0, tau1);
         let t = GpsTime::from_nanos(self.traj.start().nanos() + k * self.dt_ns);
         let truth = ImuSample { t, dt_s, delta_theta_b_rad: dth, delta_v_b_m_s: dv };
         let accel_bias_m_s2 = self.model.accel_bias_m_s2();
@@ -855,6 +914,62 @@ mod tests {
             split += usize::from(bps.iter().any(|&t| a < t && t < b));
         }
         assert!(split > bps.len(), "{split} intervals contain a breakpoint");
+    }
+
+    #[test]
+    fn midpoint_truth_matches_gauss_legendre_far_below_the_sensor_noise() {
+        // Every sample of two default routes: the simulator's true increments against the
+        // four-point Gauss-Legendre of `true_increments` on each smooth piece (the method
+        // the midpoint rule replaced; its own error is ~T^9 g^(8), nothing at this scale).
+        // Scale of what matters: the ADIS16360's white noise over one 5 ms sample is
+        // N sqrt(T) = 2.6e-4 m/s (velocity random walk) and 4.1e-5 rad (angle random walk).
+        use crate::trajectory::street::{RouteConfig, StreetTrajectory};
+        let spec = ImuSpec::adis16360();
+        let (vrw_m_s, arw_rad) = (spec.accel.white_n * 0.005f64.sqrt(), spec.gyro.white_n * 0.005f64.sqrt());
+        for seed in [3, 5] {
+            let start = GpsTime::from_week_tow(2000, 0.0);
+            let route =
+                StreetTrajectory::new(start, &RouteConfig::default(), &mut ChaCha8Rng::seed_from_u64(seed))
+                    .unwrap();
+            let bps = route.breakpoints_s();
+            let sim = ImuSimulator::new(&route, &ImuSpec::error_free(), 200.0, ChaCha8Rng::seed_from_u64(1))
+                .unwrap();
+            let (mut max_dv, mut max_dth, mut max_plain_dv) = (0.0f64, 0.0f64, 0.0f64);
+            let (mut sum_dv, mut sum_dth) = (nalgebra::Vector3::zeros(), nalgebra::Vector3::zeros());
+            let (mut n, mut changed) = (0i64, 0usize);
+            for p in sim {
+                n += 1;
+                let (tau0, tau1) = (((n - 1) * 5_000_000) as f64 * 1e-9, (n * 5_000_000) as f64 * 1e-9);
+                let (dth, dv) = true_increments(&route, &bps, tau0, tau1);
+                let (e_th, e_v) = (p.truth.delta_theta_b_rad.0 - dth.0, p.truth.delta_v_b_m_s.0 - dv.0);
+                max_dv = max_dv.max(e_v.amax());
+                max_dth = max_dth.max(e_th.amax());
+                sum_dv += e_v;
+                sum_dth += e_th;
+                changed += usize::from(e_v != nalgebra::Vector3::zeros());
+                let plain = route.state_at_offset(0.5 * (tau0 + tau1)).f_ib_b_m_s2().0 * (tau1 - tau0);
+                max_plain_dv = max_plain_dv.max((plain - dv.0).amax());
+            }
+            println!(
+                "seed {seed}: {n} samples, {changed} by the midpoint rule; max |error| per sample \
+                 dv {max_dv:.2e} m/s, dtheta {max_dth:.2e} rad; summed over the route dv {:.2e} m/s, \
+                 dtheta {:.2e} rad; the plain midpoint rule's dv {max_plain_dv:.2e} m/s",
+                sum_dv.amax(),
+                sum_dth.amax()
+            );
+            assert!(n as f64 >= 1800.0 * 200.0);
+            assert!(
+                changed as f64 > 0.99 * n as f64,
+                "the midpoint rule serves most samples: {changed} of {n}"
+            );
+            // Per sample 1e-7 of one sample's noise (measured: 3e-8 and 5e-9 of it); summed
+            // over the route, i.e. the velocity and attitude drift it causes, 1e-5 of one
+            // sample's noise (measured: 7e-7 and 6e-7, mostly rounding). The plain midpoint
+            // rule (T^3 g''/24 per sample) fails the first bound.
+            assert!(max_dv < 1e-7 * vrw_m_s && max_dth < 1e-7 * arw_rad, "{max_dv:e} m/s, {max_dth:e} rad");
+            assert!(sum_dv.amax() < 1e-5 * vrw_m_s && sum_dth.amax() < 1e-5 * arw_rad);
+            assert!(max_plain_dv > 1e-7 * vrw_m_s, "{max_plain_dv:e} m/s");
+        }
     }
 
     #[test]
