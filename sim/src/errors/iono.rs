@@ -47,7 +47,7 @@
 //! frozen in the Earth-fixed frame apart from its own time variation; the carrier sees −I
 //! (phase advance) and the Doppler omits the ionospheric rate (≲ 1 cm/s).
 
-use super::tropo::horizontal_offset_km;
+use super::tropo::OffsetOrigin;
 use super::{in_range, ParamError};
 use estimator::models::atmosphere::{klobuchar_terms, KlobucharParams};
 use estimator::types::frames::{wgs84, Geodetic};
@@ -187,7 +187,64 @@ impl Wave {
         let arg = self.k_north_rad_per_km * dn_km + self.k_east_rad_per_km * de_km
             - self.omega_rad_per_s * t_s
             + self.phase_rad;
-        self.amplitude_m * arg.cos()
+        self.amplitude_m * cos_wave(arg)
+    }
+}
+
+/// π/2 in three 33-bit parts (the constants `pio2_1`, `pio2_2`, `pio2_3` of fdlibm's
+/// `__ieee754_rem_pio2`, Sun Microsystems 1993; written here in their shortest round-trip
+/// form, the same doubles): `n·PIO2_1` and `n·PIO2_2` are exact for |n| < 2^20.
+const PIO2_1: f64 = 1.570_796_326_734_125_6;
+const PIO2_2: f64 = 6.077_100_506_303_966e-11;
+const PIO2_3: f64 = 2.022_266_248_711_166_5e-21;
+/// Largest |x| [`cos_wave`] reduces itself (n < 2^16); beyond it the library's cosine.
+const COS_WAVE_MAX_ARG: f64 = 1e5;
+
+/// cos x for the waves' phases, within 2.3e-16 (one unit in the last place of 1) of the
+/// library's `cos` (test `wave_cosine_is_the_library_cosine_to_a_few_ulps`), i.e. below
+/// 1e-16 m of delay per wave. A delay takes 40 cosines and an observation three delays (the
+/// carrier rate's ±0.5 s): about 4 million per default run, with the library's cosine more
+/// than half of the ionosphere truth's time in a profile of `dgnss run`. Cody–Waite reduction
+/// `x = n·π/2 + r`, |r| ≤ π/4 (Cody & Waite, *Software Manual for the Elementary Functions*,
+/// 1980, ch. 8), then the Taylor series of cos r or sin r to the r¹⁶ / r¹⁷ term: the
+/// remainder |r|¹⁸/18! < 3e-18.
+fn cos_wave(x: f64) -> f64 {
+    const C: [f64; 8] = [
+        -1.0 / 2.0,
+        1.0 / 24.0,
+        -1.0 / 720.0,
+        1.0 / 40_320.0,
+        -1.0 / 3_628_800.0,
+        1.0 / 479_001_600.0,
+        -1.0 / 87_178_291_200.0,
+        1.0 / 20_922_789_888_000.0,
+    ];
+    const S: [f64; 8] = [
+        -1.0 / 6.0,
+        1.0 / 120.0,
+        -1.0 / 5_040.0,
+        1.0 / 362_880.0,
+        -1.0 / 39_916_800.0,
+        1.0 / 6_227_020_800.0,
+        -1.0 / 1_307_674_368_000.0,
+        1.0 / 355_687_428_096_000.0,
+    ];
+    // NaN and huge phases (not met with the configured periods and spans) go to the library.
+    if x.is_nan() || x.abs() > COS_WAVE_MAX_ARG {
+        return x.cos();
+    }
+    let n = (x * std::f64::consts::FRAC_2_PI).round();
+    let r = ((x - n * PIO2_1) - n * PIO2_2) - n * PIO2_3;
+    let z = r * r;
+    let horner = |c: &[f64; 8]| c.iter().rev().fold(0.0, |acc, &ck| acc * z + ck);
+    let cos_r = || 1.0 + z * horner(&C);
+    let sin_r = || r + r * z * horner(&S);
+    // |n| ≤ 63 662: exact in i64; the quadrant is n mod 4.
+    match (n as i64).rem_euclid(4) {
+        0 => cos_r(),
+        1 => -sin_r(),
+        2 => -cos_r(),
+        _ => sin_r(),
     }
 }
 
@@ -223,7 +280,8 @@ pub struct IonoDelay {
 pub struct IonoTruth {
     cfg: IonoTruthConfig,
     klobuchar: KlobucharParams,
-    reference: Geodetic,
+    /// The reference point (its ground point: the offsets are taken at zero height).
+    origin: OffsetOrigin,
     epoch: GpsTime,
     scale_error: f64,
     field: Vec<Wave>,
@@ -271,7 +329,8 @@ impl IonoTruth {
                 }
             })
             .collect();
-        Ok(Self { cfg, klobuchar, reference, epoch, scale_error, field, tids })
+        let origin = OffsetOrigin::new(&Geodetic { h_m: 0.0, ..reference });
+        Ok(Self { cfg, klobuchar, origin, epoch, scale_error, field, tids })
     }
 
     /// The drawn scale error s.
@@ -297,7 +356,7 @@ impl IonoTruth {
         let k = klobuchar_terms(&self.klobuchar, t, rx, az_rad, el_rad);
         let ipp = pierce_point(rx, az_rad, el_rad, self.cfg.shell_height_m);
         let ground = Geodetic { h_m: 0.0, ..ipp };
-        let (dn_km, de_km) = horizontal_offset_km(&Geodetic { h_m: 0.0, ..self.reference }, &ground);
+        let (dn_km, de_km) = self.origin.offset_km(&ground);
         let vertical = self.vertical_residual_m(t, dn_km, de_km);
         let m = thin_shell_slant_factor(el_rad, self.cfg.shell_height_m);
         let slant_m = ((1.0 + self.scale_error) * k.slant_delay_m + m * vertical).max(0.0);
@@ -308,7 +367,9 @@ impl IonoTruth {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::errors::tropo::horizontal_offset_km;
     use crate::rng::stream;
+    use rand::SeedableRng;
 
     #[test]
     fn pierce_point_at_zenith_is_overhead_and_moves_toward_the_satellite() {
@@ -382,5 +443,93 @@ mod tests {
         }
         let ratio = (num / den).sqrt();
         assert!((0.25..0.75).contains(&ratio), "{ratio}");
+    }
+
+    #[test]
+    fn wave_cosine_is_the_library_cosine_to_a_few_ulps() {
+        // Phases over the whole reduced range (log-uniform magnitudes 1e-8..1e5, both signs),
+        // next to multiples of π/4 and π/2 (the quadrant edges), and the special values.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(16);
+        let mut xs: Vec<f64> = (0..400_000)
+            .map(|_| {
+                let x = 10f64.powf(rng.random_range(-8.0..5.0));
+                if rng.random::<bool>() {
+                    x
+                } else {
+                    -x
+                }
+            })
+            .collect();
+        for k in -4000..=4000 {
+            let edge = f64::from(k) * std::f64::consts::FRAC_PI_4;
+            xs.extend([edge, edge.next_up(), edge.next_down(), edge + 1e-9, edge - 1e-9]);
+        }
+        xs.extend([0.0, -0.0, COS_WAVE_MAX_ARG, -COS_WAVE_MAX_ARG, 63_661.977_236_758_13]);
+        let mut worst = 0.0f64;
+        for &x in &xs {
+            let d = (cos_wave(x) - x.cos()).abs();
+            assert!(d <= 2.3e-16, "x = {x:e}: {} vs {}", cos_wave(x), x.cos());
+            worst = worst.max(d);
+        }
+        println!("max |cos_wave − cos| = {worst:.2e} over {} phases", xs.len());
+        // Beyond the reduced range and for non-finite phases: the library's own.
+        for x in [2e5, -1e12, f64::INFINITY, f64::NAN] {
+            assert_eq!(cos_wave(x).to_bits(), x.cos().to_bits(), "{x}");
+        }
+    }
+
+    #[test]
+    fn delay_with_the_wave_cosine_equals_the_library_one_below_a_nanometre() {
+        // The default scenario's field (several seeds) over a day and pierce points up to
+        // 1500 km away, against the same sum with the library's cosine: the difference must
+        // stay below 1e-9 m (a nanometre, vs the millimetre carrier noise).
+        let rx = Geodetic::from_deg(33.97, -117.33, 250.0);
+        let t0 = GpsTime::from_calendar(2026, 3, 20, 20, 0, 0.0);
+        let mut worst = 0.0f64;
+        for seed in 0..6 {
+            let truth = IonoTruth::new(
+                IonoTruthConfig::default(),
+                KlobucharParams::RTKLIB_DEFAULT,
+                rx,
+                t0,
+                &mut stream(seed, "iono/init"),
+            )
+            .unwrap();
+            for i in 0..2000 {
+                let t_s = 43.2 * f64::from(i);
+                let (dn, de) = (1500.0 * (0.37 * f64::from(i)).sin(), 1500.0 * (0.23 * f64::from(i)).cos());
+                let library: f64 = truth
+                    .field
+                    .iter()
+                    .chain(&truth.tids)
+                    .map(|w| {
+                        let arg = w.k_north_rad_per_km * dn + w.k_east_rad_per_km * de
+                            - w.omega_rad_per_s * t_s
+                            + w.phase_rad;
+                        w.amplitude_m * arg.cos()
+                    })
+                    .sum();
+                let d = (truth.vertical_residual_m(t0.add_seconds(t_s), dn, de) - library).abs();
+                worst = worst.max(d);
+            }
+        }
+        println!("max |vertical residual difference| = {worst:.2e} m");
+        assert!(worst < 1e-9, "{worst} m");
+    }
+
+    #[test]
+    fn offsets_from_the_cached_origin_equal_the_plain_function_bit_for_bit() {
+        let rx = Geodetic::from_deg(33.97, -117.33, 250.0);
+        let origin = OffsetOrigin::new(&rx);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..20_000 {
+            let p = Geodetic {
+                lat_rad: rx.lat_rad + rng.random_range(-0.3..0.3),
+                lon_rad: rx.lon_rad + rng.random_range(-7.0..7.0),
+                h_m: rng.random_range(0.0..400e3),
+            };
+            let (a, b) = (origin.offset_km(&p), horizontal_offset_km(&rx, &p));
+            assert_eq!((a.0.to_bits(), a.1.to_bits()), (b.0.to_bits(), b.1.to_bits()), "{p:?}");
+        }
     }
 }

@@ -122,6 +122,7 @@ pub fn do229_mapping(el_rad: f64) -> f64 {
 pub struct TropoTruth {
     cfg: TropoTruthConfig,
     reference: Geodetic,
+    origin: OffsetOrigin,
     pressure_offset_hpa: f64,
     temperature_offset_k: f64,
     z0: SmoothGaussMarkov,
@@ -153,6 +154,7 @@ impl TropoTruth {
         Ok(Self {
             cfg,
             reference,
+            origin: OffsetOrigin::new(&reference),
             pressure_offset_hpa,
             temperature_offset_k,
             z0: SmoothGaussMarkov::stationary(cfg.zwd_residual_tau_s, cfg.zwd_residual_sigma_m, rng)?,
@@ -184,7 +186,7 @@ impl TropoTruth {
     pub fn delay(&self, rx: &Geodetic, el_rad: f64) -> TropoDelay {
         let met = self.meteo(rx.h_m);
         let zhd_m = saastamoinen_zhd_m(met.pressure_hpa, rx.lat_rad, rx.h_m.max(0.0));
-        let (dn_km, de_km) = horizontal_offset_km(&self.reference, rx);
+        let (dn_km, de_km) = self.origin.offset_km(rx);
         let resid = (self.z0.value() + self.grad_n.value() * dn_km + self.grad_e.value() * de_km)
             * (-(rx.h_m - self.reference.h_m) / WET_SCALE_HEIGHT_M).exp();
         let zwd_m = (saastamoinen_zwd_m(met.temperature_k, met.vapour_pressure_hpa) + resid).max(0.0);
@@ -196,11 +198,41 @@ impl TropoTruth {
 /// North and east offsets of `p` from `reference` along the ellipsoid, km (small-area
 /// approximation with the reference's radii of curvature).
 pub fn horizontal_offset_km(reference: &Geodetic, p: &Geodetic) -> (f64, f64) {
-    let dn = (p.lat_rad - reference.lat_rad) * reference.meridian_radius_m();
-    let dlon = (p.lon_rad - reference.lon_rad + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
-        - std::f64::consts::PI;
-    let de = dlon * reference.prime_vertical_radius_m() * reference.lat_rad.cos();
-    (dn * 1e-3, de * 1e-3)
+    OffsetOrigin::new(reference).offset_km(p)
+}
+
+/// The reference point of [`horizontal_offset_km`] with its radii of curvature and cos φ
+/// computed once: the atmosphere truths take an offset at every delay (three per
+/// observation), always from the same point. Same operations, same bits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OffsetOrigin {
+    lat_rad: f64,
+    lon_rad: f64,
+    meridian_radius_m: f64,
+    prime_vertical_radius_m: f64,
+    cos_lat: f64,
+}
+
+impl OffsetOrigin {
+    /// The origin at `reference`.
+    pub fn new(reference: &Geodetic) -> Self {
+        Self {
+            lat_rad: reference.lat_rad,
+            lon_rad: reference.lon_rad,
+            meridian_radius_m: reference.meridian_radius_m(),
+            prime_vertical_radius_m: reference.prime_vertical_radius_m(),
+            cos_lat: reference.lat_rad.cos(),
+        }
+    }
+
+    /// North and east offsets of `p` from the origin, km ([`horizontal_offset_km`]).
+    pub fn offset_km(&self, p: &Geodetic) -> (f64, f64) {
+        let dn = (p.lat_rad - self.lat_rad) * self.meridian_radius_m;
+        let dlon = (p.lon_rad - self.lon_rad + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        let de = dlon * self.prime_vertical_radius_m * self.cos_lat;
+        (dn * 1e-3, de * 1e-3)
+    }
 }
 
 #[cfg(test)]
