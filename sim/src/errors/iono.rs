@@ -236,16 +236,21 @@ fn cos_wave(x: f64) -> f64 {
     let n = (x * std::f64::consts::FRAC_2_PI).round();
     let r = ((x - n * PIO2_1) - n * PIO2_2) - n * PIO2_3;
     let z = r * r;
-    let horner = |c: &[f64; 8]| c.iter().rev().fold(0.0, |acc, &ck| acc * z + ck);
-    let cos_r = || 1.0 + z * horner(&C);
-    let sin_r = || r + r * z * horner(&S);
-    // |n| ≤ 63 662: exact in i64; the quadrant is n mod 4.
-    match (n as i64).rem_euclid(4) {
-        0 => cos_r(),
-        1 => -sin_r(),
-        2 => -cos_r(),
-        _ => sin_r(),
+    // Both series side by side and the quadrant chosen without a branch: the quadrants of
+    // the waves' phases are random, and a mispredicted branch per wave cost more than the
+    // second polynomial.
+    let (mut pc, mut ps) = (C[7], S[7]);
+    for k in (0..7).rev() {
+        pc = pc * z + C[k];
+        ps = ps * z + S[k];
     }
+    let (cos_r, sin_r) = (1.0 + z * pc, r + r * z * ps);
+    // x = n·π/2 + r, |n| ≤ 63 662 (exact in i64): cos x = cos r, −sin r, −cos r, sin r for
+    // n ≡ 0, 1, 2, 3 (mod 4) (two's complement: the low bits are n mod 4 for negative n too);
+    // the sign flips for n ≡ 1, 2, i.e. where bit 1 of n + 1 is set.
+    let q = n as i64 as u64;
+    let v = if q & 1 == 1 { sin_r } else { cos_r };
+    f64::from_bits(v.to_bits() ^ ((q.wrapping_add(1) & 2) << 62))
 }
 
 /// Thin-shell slant factor M(E) = 1/√(1 − (R_e cos E/(R_e + h))²).
