@@ -48,79 +48,102 @@ pub fn taylor<const N: usize>(
     order: usize,
 ) -> (SMatrix<f64, N, N>, SMatrix<f64, N, N>) {
     let fdt = f * dt_s;
-    let sparse = SparseFactor::new(&fdt);
+    let right = SparseFactor::new(&fdt);
+    // F A = (Aᵀ Fᵀ)ᵀ term by term (the same products in the same order), so the left
+    // product is a right product with Fᵀ over contiguous columns.
+    let right_t = SparseFactor::new(&fdt.transpose());
     let mut phi = SMatrix::<f64, N, N>::identity();
     let mut term = SMatrix::<f64, N, N>::identity();
     let mut a = w * dt_s;
     let mut q = a;
     for k in 1..=order {
-        term = sparse.right_of(&term) / k as f64;
+        term = right.right_of(&term) / k as f64;
         phi += term;
         if k < order {
-            let fa = sparse.left_of(&a);
-            a = (fa + fa.transpose()) / (k + 1) as f64;
+            // x = (F A)ᵀ, so F A + (F A)ᵀ = xᵀ + x, element by element the same sum.
+            let x = right_t.right_of(&a.transpose());
+            a = (x.transpose() + x) / (k + 1) as f64;
             q += a;
         }
     }
     (phi, q)
 }
 
-/// The positions of the nonzero entries of a square matrix with many exact zeros (an
-/// error-state F: most of the INS's 15 × 15 blocks are zero), for its products with dense
-/// matrices. Each element is summed as nalgebra sums a fixed-size product, over k = 0, 1, …
+/// Φ Q Φᵀ + Q_b and Φ Φ_acc for a sparse Φ, as nalgebra's `phi * q * phi.transpose() + q_b`
+/// and `phi * phi_acc` compute them, bit for bit ([`SparseFactor`]): the chaining step of
+/// the INS's block transitions, where Φ of a short block has about half of its entries
+/// exactly zero (the bias rows are diagonal, attitude does not depend on position or
+/// velocity).
+pub(crate) fn chain<const N: usize>(
+    phi: &SMatrix<f64, N, N>,
+    q: &SMatrix<f64, N, N>,
+    q_b: &SMatrix<f64, N, N>,
+    phi_acc: &SMatrix<f64, N, N>,
+) -> (SMatrix<f64, N, N>, SMatrix<f64, N, N>) {
+    // Both products have Φ on the left: Φ A = (Aᵀ Φᵀ)ᵀ, and X Φᵀ is a right product with Φᵀ.
+    let phi_t = SparseFactor::new(&phi.transpose());
+    let x = phi_t.right_of(&q.transpose()).transpose();
+    let q_new = phi_t.right_of(&x) + q_b;
+    let phi_new = phi_t.right_of(&phi_acc.transpose()).transpose();
+    (phi_new, q_new)
+}
+
+/// The nonzero entries of each column of a square matrix with many exact zeros (an
+/// error-state F: most of the INS's 15 × 15 blocks are zero), for its products A M with dense
+/// matrices A. Each element is summed as nalgebra sums a fixed-size product, over k = 0, 1, …
 /// with a separate multiply and add, skipping the terms with an exact zero factor: such a term
 /// adds a zero, so for finite operands the result equals nalgebra's `*` bit for bit (up to the
 /// sign of an exact-zero sum). Why: the series' products go over the factor's nonzeros only
-/// (about a quarter of the entries for the INS).
-struct SparseFactor<'a, const N: usize> {
-    m: &'a SMatrix<f64, N, N>,
+/// (about a quarter of the entries for the INS), on contiguous columns.
+struct SparseFactor<const N: usize> {
+    m: SMatrix<f64, N, N>,
     /// For column j, the rows k with m_kj ≠ 0, ascending: `by_col[j][..col_len[j]]`.
     by_col: [[usize; N]; N],
     col_len: [usize; N],
-    /// For row i, the columns k with m_ik ≠ 0, ascending.
-    by_row: [[usize; N]; N],
-    row_len: [usize; N],
 }
 
-impl<'a, const N: usize> SparseFactor<'a, N> {
-    fn new(m: &'a SMatrix<f64, N, N>) -> Self {
+impl<const N: usize> SparseFactor<N> {
+    fn new(m: &SMatrix<f64, N, N>) -> Self {
         let (mut by_col, mut col_len) = ([[0; N]; N], [0; N]);
-        let (mut by_row, mut row_len) = ([[0; N]; N], [0; N]);
         for j in 0..N {
+            let mut len = 0;
             for k in 0..N {
-                if m[(k, j)] != 0.0 {
-                    by_col[j][col_len[j]] = k;
-                    col_len[j] += 1;
-                    by_row[k][row_len[k]] = j;
-                    row_len[k] += 1;
-                }
+                // Listed without a branch: the pattern is irregular.
+                by_col[j][len] = k;
+                len += usize::from(m[(k, j)] != 0.0);
             }
+            col_len[j] = len;
         }
-        Self { m, by_col, col_len, by_row, row_len }
+        Self { m: *m, by_col, col_len }
     }
 
     /// A M, each c_ij = Σ_k a_ik m_kj in ascending k.
     fn right_of(&self, a: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
         let mut c = SMatrix::<f64, N, N>::zeros();
-        for j in 0..N {
+        let (a_s, m_s) = (a.as_slice(), self.m.as_slice());
+        for (j, c_j) in c.as_mut_slice().chunks_exact_mut(N).enumerate() {
             for &k in &self.by_col[j][..self.col_len[j]] {
-                let v = self.m[(k, j)];
-                for i in 0..N {
-                    c[(i, j)] += a[(i, k)] * v;
+                let v = m_s[k + j * N];
+                for (y, &x) in c_j.iter_mut().zip(&a_s[k * N..(k + 1) * N]) {
+                    *y += x * v;
                 }
             }
         }
         c
     }
 
-    /// M A, each c_ij = Σ_k m_ik a_kj in ascending k.
+    /// M A, each c_ij = Σ_k m_ik a_kj in ascending k (the reference the tests compare; the
+    /// hot paths use the transposed right product).
+    #[cfg(test)]
     fn left_of(&self, a: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
         let mut c = SMatrix::<f64, N, N>::zeros();
         for i in 0..N {
-            for &k in &self.by_row[i][..self.row_len[i]] {
+            for k in 0..N {
                 let v = self.m[(i, k)];
-                for j in 0..N {
-                    c[(i, j)] += v * a[(k, j)];
+                if v != 0.0 {
+                    for j in 0..N {
+                        c[(i, j)] += v * a[(k, j)];
+                    }
                 }
             }
         }
@@ -186,6 +209,39 @@ mod tests {
         for dt in [0.005, 0.1, 1.0] {
             assert!(taylor(&sparse, &w, dt, 5) == dense_series(&sparse, dt), "dt {dt}");
         }
+    }
+
+    /// The chaining step over the nonzeros equals nalgebra's dense expression bit for bit
+    /// (`==`), for a block transition with the INS's zero pattern, a dense one, and an
+    /// accumulated Q that is not exactly symmetric (as a chained Q is not).
+    #[test]
+    fn chain_equals_the_dense_expression_bit_for_bit() {
+        let val = |i: usize, j: usize| ((i * 13 + j * 29) % 19) as f64 / 5.0 - 1.7;
+        let w = SMatrix::<f64, 15, 15>::from_fn(|i, j| if i == j { 1e-4 * (1 + i) as f64 } else { 0.0 });
+        let ins_like = SMatrix::<f64, 15, 15>::from_fn(|i, j| {
+            let (bi, bj) = (i / 3, j / 3);
+            let on = matches!((bi, bj), (0, 1) | (1, 0) | (1, 1) | (1, 2) | (1, 3) | (2, 2) | (2, 4))
+                || (bi >= 3 && i == j);
+            if on {
+                val(i, j) * 0.3
+            } else {
+                0.0
+            }
+        });
+        let (phi_sparse, _) = taylor(&ins_like, &w, 0.1, 5);
+        let phi_dense =
+            SMatrix::<f64, 15, 15>::from_fn(|i, j| val(j, i) * 0.1 + if i == j { 1.0 } else { 0.0 });
+        let q = SMatrix::<f64, 15, 15>::from_fn(|i, j| (val(i, j) * 1e-2).cos() * 1e-3 + 1e-9 * i as f64);
+        assert!(q != q.transpose());
+        let q_b = w * 0.1;
+        let acc =
+            SMatrix::<f64, 15, 15>::from_fn(|i, j| (val(i, j) * 0.37).sin() + if i == j { 1.0 } else { 0.0 });
+        for phi in [&phi_sparse, &phi_dense] {
+            let (phi_new, q_new) = chain(phi, &q, &q_b, &acc);
+            assert!(q_new == phi * q * phi.transpose() + q_b);
+            assert!(phi_new == phi * acc);
+        }
+        assert!(phi_sparse.iter().filter(|v| **v == 0.0).count() > 60, "{phi_sparse}");
     }
 
     /// A scalar Gauss–Markov process: Φ = e^{−Δt/τ}, Q_d = qτ/2 (1 − e^{−2Δt/τ}).
