@@ -57,16 +57,30 @@ pub fn taylor<const N: usize>(
     let mut a = w * dt_s;
     let mut q = a;
     for k in 1..=order {
-        term = right.right_of(&term) / k as f64;
+        term = right.right_of(&term);
+        divide_exactly(&mut term, k);
         phi += term;
         if k < order {
             // x = (F A)ᵀ, so F A + (F A)ᵀ = xᵀ + x, element by element the same sum.
             let x = right_t.right_of(&a.transpose());
-            a = (x.transpose() + x) / (k + 1) as f64;
+            a = x.transpose() + x;
+            divide_exactly(&mut a, k + 1);
             q += a;
         }
     }
     (phi, q)
+}
+
+/// m ← m / d, bit for bit as `m / d as f64`, with the division (the series' costliest
+/// element-wise operation) skipped for d = 1 and made a multiplication for d = 2, 4: x / 2ʲ
+/// and x · 2⁻ʲ are both the correctly rounded value of the same real number.
+fn divide_exactly<const N: usize>(m: &mut SMatrix<f64, N, N>, d: usize) {
+    match d {
+        1 => {}
+        2 => *m *= 0.5,
+        4 => *m *= 0.25,
+        _ => *m /= d as f64,
+    }
 }
 
 /// Φ Q Φᵀ + Q_b and Φ Φ_acc for a sparse Φ, as nalgebra's `phi * q * phi.transpose() + q_b`
@@ -122,12 +136,15 @@ impl<const N: usize> SparseFactor<N> {
         let mut c = SMatrix::<f64, N, N>::zeros();
         let (a_s, m_s) = (a.as_slice(), self.m.as_slice());
         for (j, c_j) in c.as_mut_slice().chunks_exact_mut(N).enumerate() {
+            // The column is summed in a local array (kept in registers), not through memory.
+            let mut sum = [0.0; N];
             for &k in &self.by_col[j][..self.col_len[j]] {
                 let v = m_s[k + j * N];
-                for (y, &x) in c_j.iter_mut().zip(&a_s[k * N..(k + 1) * N]) {
+                for (y, &x) in sum.iter_mut().zip(&a_s[k * N..(k + 1) * N]) {
                     *y += x * v;
                 }
             }
+            c_j.copy_from_slice(&sum);
         }
         c
     }
