@@ -143,6 +143,10 @@ struct Previous {
 #[derive(Debug, Clone, Default)]
 pub struct Strapdown {
     prev: Option<Previous>,
+    /// The Earth-rotation quaternion of the last interval length: a function of T alone, and
+    /// T is the same at every sample of a fixed-rate IMU, so its sine and cosine are computed
+    /// once instead of at every step (the same value, bit for bit).
+    earth_turn: Option<(f64, UnitQuaternion<f64>)>,
 }
 
 impl Strapdown {
@@ -165,7 +169,16 @@ impl Strapdown {
         bias_accel_m_s2: &Body,
         bias_gyro_rad_s: &Body,
     ) -> Result<NavState, InsMechError> {
-        let (next, cur) = step_impl(state, self.prev.as_ref(), sample, bias_accel_m_s2, bias_gyro_rad_s)?;
+        let q_earth = match self.earth_turn {
+            Some((t_s, q)) if t_s.to_bits() == sample.dt_s.to_bits() => q,
+            _ => {
+                let q = earth_turn(sample.dt_s);
+                self.earth_turn = Some((sample.dt_s, q));
+                q
+            }
+        };
+        let (next, cur) =
+            step_impl(state, self.prev.as_ref(), sample, bias_accel_m_s2, bias_gyro_rad_s, &q_earth)?;
         self.prev = Some(cur);
         Ok(next)
     }
@@ -179,7 +192,12 @@ pub fn propagate(
     bias_accel_m_s2: &Body,
     bias_gyro_rad_s: &Body,
 ) -> Result<NavState, InsMechError> {
-    step_impl(state, None, sample, bias_accel_m_s2, bias_gyro_rad_s).map(|(s, _)| s)
+    step_impl(state, None, sample, bias_accel_m_s2, bias_gyro_rad_s, &earth_turn(sample.dt_s)).map(|(s, _)| s)
+}
+
+/// The Earth's rotation over an interval of `t_s`, as the frame update R_z(−ω_ie T).
+fn earth_turn(t_s: f64) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -wgs84::OMEGA_E_RAD_S * t_s)
 }
 
 fn step_impl(
@@ -188,6 +206,7 @@ fn step_impl(
     sample: &ImuSample,
     bias_accel_m_s2: &Body,
     bias_gyro_rad_s: &Body,
+    q_earth: &UnitQuaternion<f64>,
 ) -> Result<(NavState, Previous), InsMechError> {
     let t_s = sample.dt_s;
     if !(t_s > 0.0 && t_s.is_finite()) {
@@ -208,7 +227,6 @@ fn step_impl(
     };
     let q_old = state.att_ecef_from_body;
     let q_body = UnitQuaternion::from_scaled_axis(phi);
-    let q_earth = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -wgs84::OMEGA_E_RAD_S * t_s);
     let q_new = UnitQuaternion::new_normalize((q_earth * q_old * q_body).into_inner());
 
     // 2. Specific-force velocity increment in ECEF at t_{k-1}.
@@ -303,6 +321,32 @@ mod tests {
         assert!((a.pos_m.0 - b.pos_m.0).norm() < 1e-9);
         assert!((a.vel_m_s.0 - b.vel_m_s.0).norm() < 1e-12);
         assert!(a.att_ecef_from_body.angle_to(&b.att_ecef_from_body) < 1e-13);
+    }
+
+    /// The remembered Earth turn equals the one computed at the step, bit for bit, also
+    /// when the interval changes and changes back (a dropped sample, a second IMU rate).
+    #[test]
+    fn remembered_earth_turn_equals_the_fresh_one_bit_for_bit() {
+        let pos = Geodetic::from_deg(33.97, -117.33, 250.0).to_ecef();
+        let q = UnitQuaternion::from_euler_angles(0.02, -0.01, 1.1);
+        let mut state = NavState {
+            t: GpsTime::from_week_tow(2100, 0.0),
+            pos_m: pos,
+            vel_m_s: Ecef::new(3.0, -1.0, 0.5),
+            att_ecef_from_body: q,
+        };
+        let (mut s, mut prev) = (Strapdown::new(), None);
+        for (k, dt) in [0.005, 0.005, 0.0075, 0.005, 0.01, 0.005].into_iter().enumerate() {
+            let mut sample = at_rest_sample(state.t.add_seconds(dt), dt, &pos, &q);
+            sample.delta_theta_b_rad.0.x += 1e-4 * k as f64;
+            sample.delta_v_b_m_s.0.y += 2e-3 * k as f64;
+            let (ba, bg) = (Body::new(1e-3, 0.0, -2e-3), Body::new(0.0, 1e-5, 0.0));
+            let fresh = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -wgs84::OMEGA_E_RAD_S * dt);
+            let (want, cur) = step_impl(&state, prev.as_ref(), &sample, &ba, &bg, &fresh).unwrap();
+            let got = s.step(&state, &sample, &ba, &bg).unwrap();
+            assert_eq!(got, want, "step {k}, dt {dt}");
+            (state, prev) = (got, Some(cur));
+        }
     }
 
     #[test]

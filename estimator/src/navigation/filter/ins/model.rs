@@ -145,6 +145,32 @@ impl SensorErrorModel {
     }
 }
 
+/// The discrete decay factors e^{−T/τ} of the nominal accelerometer and gyro bias estimates
+/// over one IMU interval T, remembered for the last (T, τ_a, τ_g): at a fixed IMU rate T
+/// repeats at every sample, so the two exponentials are evaluated once instead of 400 times
+/// per second (the same values, bit for bit).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct BiasDecay {
+    /// (T, τ_a, τ_g) as bits, and the factors for them.
+    last: Option<([u64; 3], f64, f64)>,
+}
+
+impl BiasDecay {
+    /// (e^{−T/τ_a}, e^{−T/τ_g}) of `imu` over `dt_s` ([`SensorErrorModel::bias_phi`]).
+    pub fn factors(&mut self, imu: &ImuErrorModel, dt_s: f64) -> (f64, f64) {
+        let key =
+            [dt_s.to_bits(), imu.accel.filter_bias_tau_s.to_bits(), imu.gyro.filter_bias_tau_s.to_bits()];
+        match self.last {
+            Some((k, a, g)) if k == key => (a, g),
+            _ => {
+                let (a, g) = (imu.accel.bias_phi(dt_s), imu.gyro.bias_phi(dt_s));
+                self.last = Some((key, a, g));
+                (a, g)
+            }
+        }
+    }
+}
+
 /// Ratio of the stationary σ of the seed's bias-instability Gauss–Markov process to B:
 /// σ² = Q_B T_B / 2 with Q_B = 2B² ln2 / (π · 0.4365² · T_B) (seed eq. 46) gives
 /// σ = B √(ln 2 / π) / 0.4365 ≈ 1.076 B.
@@ -618,6 +644,23 @@ mod tests {
         let want = c_ne * (c_true * l.f_ib_b_m_s2 - c_en * l.f_ib_b_m_s2);
         assert!((dvdot_ned - want).norm() < 1e-9 * want.norm(), "{dvdot_ned} vs {want}");
         assert!((want.norm() - 9.79e-3).abs() < 1e-4);
+    }
+
+    /// The remembered decay factors are `bias_phi`'s, bit for bit, through changes of the
+    /// interval and of the model.
+    #[test]
+    fn remembered_bias_decay_equals_bias_phi() {
+        let mut d = BiasDecay::default();
+        let (a, mut b) = (ImuErrorModel::adis16360(), ImuErrorModel::navigation_grade());
+        b.accel.filter_bias_tau_s = a.accel.filter_bias_tau_s;
+        for (imu, dt) in [(&a, 0.005), (&a, 0.005), (&a, 0.01), (&b, 0.01), (&a, 0.01), (&a, 0.005)] {
+            let want = (imu.accel.bias_phi(dt), imu.gyro.bias_phi(dt));
+            let got = d.factors(imu, dt);
+            assert!(
+                got.0.to_bits() == want.0.to_bits() && got.1.to_bits() == want.1.to_bits(),
+                "{got:?} {want:?}"
+            );
+        }
     }
 
     #[test]

@@ -51,8 +51,7 @@ impl InsFilter {
                 Ok(next) => self.nav = next,
                 Err(_) => self.imu_fault = Some(Divergence::NonFiniteState { index: POS }),
             }
-            let ea = self.cfg.imu.accel.bias_phi(sample.dt_s);
-            let eg = self.cfg.imu.gyro.bias_phi(sample.dt_s);
+            let (ea, eg) = self.bias_decay.factors(&self.cfg.imu, sample.dt_s);
             self.ba *= ea;
             self.bg *= eg;
         } else {
