@@ -48,24 +48,35 @@ pub fn taylor<const N: usize>(
     order: usize,
 ) -> (SMatrix<f64, N, N>, SMatrix<f64, N, N>) {
     let fdt = f * dt_s;
+    let fdt_t = fdt.transpose();
     let right = SparseFactor::new(&fdt);
     // F A = (Aᵀ Fᵀ)ᵀ term by term (the same products in the same order), so the left
     // product is a right product with Fᵀ over contiguous columns.
-    let right_t = SparseFactor::new(&fdt.transpose());
+    let right_t = SparseFactor::new(&fdt_t);
     let mut phi = SMatrix::<f64, N, N>::identity();
-    let mut term = SMatrix::<f64, N, N>::identity();
+    // Products are written into these buffers, not returned by value (each is 1.8 kB for
+    // the INS: moving them was a tenth of the series' time).
+    let (mut t0, mut t1) = (SMatrix::<f64, N, N>::identity(), SMatrix::<f64, N, N>::zeros());
+    let (mut term, mut next) = (&mut t0, &mut t1);
+    let (mut a_t, mut x) = (SMatrix::<f64, N, N>::zeros(), SMatrix::<f64, N, N>::zeros());
     let mut a = w * dt_s;
     let mut q = a;
     for k in 1..=order {
-        term = right.right_of(&term);
-        divide_exactly(&mut term, k);
-        phi += term;
+        right.right_of_into(term, next);
+        divide_exactly(next, k);
+        std::mem::swap(&mut term, &mut next);
+        phi += &*term;
         if k < order {
             // x = (F A)ᵀ, so F A + (F A)ᵀ = xᵀ + x, element by element the same sum.
-            let x = right_t.right_of(&a.transpose());
-            a = x.transpose() + x;
+            a.transpose_to(&mut a_t);
+            right_t.right_of_into(&a_t, &mut x);
+            for j in 0..N {
+                for i in 0..N {
+                    a[(i, j)] = x[(j, i)] + x[(i, j)];
+                }
+            }
             divide_exactly(&mut a, k + 1);
-            q += a;
+            q += &a;
         }
     }
     (phi, q)
@@ -74,6 +85,7 @@ pub fn taylor<const N: usize>(
 /// m ← m / d, bit for bit as `m / d as f64`, with the division (the series' costliest
 /// element-wise operation) skipped for d = 1 and made a multiplication for d = 2, 4: x / 2ʲ
 /// and x · 2⁻ʲ are both the correctly rounded value of the same real number.
+#[inline]
 fn divide_exactly<const N: usize>(m: &mut SMatrix<f64, N, N>, d: usize) {
     match d {
         1 => {}
@@ -87,19 +99,25 @@ fn divide_exactly<const N: usize>(m: &mut SMatrix<f64, N, N>, d: usize) {
 /// and `phi * phi_acc` compute them, bit for bit ([`SparseFactor`]): the chaining step of
 /// the INS's block transitions, where Φ of a short block has about half of its entries
 /// exactly zero (the bias rows are diagonal, attitude does not depend on position or
-/// velocity).
+/// velocity). `q` and `phi_acc` are replaced by the chained values.
 pub(crate) fn chain<const N: usize>(
     phi: &SMatrix<f64, N, N>,
-    q: &SMatrix<f64, N, N>,
     q_b: &SMatrix<f64, N, N>,
-    phi_acc: &SMatrix<f64, N, N>,
-) -> (SMatrix<f64, N, N>, SMatrix<f64, N, N>) {
+    q: &mut SMatrix<f64, N, N>,
+    phi_acc: &mut SMatrix<f64, N, N>,
+) {
     // Both products have Φ on the left: Φ A = (Aᵀ Φᵀ)ᵀ, and X Φᵀ is a right product with Φᵀ.
-    let phi_t = SparseFactor::new(&phi.transpose());
-    let x = phi_t.right_of(&q.transpose()).transpose();
-    let q_new = phi_t.right_of(&x) + q_b;
-    let phi_new = phi_t.right_of(&phi_acc.transpose()).transpose();
-    (phi_new, q_new)
+    let phi_t = phi.transpose();
+    let right_t = SparseFactor::new(&phi_t);
+    let (mut a_t, mut x_t) = (SMatrix::<f64, N, N>::zeros(), SMatrix::<f64, N, N>::zeros());
+    q.transpose_to(&mut a_t);
+    right_t.right_of_into(&a_t, &mut x_t);
+    x_t.transpose_to(&mut a_t);
+    right_t.right_of_into(&a_t, q);
+    *q += q_b;
+    phi_acc.transpose_to(&mut a_t);
+    right_t.right_of_into(&a_t, &mut x_t);
+    x_t.transpose_to(phi_acc);
 }
 
 /// The nonzero entries of each column of a square matrix with many exact zeros (an
@@ -109,36 +127,37 @@ pub(crate) fn chain<const N: usize>(
 /// adds a zero, so for finite operands the result equals nalgebra's `*` bit for bit (up to the
 /// sign of an exact-zero sum). Why: the series' products go over the factor's nonzeros only
 /// (about a quarter of the entries for the INS), on contiguous columns.
-struct SparseFactor<const N: usize> {
-    m: SMatrix<f64, N, N>,
+struct SparseFactor<'a, const N: usize> {
+    m: &'a SMatrix<f64, N, N>,
     /// For column j, the rows k with m_kj ≠ 0, ascending: `by_col[j][..col_len[j]]`.
-    by_col: [[usize; N]; N],
-    col_len: [usize; N],
+    by_col: [[u8; N]; N],
+    col_len: [u8; N],
 }
 
-impl<const N: usize> SparseFactor<N> {
-    fn new(m: &SMatrix<f64, N, N>) -> Self {
+impl<'a, const N: usize> SparseFactor<'a, N> {
+    fn new(m: &'a SMatrix<f64, N, N>) -> Self {
+        const { assert!(N <= 256, "SparseFactor: row indices are stored as u8") };
         let (mut by_col, mut col_len) = ([[0; N]; N], [0; N]);
         for j in 0..N {
             let mut len = 0;
             for k in 0..N {
                 // Listed without a branch: the pattern is irregular.
-                by_col[j][len] = k;
+                by_col[j][len] = k as u8;
                 len += usize::from(m[(k, j)] != 0.0);
             }
-            col_len[j] = len;
+            col_len[j] = len as u8;
         }
-        Self { m: *m, by_col, col_len }
+        Self { m, by_col, col_len }
     }
 
-    /// A M, each c_ij = Σ_k a_ik m_kj in ascending k.
-    fn right_of(&self, a: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
-        let mut c = SMatrix::<f64, N, N>::zeros();
+    /// C ← A M, each c_ij = Σ_k a_ik m_kj in ascending k.
+    fn right_of_into(&self, a: &SMatrix<f64, N, N>, c: &mut SMatrix<f64, N, N>) {
         let (a_s, m_s) = (a.as_slice(), self.m.as_slice());
         for (j, c_j) in c.as_mut_slice().chunks_exact_mut(N).enumerate() {
             // The column is summed in a local array (kept in registers), not through memory.
             let mut sum = [0.0; N];
-            for &k in &self.by_col[j][..self.col_len[j]] {
+            for &k in &self.by_col[j][..usize::from(self.col_len[j])] {
+                let k = usize::from(k);
                 let v = m_s[k + j * N];
                 for (y, &x) in sum.iter_mut().zip(&a_s[k * N..(k + 1) * N]) {
                     *y += x * v;
@@ -146,6 +165,13 @@ impl<const N: usize> SparseFactor<N> {
             }
             c_j.copy_from_slice(&sum);
         }
+    }
+
+    /// A M (the tests' form of [`Self::right_of_into`]).
+    #[cfg(test)]
+    fn right_of(&self, a: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
+        let mut c = SMatrix::<f64, N, N>::zeros();
+        self.right_of_into(a, &mut c);
         c
     }
 
@@ -254,7 +280,8 @@ mod tests {
         let acc =
             SMatrix::<f64, 15, 15>::from_fn(|i, j| (val(i, j) * 0.37).sin() + if i == j { 1.0 } else { 0.0 });
         for phi in [&phi_sparse, &phi_dense] {
-            let (phi_new, q_new) = chain(phi, &q, &q_b, &acc);
+            let (mut q_new, mut phi_new) = (q, acc);
+            chain(phi, &q_b, &mut q_new, &mut phi_new);
             assert!(q_new == phi * q * phi.transpose() + q_b);
             assert!(phi_new == phi * acc);
         }

@@ -409,7 +409,7 @@ impl TransitionAccumulator {
             let f = system_matrix_ecef(&(self.c_dt / t), &(self.fe_dt / t), &(self.pos_dt / t), imu);
             let (phi_b, q_b) = discretization::taylor(&f, w, t, COVARIANCE_SERIES_ORDER);
             // Φ_b Q Φ_bᵀ + Q_b and Φ_b Φ over Φ_b's nonzeros, bit for bit the dense products.
-            (self.phi, self.q) = discretization::chain(&phi_b, &self.q, &q_b, &self.phi);
+            discretization::chain(&phi_b, &q_b, &mut self.q, &mut self.phi);
         }
         self.pending = 0;
         self.pending_dt_s = 0.0;
