@@ -106,18 +106,25 @@ pub(crate) fn chain<const N: usize>(
     q: &mut SMatrix<f64, N, N>,
     phi_acc: &mut SMatrix<f64, N, N>,
 ) {
-    // Both products have Φ on the left: Φ A = (Aᵀ Φᵀ)ᵀ, and X Φᵀ is a right product with Φᵀ.
     let phi_t = phi.transpose();
     let right_t = SparseFactor::new(&phi_t);
+    right_t.sandwich(q, q_b);
     let (mut a_t, mut x_t) = (SMatrix::<f64, N, N>::zeros(), SMatrix::<f64, N, N>::zeros());
-    q.transpose_to(&mut a_t);
-    right_t.right_of_into(&a_t, &mut x_t);
-    x_t.transpose_to(&mut a_t);
-    right_t.right_of_into(&a_t, q);
-    *q += q_b;
     phi_acc.transpose_to(&mut a_t);
     right_t.right_of_into(&a_t, &mut x_t);
     x_t.transpose_to(phi_acc);
+}
+
+/// P ← Φ P Φᵀ + Q for a sparse Φ, bit for bit nalgebra's `phi * p * phi.transpose() + q`
+/// ([`SparseFactor`]): the INS's covariance propagation at the GNSS epoch, whose accumulated
+/// Φ keeps the block's zeros (attitude and biases do not depend on position or velocity).
+pub(crate) fn propagate<const N: usize>(
+    phi: &SMatrix<f64, N, N>,
+    p: &mut SMatrix<f64, N, N>,
+    q: &SMatrix<f64, N, N>,
+) {
+    let phi_t = phi.transpose();
+    SparseFactor::new(&phi_t).sandwich(p, q);
 }
 
 /// The nonzero entries of each column of a square matrix with many exact zeros (an
@@ -165,6 +172,17 @@ impl<'a, const N: usize> SparseFactor<'a, N> {
             }
             c_j.copy_from_slice(&sum);
         }
+    }
+
+    /// P ← Mᵀ P M + Q, i.e. Φ P Φᵀ + Q for this factor M = Φᵀ: both products have Φ on the
+    /// left of a right product, Φ A = (Aᵀ Φᵀ)ᵀ term by term, and X Φᵀ is a right product.
+    fn sandwich(&self, p: &mut SMatrix<f64, N, N>, q: &SMatrix<f64, N, N>) {
+        let (mut a_t, mut x_t) = (SMatrix::<f64, N, N>::zeros(), SMatrix::<f64, N, N>::zeros());
+        p.transpose_to(&mut a_t);
+        self.right_of_into(&a_t, &mut x_t);
+        x_t.transpose_to(&mut a_t);
+        self.right_of_into(&a_t, p);
+        *p += q;
     }
 
     /// A M (the tests' form of [`Self::right_of_into`]).
@@ -258,7 +276,7 @@ mod tests {
     /// (`==`), for a block transition with the INS's zero pattern, a dense one, and an
     /// accumulated Q that is not exactly symmetric (as a chained Q is not).
     #[test]
-    fn chain_equals_the_dense_expression_bit_for_bit() {
+    fn chain_and_propagate_equal_the_dense_expressions_bit_for_bit() {
         let val = |i: usize, j: usize| ((i * 13 + j * 29) % 19) as f64 / 5.0 - 1.7;
         let w = SMatrix::<f64, 15, 15>::from_fn(|i, j| if i == j { 1e-4 * (1 + i) as f64 } else { 0.0 });
         let ins_like = SMatrix::<f64, 15, 15>::from_fn(|i, j| {
@@ -284,6 +302,9 @@ mod tests {
             chain(phi, &q_b, &mut q_new, &mut phi_new);
             assert!(q_new == phi * q * phi.transpose() + q_b);
             assert!(phi_new == phi * acc);
+            let mut p = q;
+            propagate(phi, &mut p, &acc);
+            assert!(p == phi * q * phi.transpose() + acc);
         }
         assert!(phi_sparse.iter().filter(|v| **v == 0.0).count() > 60, "{phi_sparse}");
     }

@@ -7,7 +7,7 @@ use super::model::{Linearization, Mat15, ATT, BA, BG, N_INS, POS, VEL};
 use super::InsFilter;
 use crate::navigation::double_difference::GnssEpoch;
 use crate::navigation::filter::gnss_step::{self, AntennaPrior, GnssUpdate};
-use crate::navigation::filter::kalman;
+use crate::navigation::filter::{discretization, kalman};
 use crate::navigation::filter::{Divergence, FilterError, RoverFilter, Solution, SolutionStatus};
 use crate::types::frames::{earth_rate_ecef_rad_s, skew, Body, Ecef};
 use crate::types::time::GpsTime;
@@ -110,8 +110,10 @@ impl InsFilter {
         let (phi_i, q_i) = self.acc.finish(&self.cfg.imu, &self.w);
         let (phi_i, q_i) = (*phi_i, *q_i);
         self.acc.reset();
-        let p_ii: Mat15 = self.p.fixed_view::<N_INS, N_INS>(0, 0).into_owned();
-        self.p.fixed_view_mut::<N_INS, N_INS>(0, 0).copy_from(&(phi_i * p_ii * phi_i.transpose() + q_i));
+        let mut p_ii: Mat15 = self.p.fixed_view::<N_INS, N_INS>(0, 0).into_owned();
+        // Φ_I P_II Φ_Iᵀ + Q_I over Φ_I's nonzeros, bit for bit the dense product.
+        discretization::propagate(&phi_i, &mut p_ii, &q_i);
+        self.p.fixed_view_mut::<N_INS, N_INS>(0, 0).copy_from(&p_ii);
         for j in N_INS..n {
             let d_j = self.phi[(j, j)];
             let col: SVector<f64, N_INS> = self.p.fixed_view::<N_INS, 1>(0, j).into_owned();
