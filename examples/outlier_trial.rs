@@ -5,7 +5,7 @@
 //!
 //! Run: `cargo run --release --example outlier_trial [MU_M] [GAMMA] [TRIALS]`
 //! (default μ = 6 m, γ = 3, trials 0..20). Environment switches:
-//! - `STARTS=1`: list every (re)start of each filter with its error then and 10 s later
+//! - `STARTS=1`: list every (re)start (and lock release) of each filter with its error then and 10 s later
 //!   (`CLEAN=1`: of the outlier-free twin instead);
 //! - `VERBOSE=1`: the epochs where the corrupted run is worse than its twin by 0.5 m, and
 //!   every epoch in `T0`..`T1` (s); `TRIAL=K` restricts them to trial K;
@@ -77,7 +77,7 @@ fn main() {
                 let all =
                     if std::env::var("CLEAN").is_ok() { &clean.records[fi] } else { &dirty.records[fi] };
                 for (k, e) in all.iter().enumerate() {
-                    let new = k == 0 || e.t_s - all[k - 1].t_s > 1.5;
+                    let new = k == 0 || e.t_s - all[k - 1].t_s > 1.5 || e.reinit;
                     if new {
                         let later = all.iter().find(|x| x.t_s >= e.t_s + 10.0);
                         println!(

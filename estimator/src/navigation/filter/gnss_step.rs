@@ -289,6 +289,29 @@ impl BiasStates {
         }
     }
 
+    /// Put every satellite's states back to their prior: estimates 0, stationary (multipath)
+    /// and age-dependent (correction error) variances, uncorrelated with everything — as if
+    /// each had just been added (a released lock: the old estimates absorbed its offset).
+    pub fn reset_to_prior(&mut self, p: &mut DMatrix<f64>) {
+        let s = self.stride();
+        let n = p.nrows();
+        for (i, t) in self.sats.iter_mut().enumerate() {
+            let k = self.offset + s * i;
+            for d in 0..s {
+                for j in 0..n {
+                    p[(k + d, j)] = 0.0;
+                    p[(j, k + d)] = 0.0;
+                }
+                self.est[s * i + d] = 0.0;
+            }
+            p[(k, k)] = self.multipath.variance_m2(t.el_rad);
+            if s == 2 {
+                t.ce_var_m2 = self.correction_error.variance_m2(t.correction_age_s);
+                p[(k + 1, k + 1)] = t.ce_var_m2;
+            }
+        }
+    }
+
     /// Add the block's part of a correction δx (indexed like the full state).
     pub fn apply(&mut self, dx: &DVector<f64>) {
         for (i, b) in self.est.iter_mut().enumerate() {
@@ -752,6 +775,233 @@ impl RejectionGuard {
     }
 }
 
+/// Options of the [`LockMonitor`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LockMonitorOptions {
+    /// Span of least-squares fixes the robust offset is taken over, s.
+    pub window_s: f64,
+    /// Fewest fixes in the window for a test.
+    pub min_fixes: usize,
+    /// False-alarm probability of one test (χ²₃ on the median offset).
+    pub false_alarm: f64,
+    /// Smallest offset (horizontal or vertical) that counts as a lock, m: the start
+    /// consensus radius, i.e. a state the start would not have accepted.
+    pub min_offset_m: f64,
+    /// Consecutive failing tests before the lock is released.
+    pub sustain_epochs: usize,
+    /// The filter must also have rejected more than this fraction of its pseudorange rows
+    /// over the window: a locked state cannot explain the good rows and rejects them, a
+    /// state near the truth rejects the outliers only.
+    pub min_rejected_fraction: f64,
+}
+
+impl Default for LockMonitorOptions {
+    /// 120 s of fixes (four multipath correlation times, so that the effective sample size
+    /// is not one), at least 60 of them, α = 10⁻⁴ per test, 3 m, 10 consecutive tests, 40 %
+    /// of the code rows rejected (under the seed's 9 % outlier rate a pivot outlier spoils
+    /// every double difference, so a correct state rejects about 17 %; the locks of the
+    /// outlier Monte Carlo rejected 50–56 % over the window, its false alarms without this
+    /// condition 19–33 %: docs/findings.md).
+    fn default() -> Self {
+        Self {
+            window_s: 120.0,
+            min_fixes: 60,
+            false_alarm: 1e-4,
+            min_offset_m: 3.0,
+            sustain_epochs: 10,
+            min_rejected_fraction: 0.4,
+        }
+    }
+}
+
+impl LockMonitorOptions {
+    /// Check the values; the error names the field.
+    pub fn validate(&self) -> Result<(), FilterError> {
+        let checks = [
+            ("lock_monitor.window_s", self.window_s, self.window_s > 0.0 && self.window_s.is_finite()),
+            ("lock_monitor.false_alarm", self.false_alarm, self.false_alarm > 0.0 && self.false_alarm < 1.0),
+            (
+                "lock_monitor.min_offset_m",
+                self.min_offset_m,
+                self.min_offset_m >= 0.0 && self.min_offset_m.is_finite(),
+            ),
+            ("lock_monitor.min_fixes", self.min_fixes as f64, self.min_fixes >= 3),
+            (
+                "lock_monitor.min_rejected_fraction",
+                self.min_rejected_fraction,
+                (0.0..1.0).contains(&self.min_rejected_fraction),
+            ),
+        ];
+        match checks.into_iter().find(|c| !c.2) {
+            Some((field, value, _)) => Err(FilterError::Config { field, value, reason: "out of range" }),
+            None => Ok(()),
+        }
+    }
+}
+
+/// What the [`LockMonitor`] found: the robust offset of the filter's antenna from the recent
+/// least-squares fixes and that offset's covariance, both ECEF.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LockRelease {
+    /// Median of (fix − filter) over the window, ECEF, m: add it to the position.
+    pub offset_m: Vector3<f64>,
+    /// Covariance of that median (the fixes' scatter and correlation), ECEF, m².
+    pub cov_m2: nalgebra::Matrix3<f64>,
+    /// The test statistic (χ²₃ under no lock).
+    pub statistic: f64,
+}
+
+/// Position-lock monitor (seed §IX-A's failure mode: a filter started metres off under
+/// persistent outliers has a tight position covariance, explains the good rows through its
+/// per-satellite bias states or rejects them, and keeps the offset for 10³ s). Independent
+/// of the filter's own innovations, it compares the filter's antenna position with the
+/// single-epoch least-squares fixes ([`crate::navigation::lsq`], with their fault exclusion)
+/// over a window: d_k = fix_k − filter_k in local NED, its component-wise median m and
+/// robust scale σ = 1.4826 MAD. Fix errors are correlated in time (multipath, τ ≈ 30 s), so
+/// the median's variance is that of a dependent Gaussian sequence — the Bahadur
+/// representation of the median with the arcsine law for the sign correlation (Van Vleck &
+/// Middleton, Proc. IEEE 54(1), 1966): var(m) = (π σ² / 2N) Σ_{|k|<N} (2/π) arcsin ρ^{|k|},
+/// with ρ the window's own lag-one autocorrelation (of the residuals clipped at 3σ, so that
+/// spoiled fixes do not set it; ρ and σ² corrected for their small-sample bias, see
+/// `median_variance`) — plus the filter's own position covariance. Under no lock
+/// T = Σ_j m_j² / var_j is about χ²₃. A test fails when T exceeds its 1 − α quantile, the
+/// offset is larger than `min_offset_m` horizontally or vertically, and the filter rejected
+/// more than `min_rejected_fraction` of its code rows over the window (the lock's own
+/// symptom). `sustain_epochs` consecutive failures release the lock: the caller moves its
+/// position by the median and resets its position covariance to the median's and its bias
+/// states to their priors.
+///
+/// The stated α is optimistic on strongly correlated fixes: 120 samples of a τ = 30 s
+/// process hold about two independent values, and even with the bias corrections the
+/// offset test alone fired once in 20 runs of 3000 epochs at σ = 1.5 m per axis (the unit
+/// tests); the floor and the rejection condition are what keep it quiet on clean data.
+/// Limitations: it sees offsets of metres only (the fixes' scatter under outliers is 2–6
+/// m); a lock below the floor, or one the fixes share (a common error of every
+/// satellite), is not seen.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LockMonitor {
+    opts: LockMonitorOptions,
+    threshold: f64,
+    history: std::collections::VecDeque<(GpsTime, Vector3<f64>, usize, usize)>,
+    run: usize,
+}
+
+impl LockMonitor {
+    /// A monitor with validated options.
+    pub fn new(opts: LockMonitorOptions) -> Result<Self, FilterError> {
+        opts.validate()?;
+        let threshold =
+            crate::analysis::consistency::chi2_quantile(1.0 - opts.false_alarm, 3.0).map_err(|_| {
+                FilterError::Config {
+                    field: "lock_monitor.false_alarm",
+                    value: opts.false_alarm,
+                    reason: "out of range",
+                }
+            })?;
+        Ok(Self { opts, threshold, history: std::collections::VecDeque::new(), run: 0 })
+    }
+
+    /// Add this epoch's fix and the filter's antenna position with its covariance (ECEF);
+    /// the release once the lock has been seen for `sustain_epochs` tests.
+    pub fn observe(
+        &mut self,
+        fix: &PointFix,
+        filter_pos_m: &Ecef,
+        filter_cov_m2: &nalgebra::Matrix3<f64>,
+        counts: &MeasurementCounts,
+    ) -> Option<LockRelease> {
+        let t = fix.t;
+        let c_ne = filter_pos_m.to_geodetic().rot_ned_from_ecef();
+        let d = c_ne * (fix.pos_m.0 - filter_pos_m.0);
+        if !d.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        self.history.retain(|(tf, ..)| t.seconds_since(*tf) <= self.opts.window_s && *tf < t);
+        self.history.push_back((t, d, counts.pr_rejected, counts.pr_available));
+        let n = self.history.len();
+        if n < self.opts.min_fixes {
+            self.run = 0;
+            return None;
+        }
+        let p_ned = c_ne * filter_cov_m2 * c_ne.transpose();
+        let mut median = Vector3::zeros();
+        let mut var = Vector3::zeros();
+        for j in 0..3 {
+            let xs: Vec<f64> = self.history.iter().map(|(_, d, ..)| d[j]).collect();
+            let m = median_of(&xs);
+            let dev: Vec<f64> = xs.iter().map(|x| (x - m).abs()).collect();
+            let sigma = 1.4826 * median_of(&dev);
+            median[j] = m;
+            var[j] = median_variance(&xs, m, sigma) + p_ned[(j, j)].max(0.0);
+        }
+        let statistic: f64 = (0..3).map(|j| median[j] * median[j] / var[j].max(1e-12)).sum();
+        let big = median.xy().norm() > self.opts.min_offset_m || median.z.abs() > self.opts.min_offset_m;
+        let (rej, avail) = self.history.iter().fold((0, 0), |(r, a), h| (r + h.2, a + h.3));
+        let rejected_fraction = rej as f64 / avail.max(1) as f64;
+        let rejecting = rejected_fraction > self.opts.min_rejected_fraction;
+        if statistic > self.threshold && big && rejecting {
+            self.run += 1;
+        } else {
+            self.run = 0;
+        }
+        if self.run < self.opts.sustain_epochs {
+            return None;
+        }
+        let c_en = c_ne.transpose();
+        let var_m: Vector3<f64> = var - Vector3::from_fn(|j, _| p_ned[(j, j)].max(0.0));
+        let cov_ned = nalgebra::Matrix3::from_diagonal(&var_m.map(|v| v.max(1e-4)));
+        self.clear();
+        Some(LockRelease { offset_m: c_en * median, cov_m2: c_en * cov_ned * c_ne, statistic })
+    }
+
+    /// Forget the fixes (at every (re)start: the offsets refer to the old state).
+    pub fn clear(&mut self) {
+        self.history.clear();
+        self.run = 0;
+    }
+}
+
+/// Median of a non-empty slice (NaN-free).
+fn median_of(xs: &[f64]) -> f64 {
+    let mut v = xs.to_vec();
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Variance of the median `m` of the time series `xs` (scale `sigma`) under first-order
+/// autocorrelation ([`LockMonitor`]'s formula).
+fn median_variance(xs: &[f64], m: f64, sigma: f64) -> f64 {
+    let n = xs.len();
+    let clip = 3.0 * sigma.max(1e-9);
+    let r: Vec<f64> = xs.iter().map(|x| (x - m).clamp(-clip, clip)).collect();
+    let c0: f64 = r.iter().map(|v| v * v).sum();
+    let c1: f64 = r.windows(2).map(|w| w[0] * w[1]).sum();
+    // The lag-one estimate is biased low by (1 + 4ρ)/N (Kendall, Biometrika 41, 1954), a
+    // third of ρ's distance to 1 for a τ = 30 s process in 120 samples: corrected.
+    let rho_hat = if c0 > 0.0 { c1 / c0 } else { 0.0 };
+    let rho = (rho_hat + (1.0 + 4.0 * rho_hat) / n as f64).clamp(0.0, 0.999);
+    // The window's own scale is biased low too: E[s²] ≈ σ² (1 − f/N) with f = (1 + ρ)/(1 − ρ)
+    // the mean's variance factor (Bayley & Hammersley, JRSS Suppl. 8, 1946); corrected, with
+    // f at most N/2 so that a window of one correlation time still counts twice its scale.
+    let f = ((1.0 + rho) / (1.0 - rho)).min(0.5 * n as f64);
+    let scale2 = sigma * sigma * n as f64 / (n as f64 - f);
+    let mut sum = 1.0;
+    let mut rk = rho;
+    for _ in 1..n {
+        if rk < 1e-6 {
+            break;
+        }
+        sum += 2.0 * (2.0 / std::f64::consts::PI) * rk.asin();
+        rk *= rho;
+    }
+    std::f64::consts::PI * scale2 / (2.0 * n as f64) * sum
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -888,6 +1138,105 @@ mod tests {
         assert!(g.observe(&bad).is_none());
         assert_eq!(g.observe(&bad), Some(Divergence::PersistentRejection { epochs: 3 }));
         assert!(RejectionGuard::new(0).observe(&bad).is_none(), "0 disables");
+    }
+
+    /// A lock-monitor scenario: the filter sits at `offset_ned_m` from the truth (ECEF
+    /// positions at 40° N, 88° W), the fixes scatter about the truth as an AR(1) sequence
+    /// with σ `sigma_m` per axis and lag-one correlation `rho`, and the filter rejects
+    /// `rejected` of 8 code rows per epoch. Returns the epoch of the first release and it.
+    fn run_lock_monitor(
+        offset_ned_m: Vector3<f64>,
+        sigma_m: f64,
+        rho: f64,
+        rejected: usize,
+        epochs: usize,
+        seed: u64,
+    ) -> Option<(usize, LockRelease)> {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let site = crate::types::frames::Geodetic { lat_rad: 0.7, lon_rad: -1.53, h_m: 250.0 };
+        let truth = site.to_ecef();
+        let c_en = site.rot_ned_from_ecef().transpose();
+        let filter = Ecef(truth.0 + c_en * offset_ned_m);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let w = Normal::new(0.0, sigma_m * (1.0 - rho * rho).sqrt()).unwrap();
+        let mut e = Vector3::from_fn(|_, _| Normal::new(0.0, sigma_m).unwrap().sample(&mut rng));
+        let mut mon = LockMonitor::new(LockMonitorOptions::default()).unwrap();
+        let counts = MeasurementCounts { pr_available: 8, pr_rejected: rejected, ..Default::default() };
+        let p = nalgebra::Matrix3::identity() * 0.35f64.powi(2);
+        for k in 0..epochs {
+            e = e * rho + Vector3::from_fn(|_, _| w.sample(&mut rng));
+            let mut f = fix(k as f64, 0.0, 0.0);
+            f.pos_m = Ecef(truth.0 + c_en * e);
+            if let Some(rel) = mon.observe(&f, &filter, &p, &counts) {
+                return Some((k, rel));
+            }
+        }
+        None
+    }
+
+    /// An 8 m lock under fixes scattered by 3 m (white: outliers at every epoch) is released
+    /// once the window holds its minimum of fixes and the test has failed for the sustained
+    /// span, by the fixes' median offset (within 1 m) with a covariance that covers it.
+    #[test]
+    fn lock_monitor_releases_a_lock_by_the_median_offset() {
+        let offset = Vector3::new(-6.0, 4.0, 3.0);
+        let (k, rel) = run_lock_monitor(offset, 3.0, 0.0, 4, 400, 1).expect("a release");
+        let opts = LockMonitorOptions::default();
+        assert_eq!(k + 1, opts.min_fixes + opts.sustain_epochs - 1, "released at epoch {k}");
+        let site = crate::types::frames::Geodetic { lat_rad: 0.7, lon_rad: -1.53, h_m: 250.0 };
+        let back = site.rot_ned_from_ecef() * rel.offset_m;
+        assert!((back + offset).norm() < 1.0, "offset {back:?} against {:?}", -offset);
+        let sigma = (rel.cov_m2.trace() / 3.0).sqrt();
+        assert!(sigma > 0.2 && sigma < 1.0, "σ of the median {sigma}");
+    }
+
+    /// No release without a lock: fixes correlated like multipath (τ = 30 s at 1 Hz, σ 1 m
+    /// per axis) about a filter on the truth, in 20 runs of 3000 epochs, neither with the
+    /// rejections of a clean filter (0 of 8) nor with the filter rejecting half its rows (the
+    /// offset test alone; at σ 1.5 m one run of the 20 fires on it, so on correlated fixes
+    /// that poor the rejection condition is what holds); nor for a real 5 m offset while
+    /// the filter rejects only the outliers' share (1 of 8); nor for an offset under the
+    /// floor however significant.
+    #[test]
+    fn lock_monitor_holds_still_without_a_lock() {
+        let rho = (-1.0f64 / 30.0).exp();
+        for rejected in [0, 4] {
+            let fired: Vec<_> = (0..20)
+                .filter_map(|seed| {
+                    run_lock_monitor(Vector3::zeros(), 1.0, rho, rejected, 3000, seed).map(|r| (seed, r))
+                })
+                .collect();
+            assert!(fired.is_empty(), "{rejected} of 8 rejected: {fired:?}");
+        }
+        assert!(run_lock_monitor(Vector3::zeros(), 1.5, rho, 0, 3000, 18).is_none());
+        assert!(run_lock_monitor(Vector3::new(4.0, 3.0, 0.0), 3.0, 0.0, 1, 1000, 7).is_none());
+        assert!(run_lock_monitor(Vector3::new(2.0, 0.0, 2.5), 0.3, 0.0, 4, 1000, 7).is_none());
+    }
+
+    /// The median's variance: π σ² / 2N for independent samples (the Gaussian efficiency of
+    /// the median), larger under correlation, as the arcsine sum says.
+    #[test]
+    fn median_variance_is_the_gaussian_one_and_grows_with_correlation() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let n = Normal::new(0.0, 1.0).unwrap();
+        let white: Vec<f64> = (0..2000).map(|_| n.sample(&mut rng)).collect();
+        let v = median_variance(&white, 0.0, 1.0);
+        let expect = std::f64::consts::PI / (2.0 * 2000.0);
+        assert!((v / expect - 1.0).abs() < 0.15, "white: {v} against {expect}");
+        let mut x = 0.0;
+        let rho: f64 = 0.9;
+        let ar: Vec<f64> = (0..2000)
+            .map(|_| {
+                x = rho * x + (1.0 - rho * rho).sqrt() * n.sample(&mut rng);
+                x
+            })
+            .collect();
+        let v_ar = median_variance(&ar, 0.0, 1.0);
+        // The arcsine sum of ρ = 0.9 is about 13 (the mean's (1 + ρ)/(1 − ρ) is 19).
+        assert!(v_ar / expect > 9.0 && v_ar / expect < 17.0, "AR(1): {} × the white", v_ar / expect);
     }
 
     struct Scale;

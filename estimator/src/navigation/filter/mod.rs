@@ -64,6 +64,17 @@ pub enum Divergence {
         /// Consecutive epochs.
         epochs: usize,
     },
+    /// The position was locked metres off the recent least-squares fixes and was released
+    /// ([`gnss_step::LockMonitor`]); the filter goes on running.
+    #[error(
+        "position locked {offset_m:.1} m off the recent fixes (test statistic {statistic:.0}): released"
+    )]
+    PositionLock {
+        /// Size of the robust offset, m.
+        offset_m: f64,
+        /// The monitor's χ²₃ statistic.
+        statistic: f64,
+    },
     /// The time since the previous epoch exceeds the configured maximum gap.
     #[error("gap of {gap_s} s since the previous epoch")]
     Gap {

@@ -3,7 +3,7 @@
 
 use super::model::{self, ImuErrorModel};
 use crate::navigation::double_difference::CorrectionErrorModel;
-use crate::navigation::filter::gnss_step::{GnssStepOptions, MultipathModel};
+use crate::navigation::filter::gnss_step::{GnssStepOptions, LockMonitorOptions, MultipathModel};
 use crate::navigation::filter::FilterError;
 use crate::navigation::lsq::LsqOptions;
 use crate::types::frames::Body;
@@ -79,6 +79,9 @@ pub struct InsConfig {
     /// Re-initialize after this many consecutive epochs with most pseudorange rows
     /// rejected; 0 disables.
     pub max_rejection_epochs: usize,
+    /// The position-lock monitor against the recent least-squares fixes
+    /// ([`LockMonitor`](crate::navigation::filter::gnss_step::LockMonitor)); None disables it.
+    pub lock_monitor: Option<LockMonitorOptions>,
     /// Level in motion ([`align::MotionLeveller`](super::align::MotionLeveller)) when no stationary levelling with a
     /// smaller σ is available; false: wait for a stop.
     pub motion_level: bool,
@@ -131,6 +134,7 @@ impl Default for InsConfig {
             max_gap_s: 30.0,
             max_imu_lag_s: 0.05,
             max_rejection_epochs: 10,
+            lock_monitor: Some(LockMonitorOptions::default()),
             motion_level: true,
             motion_level_window_s: 4.0,
             motion_level_max_yaw_rate_rad_s: 0.1,
@@ -208,6 +212,9 @@ impl InsConfig {
         }
         self.multipath.validate()?;
         self.step.validate()?;
+        if let Some(lock) = &self.lock_monitor {
+            lock.validate()?;
+        }
         self.correction_error.validate().map_err(|(field, value)| FilterError::Config {
             field,
             value,

@@ -115,7 +115,7 @@ mod step;
 
 pub use config::InsConfig;
 
-use super::gnss_step::{self, BiasStates, RejectionGuard, StartConsensus};
+use super::gnss_step::{self, BiasStates, LockMonitor, RejectionGuard, StartConsensus};
 use super::kalman::Workspace;
 use super::{Divergence, FilterError};
 use crate::types::frames::{Body, Ecef};
@@ -178,6 +178,7 @@ pub struct InsFilter {
     q: DMatrix<f64>,
     guard: RejectionGuard,
     consensus: StartConsensus,
+    lock: Option<LockMonitor>,
 }
 
 impl InsFilter {
@@ -212,6 +213,7 @@ impl InsFilter {
             q: DMatrix::zeros(0, 0),
             guard: RejectionGuard::new(cfg.max_rejection_epochs),
             consensus: StartConsensus::new(cfg.init_consensus_epochs, cfg.init_consensus_m, 10.0),
+            lock: cfg.lock_monitor.map(LockMonitor::new).transpose()?,
             cfg,
         })
     }

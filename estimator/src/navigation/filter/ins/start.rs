@@ -112,6 +112,9 @@ impl InsFilter {
         self.guard.reset();
         self.imu_fault = None;
         self.consensus.clear();
+        if let Some(lock) = self.lock.as_mut() {
+            lock.clear();
+        }
         self.last_gnss_t = Some(epoch.t);
         // Leave out the satellites the LS fault exclusion flagged (the vague prior cannot
         // screen outliers), as the PVA filter does.

@@ -9,9 +9,10 @@ use crate::navigation::double_difference::GnssEpoch;
 use crate::navigation::filter::gnss_step::{self, AntennaPrior, GnssUpdate};
 use crate::navigation::filter::kalman;
 use crate::navigation::filter::{Divergence, FilterError, RoverFilter, Solution, SolutionStatus};
+use crate::navigation::lsq::single_epoch_fix;
 use crate::types::frames::{earth_rate_ecef_rad_s, skew, Body, Ecef};
 use crate::types::time::GpsTime;
-use nalgebra::{DMatrix, DVector, Matrix6, SVector, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, SVector, UnitQuaternion, Vector3};
 
 /// Time constant of the angular-rate low-pass used for the lever-arm velocity, s.
 const OMEGA_SMOOTHING_S: f64 = 0.05;
@@ -272,6 +273,41 @@ impl InsFilter {
         }
     }
 
+    /// The lock monitor at this epoch ([`gnss_step::LockMonitor`]): on a release, move the
+    /// position by the fixes' robust offset, give it that offset's covariance (uncorrelated
+    /// with the other states: the old correlations describe the locked state), and put the
+    /// bias states back to their priors, since they had absorbed the offset. Attitude,
+    /// velocity and the IMU biases are kept: the Doppler rows kept them observed.
+    fn watch_lock(
+        &mut self,
+        epoch: &GnssEpoch,
+        counts: &crate::navigation::filter::MeasurementCounts,
+    ) -> Option<Divergence> {
+        self.lock.as_ref()?;
+        let fix = single_epoch_fix(epoch, &self.cfg.lsq).ok()?;
+        let pa = self.nav.antenna_position_m(&self.cfg.lever_arm_b_m);
+        let j = self.antenna_jacobian();
+        let c = j.rows(0, 3) * self.p.view((0, 0), (N_INS, N_INS)) * j.rows(0, 3).transpose();
+        let cov = Matrix3::from_fn(|a, b| 0.5 * (c[(a, b)] + c[(b, a)]));
+        let rel = self.lock.as_mut()?.observe(&fix, &pa, &cov, counts)?;
+        self.nav.pos_m.0 += rel.offset_m;
+        let n = self.n();
+        for k in POS..POS + 3 {
+            for i in 0..n {
+                self.p[(k, i)] = 0.0;
+                self.p[(i, k)] = 0.0;
+            }
+        }
+        for a in 0..3 {
+            for b in 0..3 {
+                self.p[(POS + a, POS + b)] = 0.5 * (rel.cov_m2[(a, b)] + rel.cov_m2[(b, a)]);
+            }
+        }
+        self.biases.reset_to_prior(&mut self.p);
+        self.guard.reset();
+        Some(Divergence::PositionLock { offset_m: rel.offset_m.norm(), statistic: rel.statistic })
+    }
+
     /// Signed time from the nominal state to the epoch (0 when aligned).
     pub(super) fn imu_lag_s(&self, t: GpsTime) -> f64 {
         if self.acc.dt_s == 0.0 && self.nav.t != t && self.last_imu_t.is_none() {
@@ -324,7 +360,8 @@ impl RoverFilter for InsFilter {
                 if let Some(d) = self.guard.observe(&upd.counts) {
                     return self.restart(epoch, d);
                 }
-                Ok(self.solution(epoch.t, SolutionStatus::Updated, None, upd))
+                let released = self.watch_lock(epoch, &upd.counts);
+                Ok(self.solution(epoch.t, SolutionStatus::Updated, released, upd))
             }
             Err(d) => self.restart(epoch, d),
         }
@@ -365,5 +402,8 @@ impl RoverFilter for InsFilter {
         self.guard.reset();
         self.imu_fault = None;
         self.consensus.clear();
+        if let Some(lock) = self.lock.as_mut() {
+            lock.clear();
+        }
     }
 }
