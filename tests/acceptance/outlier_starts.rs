@@ -47,6 +47,30 @@ fn ins_under_mu6_outliers_stays_within_twice_its_outlier_free_error() {
     assert!(ratio < 2.0, "INS degraded {ratio:.2}× by μ = 6 m outliers at γ = 3");
 }
 
+/// One trial of `dgnss outliers`' default scenario: `filter`'s mean horizontal error over the
+/// scored span without and with outliers of mean size `mu_m` at NP threshold `gamma`.
+fn trial_mean_h(filter: &str, trial: u64, mu_m: f64, gamma: f64) -> (f64, f64) {
+    let loaded = load_scenario(None).expect("default scenario");
+    let sc = &loaded.scenario;
+    let warmup = sc.warmup_s();
+    let p = prepared_for(sc, warmup + 300.0).expect("prepare");
+    let kind = sc.corrections().kind();
+    let latency = sc.channel.fixed_latency_s().unwrap_or(0.0);
+    let seed = sim::rng::run_seed(sc.seed, "outliers/trial", trial);
+    let mean_h = |outliers: Option<OutlierModel>| -> f64 {
+        let mut spec = RunSpec::for_scenario(sc, kind, Some(latency), seed).expect("spec");
+        spec.outliers = outliers;
+        let mut filters = filter_set(&p, gamma).expect("filters");
+        let run = run_rover(&p.dataset, &spec, &mut filters).expect("run");
+        let k = run.filters.iter().position(|f| f == filter).expect("the filter");
+        let h: Vec<f64> =
+            run.records[k].iter().filter(|r| r.t_s > warmup).map(|r| r.horizontal_m()).collect();
+        assert!(h.len() > 200, "{filter} solved only {} scored epochs", h.len());
+        h.iter().sum::<f64>() / h.len() as f64
+    };
+    (mean_h(None), mean_h(Some(OutlierModel::new(mu_m).unwrap())))
+}
+
 /// The position lock (issue 14 item 4): trial 7 of `dgnss outliers` at μ = 10 m, γ = 4 starts
 /// its INS at 108 s with the fix 2 m off horizontally and 7 m vertically; within 10 s it sits
 /// 7–8 m off with a (0.6 m)² position covariance, rejecting about half of its code rows, and
@@ -55,25 +79,16 @@ fn ins_under_mu6_outliers_stays_within_twice_its_outlier_free_error() {
 /// recent fixes (docs/findings.md, session 10).
 #[test]
 fn ins_locked_metres_off_by_mu10_outliers_is_released() {
-    let loaded = load_scenario(None).expect("default scenario");
-    let sc = &loaded.scenario;
-    let warmup = sc.warmup_s();
-    let p = prepared_for(sc, warmup + 300.0).expect("prepare");
-    let kind = sc.corrections().kind();
-    let latency = sc.channel.fixed_latency_s().unwrap_or(0.0);
-    let seed = sim::rng::run_seed(sc.seed, "outliers/trial", 7);
-    let mean_h = |outliers: Option<OutlierModel>| -> f64 {
-        let mut spec = RunSpec::for_scenario(sc, kind, Some(latency), seed).expect("spec");
-        spec.outliers = outliers;
-        let mut filters = filter_set(&p, 4.0).expect("filters");
-        let run = run_rover(&p.dataset, &spec, &mut filters).expect("run");
-        let ins = run.filters.iter().position(|f| f == "INS").expect("an INS");
-        let h: Vec<f64> =
-            run.records[ins].iter().filter(|r| r.t_s > warmup).map(|r| r.horizontal_m()).collect();
-        assert!(h.len() > 200, "INS solved only {} scored epochs", h.len());
-        h.iter().sum::<f64>() / h.len() as f64
-    };
-    let (clean, dirty) = (mean_h(None), mean_h(Some(OutlierModel::new(10.0).unwrap())));
+    let (clean, dirty) = trial_mean_h("INS", 7, 10.0, 4.0);
     println!("trial 7, μ = 10 m, γ = 4: INS mean H {dirty:.3} m with outliers, {clean:.3} m without");
     assert!(dirty < 1.3 * clean, "INS {dirty:.3} m against {clean:.3} m outlier-free: still locked");
+}
+
+/// The same lock in the PVA filter: trial 7 at μ = 12 m, γ = 4, mean H 2.17 m against 0.217
+/// m outlier-free without the lock monitor (10×; trial 9 6.4×).
+#[test]
+fn pva_locked_metres_off_by_mu12_outliers_is_released() {
+    let (clean, dirty) = trial_mean_h("PVA", 7, 12.0, 4.0);
+    println!("trial 7, μ = 12 m, γ = 4: PVA mean H {dirty:.3} m with outliers, {clean:.3} m without");
+    assert!(dirty < 1.3 * clean, "PVA {dirty:.3} m against {clean:.3} m outlier-free: still locked");
 }

@@ -61,14 +61,20 @@
 //! epoch twice is negligible, and the LS error's correlation with multipath is handled by
 //! the update instead of being ignored.
 //!
+//! **Lock release**: a start metres off that the consensus let through is not corrected by
+//! the filter for ~10³ s (the bias states take up the offset); the shared
+//! [`LockMonitor`] compares the position with the median of the recent least-squares fixes
+//! and, when the filter also rejects many code rows, moves it there and resets the bias
+//! states (`lock_monitor`).
+//!
 //! Limitations: the PVA model has no single parameter set that is right at all times (seed
 //! §V-A1): U-turns and hard braking exceed it, steady cruising is more benign than it
 //! assumes. No carrier phase.
 
 use super::discretization;
 use super::gnss_step::{
-    self, AntennaPrior, BiasStates, GnssStepOptions, GnssUpdate, MultipathModel, RejectionGuard,
-    StartConsensus,
+    self, AntennaPrior, BiasStates, GnssStepOptions, GnssUpdate, LockMonitor, LockMonitorOptions,
+    MultipathModel, RejectionGuard, StartConsensus,
 };
 use super::kalman::{self, Workspace};
 use super::{Divergence, FilterError, RoverFilter, Solution, SolutionStatus};
@@ -143,6 +149,9 @@ pub struct PvaConfig {
     pub init_consensus_epochs: usize,
     /// Agreement radius of those fixes, each propagated with its velocity, m.
     pub init_consensus_m: f64,
+    /// The position-lock monitor against the recent least-squares fixes ([`LockMonitor`];
+    /// the same as the INS's); None disables it.
+    pub lock_monitor: Option<LockMonitorOptions>,
 }
 
 impl Default for PvaConfig {
@@ -167,6 +176,7 @@ impl Default for PvaConfig {
             max_rejection_epochs: 10,
             init_consensus_epochs: 3,
             init_consensus_m: 3.0,
+            lock_monitor: Some(LockMonitorOptions::default()),
         }
     }
 }
@@ -201,6 +211,9 @@ impl PvaConfig {
         }
         self.multipath.validate()?;
         self.step.validate()?;
+        if let Some(lock) = &self.lock_monitor {
+            lock.validate()?;
+        }
         self.correction_error.validate().map_err(|(field, value)| FilterError::Config {
             field,
             value,
@@ -256,6 +269,7 @@ pub struct PvaFilter {
     disc: Option<(f64, Matrix3<f64>, Matrix3<f64>)>,
     guard: RejectionGuard,
     consensus: StartConsensus,
+    lock: Option<LockMonitor>,
 }
 
 impl PvaFilter {
@@ -278,6 +292,7 @@ impl PvaFilter {
                 cfg.init_consensus_m,
                 cfg.max_gap_s.min(10.0),
             ),
+            lock: cfg.lock_monitor.map(LockMonitor::new).transpose()?,
             cfg,
         })
     }
@@ -415,6 +430,9 @@ impl PvaFilter {
         self.q = DMatrix::zeros(0, 0);
         self.t = Some(epoch.t);
         self.guard.reset();
+        if let Some(lock) = self.lock.as_mut() {
+            lock.clear();
+        }
         Ok(fix.excluded)
     }
 
@@ -562,7 +580,8 @@ impl RoverFilter for PvaFilter {
                 if let Some(d) = self.guard.observe(&upd.counts) {
                     return self.start(epoch, Some(d));
                 }
-                Ok(self.solution(epoch.t, SolutionStatus::Updated, None, upd))
+                let released = self.watch_lock(epoch, &upd.counts);
+                Ok(self.solution(epoch.t, SolutionStatus::Updated, released, upd))
             }
             Err(d) => self.start(epoch, Some(d)),
         }
@@ -579,6 +598,38 @@ impl RoverFilter for PvaFilter {
 }
 
 impl PvaFilter {
+    /// The lock monitor at this epoch ([`LockMonitor`]), as the INS's: on a release, move
+    /// the position by the fixes' robust offset, give it that offset's covariance
+    /// (uncorrelated with the other states) and put the bias states back to their priors.
+    /// Its fixes keep the ones that fail the consistency test after exclusion (the start
+    /// refuses them; the window's median is robust to them, and under outliers they are the
+    /// majority).
+    fn watch_lock(&mut self, epoch: &GnssEpoch, counts: &super::MeasurementCounts) -> Option<Divergence> {
+        self.lock.as_ref()?;
+        let opts = LsqOptions { require_consistent: false, ..self.cfg.lsq };
+        let fix = single_epoch_fix(epoch, &opts).ok()?;
+        let pos = Ecef(self.x.fixed_rows::<3>(POS).into_owned());
+        let cov = Matrix3::from_fn(|a, b| 0.5 * (self.p[(POS + a, POS + b)] + self.p[(POS + b, POS + a)]));
+        let rel = self.lock.as_mut()?.observe(&fix, &pos, &cov, counts)?;
+        let moved = self.x.fixed_rows::<3>(POS) + rel.offset_m;
+        self.x.fixed_rows_mut::<3>(POS).copy_from(&moved);
+        let n = self.p.nrows();
+        for k in POS..POS + 3 {
+            for i in 0..n {
+                self.p[(k, i)] = 0.0;
+                self.p[(i, k)] = 0.0;
+            }
+        }
+        for a in 0..3 {
+            for b in 0..3 {
+                self.p[(POS + a, POS + b)] = 0.5 * (rel.cov_m2[(a, b)] + rel.cov_m2[(b, a)]);
+            }
+        }
+        self.biases.reset_to_prior(&mut self.p);
+        self.guard.reset();
+        Some(Divergence::PositionLock { offset_m: rel.offset_m.norm(), statistic: rel.statistic })
+    }
+
     /// Forget the state but keep the initialization fix history.
     fn clear_state(&mut self) {
         self.t = None;

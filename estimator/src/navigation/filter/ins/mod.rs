@@ -97,9 +97,14 @@
 //! moving and, optionally, zero-velocity updates at rest, as pseudo-measurements after the
 //! GNSS update of each epoch.
 //!
-//! Limitations: under persistent §IX-A outliers near the gate (μ ≈ 10–12 m at γ = 5) the
-//! filter can still lock onto an outlier-biased state in which the residual test rejects
-//! good rows as often as bad ones (measured in `tests/acceptance/ins_street.rs`); no carrier phase;
+//! **Lock release** (`lock_monitor`): a start metres off under persistent §IX-A outliers
+//! locks the filter onto an outlier-biased state in which the residual test rejects good
+//! rows as often as bad ones, for ~10³ s; the shared
+//! [`LockMonitor`](super::gnss_step::LockMonitor) moves the position to the median of the
+//! recent least-squares fixes and resets the bias states when the two disagree by metres
+//! and the filter rejects many code rows.
+//!
+//! Limitations: a lock under the monitor's 3 m floor stays; no carrier phase;
 //! constraints at the GNSS epoch only (1 Hz), not at the IMU rate; no
 //! scale-factor/misalignment states; IMU samples must end at the GNSS epoch (the simulator
 //! aligns them), a residual offset up to `max_imu_lag_s` is bridged by extrapolating the
