@@ -851,6 +851,29 @@ pub struct LockRelease {
     pub statistic: f64,
 }
 
+impl LockRelease {
+    /// Apply the release to a filter's covariance: the position block (rows and columns
+    /// `pos..pos + 3`) becomes the median's covariance, uncorrelated with every other state,
+    /// and the per-satellite bias states go back to their priors (the old estimates absorbed
+    /// the offset). The caller moves its position by [`Self::offset_m`] and resets its guard.
+    pub fn reset_covariance(&self, p: &mut DMatrix<f64>, pos: usize, biases: &mut BiasStates) -> Divergence {
+        let n = p.nrows();
+        for k in pos..pos + 3 {
+            for i in 0..n {
+                p[(k, i)] = 0.0;
+                p[(i, k)] = 0.0;
+            }
+        }
+        for a in 0..3 {
+            for b in 0..3 {
+                p[(pos + a, pos + b)] = 0.5 * (self.cov_m2[(a, b)] + self.cov_m2[(b, a)]);
+            }
+        }
+        biases.reset_to_prior(p);
+        Divergence::PositionLock { offset_m: self.offset_m.norm(), statistic: self.statistic }
+    }
+}
+
 /// Position-lock monitor (seed §IX-A's failure mode: a filter started metres off under
 /// persistent outliers has a tight position covariance, explains the good rows through its
 /// per-satellite bias states or rejects them, and keeps the offset for 10³ s). Independent

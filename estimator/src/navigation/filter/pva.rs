@@ -630,21 +630,9 @@ impl PvaFilter {
         let rel = self.lock.as_mut()?.observe(&fix, &pos, &cov, counts)?;
         let moved = self.x.fixed_rows::<3>(POS) + rel.offset_m;
         self.x.fixed_rows_mut::<3>(POS).copy_from(&moved);
-        let n = self.p.nrows();
-        for k in POS..POS + 3 {
-            for i in 0..n {
-                self.p[(k, i)] = 0.0;
-                self.p[(i, k)] = 0.0;
-            }
-        }
-        for a in 0..3 {
-            for b in 0..3 {
-                self.p[(POS + a, POS + b)] = 0.5 * (rel.cov_m2[(a, b)] + rel.cov_m2[(b, a)]);
-            }
-        }
-        self.biases.reset_to_prior(&mut self.p);
+        let divergence = rel.reset_covariance(&mut self.p, POS, &mut self.biases);
         self.guard.reset();
-        Some(Divergence::PositionLock { offset_m: rel.offset_m.norm(), statistic: rel.statistic })
+        Some(divergence)
     }
 
     /// Forget the state but keep the initialization fix history.

@@ -292,21 +292,9 @@ impl InsFilter {
         let cov = Matrix3::from_fn(|a, b| 0.5 * (c[(a, b)] + c[(b, a)]));
         let rel = self.lock.as_mut()?.observe(&fix, &pa, &cov, counts)?;
         self.nav.pos_m.0 += rel.offset_m;
-        let n = self.n();
-        for k in POS..POS + 3 {
-            for i in 0..n {
-                self.p[(k, i)] = 0.0;
-                self.p[(i, k)] = 0.0;
-            }
-        }
-        for a in 0..3 {
-            for b in 0..3 {
-                self.p[(POS + a, POS + b)] = 0.5 * (rel.cov_m2[(a, b)] + rel.cov_m2[(b, a)]);
-            }
-        }
-        self.biases.reset_to_prior(&mut self.p);
+        let divergence = rel.reset_covariance(&mut self.p, POS, &mut self.biases);
         self.guard.reset();
-        Some(Divergence::PositionLock { offset_m: rel.offset_m.norm(), statistic: rel.statistic })
+        Some(divergence)
     }
 
     /// Signed time from the nominal state to the epoch (0 when aligned).
