@@ -24,7 +24,7 @@ use crate::navigation::double_difference::GnssEpoch;
 use crate::types::frames::Ecef;
 use crate::types::sat::SatId;
 use crate::types::time::GpsTime;
-use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use nalgebra::{Cholesky, DMatrix, DVector, Dyn, Matrix3, Vector3};
 
 /// Options of the least-squares fix.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -110,19 +110,19 @@ pub enum LsqError {
 }
 
 /// Solve the weighted normal equations (Hᵀ W H) x = Hᵀ W y by Cholesky; returns x and the
-/// covariance (Hᵀ W H)⁻¹ (computed by solving against the identity — it is an output here).
+/// factorization, whose `inverse()` (solving against the identity) is the covariance
+/// (Hᵀ W H)⁻¹ where the caller needs it.
 fn weighted_solve(
     h: &DMatrix<f64>,
     w: &DVector<f64>,
     y: &DVector<f64>,
     t: GpsTime,
-) -> Result<(DVector<f64>, DMatrix<f64>), LsqError> {
+) -> Result<(DVector<f64>, Cholesky<f64, Dyn>), LsqError> {
     let hw = DMatrix::from_fn(h.nrows(), h.ncols(), |i, j| h[(i, j)] * w[i]);
     let n = hw.transpose() * h;
     let chol = n.cholesky().ok_or(LsqError::Singular(t))?;
     let x = chol.solve(&(hw.transpose() * y));
-    let cov = chol.inverse();
-    Ok((x, cov))
+    Ok((x, chol))
 }
 
 /// The fix of one epoch, with fault exclusion if enabled: if the all-satellite fix fails the
@@ -132,6 +132,18 @@ fn weighted_solve(
 /// simultaneous faults, which a vertical/clock shift can partly absorb (seed §IX-A corrupts
 /// two satellites per epoch).
 pub fn single_epoch_fix(epoch: &GnssEpoch, opts: &LsqOptions) -> Result<PointFix, LsqError> {
+    let mut fix = single_epoch_position_fix(epoch, opts)?;
+    let (vel, cov_vel) = velocity_fix(epoch, opts, &fix.excluded, &fix.pos_m.0);
+    fix.vel_m_s = vel;
+    fix.cov_vel_m2_s2 = cov_vel;
+    Ok(fix)
+}
+
+/// [`single_epoch_fix`] without the velocity: the same position, clock, covariance and
+/// exclusion, with `vel_m_s` and `cov_vel_m2_s2` left `None`. For callers that use the
+/// position only (the lock monitors, the receiver's reception-time iteration); the velocity
+/// is a solve at the converged position that does not feed back into it.
+pub fn single_epoch_position_fix(epoch: &GnssEpoch, opts: &LsqOptions) -> Result<PointFix, LsqError> {
     let fix = fix_without(epoch, opts, &[])?;
     let Some(prob) = opts.exclusion_probability else { return Ok(fix) };
     let test = |f: &PointFix, excl: &[SatId]| {
@@ -253,11 +265,10 @@ fn fix_without(epoch: &GnssEpoch, opts: &LsqOptions, excluded: &[SatId]) -> Resu
     );
     let mut pos = opts.initial_pos_m.map_or(Vector3::zeros(), |p| p.0);
     let mut clk = 0.0;
-    let mut cov = DMatrix::zeros(4, 4);
-    let mut converged = false;
+    let mut cov = None;
     let mut res = DVector::zeros(n);
-    for _ in 0..20 {
-        let mut h = DMatrix::zeros(n, 4);
+    let mut h = DMatrix::zeros(n, 4);
+    for _ in 0..MAX_ITERATIONS {
         for (i, m) in use_.iter().enumerate() {
             let d = pos - m.sat_pos_m.0;
             let r = d.norm();
@@ -268,64 +279,80 @@ fn fix_without(epoch: &GnssEpoch, opts: &LsqOptions, excluded: &[SatId]) -> Resu
             h[(i, 3)] = 1.0;
             res[i] = m.pseudorange_m - (r + clk);
         }
-        let (dx, c) = weighted_solve(&h, &w, &res, t)?;
+        // The covariance is an output of the last iteration only: a non-converged fix is
+        // an error, so it is not needed before.
+        let (dx, chol) = weighted_solve(&h, &w, &res, t)?;
         pos += Vector3::new(dx[0], dx[1], dx[2]);
         clk += dx[3];
-        cov = c;
         if dx.norm() < 1e-4 {
-            converged = true;
+            cov = Some(chol.inverse());
             break;
         }
     }
-    if !converged || !pos.iter().all(|v| v.is_finite()) {
+    let Some(cov) = cov.filter(|_| pos.iter().all(|v| v.is_finite())) else {
         return Err(LsqError::NoConvergence(t));
-    }
+    };
     for (i, m) in use_.iter().enumerate() {
         res[i] = m.pseudorange_m - ((pos - m.sat_pos_m.0).norm() + clk);
     }
     let rms = (res.norm_squared() / n as f64).sqrt();
     let cov_pos = cov.fixed_view::<3, 3>(0, 0).into_owned();
-
-    // Velocity + drift: ρ̇ = κ 1^s·(v − v^s) + c·ḃ  →  ρ̇ + κ 1^s·v^s = κ 1^s·v + c·ḃ, with the
-    // light-time factor κ of `double_difference::range_rate_factor`.
-    let dop: Vec<_> = use_
-        .iter()
-        .filter(|m| m.range_rate_m_s.is_some_and(f64::is_finite) && m.sigma_rr_m_s > 0.0)
-        .collect();
-    let (vel, cov_vel) = if dop.len() >= 4 {
-        let k = dop.len();
-        let mut h = DMatrix::zeros(k, 4);
-        let mut y = DVector::zeros(k);
-        let wv = DVector::from_iterator(
-            k,
-            dop.iter().map(|m| 1.0 / (m.sigma_rr_m_s.powi(2) + opts.extra_rr_sigma_m_s.powi(2))),
-        );
-        for (i, m) in dop.iter().enumerate() {
-            let u = (pos - m.sat_pos_m.0).normalize();
-            let ku =
-                u * crate::navigation::double_difference::range_rate_factor(&u, &m.sat_pos_m, &m.sat_vel_m_s);
-            h[(i, 0)] = ku.x;
-            h[(i, 1)] = ku.y;
-            h[(i, 2)] = ku.z;
-            h[(i, 3)] = 1.0;
-            y[i] = m.range_rate_m_s.unwrap_or(0.0) + ku.dot(&m.sat_vel_m_s.0);
-        }
-        match weighted_solve(&h, &wv, &y, t) {
-            Ok((v, c)) => (Some(Ecef::new(v[0], v[1], v[2])), Some(c.fixed_view::<3, 3>(0, 0).into_owned())),
-            Err(_) => (None, None),
-        }
-    } else {
-        (None, None)
-    };
     Ok(PointFix {
         t,
         pos_m: Ecef(pos),
         clock_m: clk,
         cov_pos_m2: cov_pos,
-        vel_m_s: vel,
-        cov_vel_m2_s2: cov_vel,
+        vel_m_s: None,
+        cov_vel_m2_s2: None,
         sats_used: n,
         rms_residual_m: rms,
         excluded: Vec::new(),
     })
+}
+
+/// Gauss–Newton iterations of the position fix before it counts as not converged.
+const MAX_ITERATIONS: usize = 20;
+
+/// Velocity and clock drift at the converged position `pos_m` from the range rates of the
+/// satellites the position used: ρ̇ = κ 1^s·(v − v^s) + c·ḃ  →  ρ̇ + κ 1^s·v^s = κ 1^s·v + c·ḃ,
+/// with the light-time factor κ of `double_difference::range_rate_factor`. `None` with fewer
+/// than four Doppler measurements or a degenerate geometry.
+fn velocity_fix(
+    epoch: &GnssEpoch,
+    opts: &LsqOptions,
+    excluded: &[SatId],
+    pos_m: &Vector3<f64>,
+) -> (Option<Ecef>, Option<Matrix3<f64>>) {
+    let pos = *pos_m;
+    let dop: Vec<_> = usable(epoch, opts, excluded)
+        .into_iter()
+        .filter(|m| m.range_rate_m_s.is_some_and(f64::is_finite) && m.sigma_rr_m_s > 0.0)
+        .collect();
+    if dop.len() < 4 {
+        return (None, None);
+    }
+    let k = dop.len();
+    let mut h = DMatrix::zeros(k, 4);
+    let mut y = DVector::zeros(k);
+    let wv = DVector::from_iterator(
+        k,
+        dop.iter().map(|m| 1.0 / (m.sigma_rr_m_s.powi(2) + opts.extra_rr_sigma_m_s.powi(2))),
+    );
+    for (i, m) in dop.iter().enumerate() {
+        let u = (pos - m.sat_pos_m.0).normalize();
+        let ku =
+            u * crate::navigation::double_difference::range_rate_factor(&u, &m.sat_pos_m, &m.sat_vel_m_s);
+        h[(i, 0)] = ku.x;
+        h[(i, 1)] = ku.y;
+        h[(i, 2)] = ku.z;
+        h[(i, 3)] = 1.0;
+        y[i] = m.range_rate_m_s.unwrap_or(0.0) + ku.dot(&m.sat_vel_m_s.0);
+    }
+    match weighted_solve(&h, &wv, &y, epoch.t) {
+        Ok((v, chol)) => {
+            let c = chol.inverse();
+            (Some(Ecef::new(v[0], v[1], v[2])), Some(c.fixed_view::<3, 3>(0, 0).into_owned()))
+        }
+        Err(_) => (None, None),
+    }
 }

@@ -23,7 +23,7 @@ use super::rover::{CompensatedEpoch, CompensatedPseudorange, DropReason, RoverCo
 use super::{IonoModel, StandardTroposphere, TropoModel};
 use crate::models::ephemeris::{transmit_state, EphemerisStore};
 use crate::navigation::double_difference::{GnssEpoch, NoiseModel};
-use crate::navigation::lsq::{single_epoch_fix, LsqOptions};
+use crate::navigation::lsq::{single_epoch_position_fix, LsqOptions};
 use crate::types::frames::{azimuth_elevation, Ecef, SPEED_OF_LIGHT_M_S};
 use crate::types::observation::ObservationEpoch;
 
@@ -118,7 +118,7 @@ impl RoverReceiver {
             let (approx, clock_s) = (self.approx_pos_m, self.clock_s);
             let comp = compensate(&approx, clock_s);
             let ge = comp.to_gnss_epoch(obs, obs.t.add_seconds(-clock_s), noise);
-            let fix = single_epoch_fix(&ge, &lsq);
+            let fix = single_epoch_position_fix(&ge, &lsq);
             epoch = Some((comp, approx, clock_s));
             let Ok(fix) = fix else { break };
             let new_clock_s = fix.clock_m / SPEED_OF_LIGHT_M_S;

@@ -79,7 +79,7 @@ use super::gnss_step::{
 use super::kalman::{self, Workspace};
 use super::{Divergence, FilterError, RoverFilter, Solution, SolutionStatus};
 use crate::navigation::double_difference::{CorrectionErrorModel, GnssEpoch};
-use crate::navigation::lsq::{single_epoch_fix, LsqOptions};
+use crate::navigation::lsq::{single_epoch_fix, single_epoch_position_fix, LsqOptions};
 use crate::types::frames::Ecef;
 use crate::types::sat::SatId;
 use crate::types::time::GpsTime;
@@ -624,7 +624,7 @@ impl PvaFilter {
     fn watch_lock(&mut self, epoch: &GnssEpoch, counts: &super::MeasurementCounts) -> Option<Divergence> {
         self.lock.as_ref()?;
         let opts = LsqOptions { require_consistent: false, ..self.cfg.lsq };
-        let fix = single_epoch_fix(epoch, &opts).ok()?;
+        let fix = single_epoch_position_fix(epoch, &opts).ok()?;
         let pos = Ecef(self.x.fixed_rows::<3>(POS).into_owned());
         let cov = Matrix3::from_fn(|a, b| 0.5 * (self.p[(POS + a, POS + b)] + self.p[(POS + b, POS + a)]));
         let rel = self.lock.as_mut()?.observe(&fix, &pos, &cov, counts)?;

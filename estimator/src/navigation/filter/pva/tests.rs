@@ -5,7 +5,7 @@
 use super::*;
 use crate::analysis::consistency::{ChiSquareBand, MonteCarloAverage};
 use crate::navigation::double_difference::{CompensatedMeasurement, DdCovariance, NoiseModel};
-use crate::navigation::lsq::LsqError;
+use crate::navigation::lsq::{LsqError, PointFix};
 use crate::navigation::outlier::NpTest;
 use crate::types::frames::{azimuth_elevation, Geodetic};
 use nalgebra::{Cholesky, SMatrix, SVector};
@@ -578,6 +578,14 @@ fn lsq_fault_exclusion_at_initialization() {
     one.meas[1].pseudorange_m += 12.0;
     let fix = single_epoch_fix(&one, &opts).unwrap();
     assert_eq!(fix.excluded, vec![e.meas[1].sat]);
+    assert!(fix.vel_m_s.is_some(), "the fix has Doppler");
+    // The position-only fix (the lock monitor's, the receiver's) is the same fix without the
+    // velocity, bit for bit, with and without an exclusion.
+    for epoch in [&e, &one] {
+        let full = single_epoch_fix(epoch, &opts).unwrap();
+        let pos_only = single_epoch_position_fix(epoch, &opts).unwrap();
+        assert_eq!(PointFix { vel_m_s: None, cov_vel_m2_s2: None, ..full }, pos_only, "position-only fix");
+    }
     // White noise only: metre level at worst (σ ≈ 0.4–1.3 m).
     assert!((fix.pos_m.0 - truth.pos.0).norm() < 5.0, "{}", (fix.pos_m.0 - truth.pos.0).norm());
     if e.meas.len() == 7 {
