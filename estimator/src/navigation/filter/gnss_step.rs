@@ -905,7 +905,14 @@ impl LockRelease {
 pub struct LockMonitor {
     opts: LockMonitorOptions,
     threshold: f64,
+    /// The window's (time, NED offset, rejected, available code rows), oldest first (every
+    /// fix is younger than the ones kept before it).
     history: std::collections::VecDeque<(GpsTime, Vector3<f64>, usize, usize)>,
+    /// Each NED component of the window's offsets in ascending order (`f64::total_cmp`):
+    /// the medians without a sort per epoch.
+    sorted: [Vec<f64>; 3],
+    /// Rejected and available code rows summed over the window.
+    rows: (usize, usize),
     run: usize,
 }
 
@@ -921,7 +928,25 @@ impl LockMonitor {
                     reason: "out of range",
                 }
             })?;
-        Ok(Self { opts, threshold, history: std::collections::VecDeque::new(), run: 0 })
+        Ok(Self {
+            opts,
+            threshold,
+            history: std::collections::VecDeque::new(),
+            sorted: Default::default(),
+            rows: (0, 0),
+            run: 0,
+        })
+    }
+
+    /// Take a window entry out of the sorted components and the row sums.
+    fn forget(&mut self, (_, d, rejected, available): (GpsTime, Vector3<f64>, usize, usize)) {
+        for (sorted, x) in self.sorted.iter_mut().zip(d.iter()) {
+            if let Ok(i) = sorted.binary_search_by(|y| y.total_cmp(x)) {
+                sorted.remove(i);
+            }
+        }
+        self.rows.0 -= rejected;
+        self.rows.1 -= available;
     }
 
     /// Add this epoch's fix and the filter's antenna position with its covariance (ECEF);
@@ -939,30 +964,48 @@ impl LockMonitor {
         if !d.iter().all(|v| v.is_finite()) {
             return None;
         }
-        self.history.retain(|(tf, ..)| t.seconds_since(*tf) <= self.opts.window_s && *tf < t);
+        // The window keeps the fixes older than this one and at most `window_s` old: with
+        // the entries in time order, a suffix and a prefix.
+        while self.history.back().is_some_and(|(tf, ..)| *tf >= t) {
+            let old = self.history.pop_back()?;
+            self.forget(old);
+        }
+        while self.history.front().is_some_and(|(tf, ..)| t.seconds_since(*tf) > self.opts.window_s) {
+            let old = self.history.pop_front()?;
+            self.forget(old);
+        }
         self.history.push_back((t, d, counts.pr_rejected, counts.pr_available));
+        for (sorted, x) in self.sorted.iter_mut().zip(d.iter()) {
+            let i = sorted.partition_point(|y| y.total_cmp(x).is_lt());
+            sorted.insert(i, *x);
+        }
+        self.rows.0 += counts.pr_rejected;
+        self.rows.1 += counts.pr_available;
         let n = self.history.len();
         if n < self.opts.min_fixes {
             self.run = 0;
             return None;
         }
-        let p_ned = c_ne * filter_cov_m2 * c_ne.transpose();
-        let mut median = Vector3::zeros();
-        let mut var = Vector3::zeros();
-        for j in 0..3 {
-            let xs: Vec<f64> = self.history.iter().map(|(_, d, ..)| d[j]).collect();
-            let m = median_of(&xs);
-            let dev: Vec<f64> = xs.iter().map(|x| (x - m).abs()).collect();
-            let sigma = 1.4826 * median_of(&dev);
-            median[j] = m;
-            var[j] = median_variance(&xs, m, sigma) + p_ned[(j, j)].max(0.0);
-        }
-        let statistic: f64 = (0..3).map(|j| median[j] * median[j] / var[j].max(1e-12)).sum();
+        let median = Vector3::from_fn(|j, _| median_of_sorted(&self.sorted[j]));
         let big = median.xy().norm() > self.opts.min_offset_m || median.z.abs() > self.opts.min_offset_m;
-        let (rej, avail) = self.history.iter().fold((0, 0), |(r, a), h| (r + h.2, a + h.3));
-        let rejected_fraction = rej as f64 / avail.max(1) as f64;
+        let rejected_fraction = self.rows.0 as f64 / self.rows.1.max(1) as f64;
         let rejecting = rejected_fraction > self.opts.min_rejected_fraction;
-        if statistic > self.threshold && big && rejecting {
+        // A test fails only with a large offset and a rejecting filter; the statistic (the
+        // median's variance: a scale and an autocorrelation sum over the window) is needed
+        // only then.
+        let p_ned = c_ne * filter_cov_m2 * c_ne.transpose();
+        let mut var = Vector3::zeros();
+        let mut statistic = 0.0;
+        if big && rejecting {
+            for j in 0..3 {
+                let xs: Vec<f64> = self.history.iter().map(|(_, d, ..)| d[j]).collect();
+                let m = median[j];
+                let sigma = 1.4826 * median_abs_deviation_of_sorted(&self.sorted[j], m);
+                var[j] = median_variance(&xs, m, sigma) + p_ned[(j, j)].max(0.0);
+            }
+            statistic = (0..3).map(|j| median[j] * median[j] / var[j].max(1e-12)).sum();
+        }
+        if big && rejecting && statistic > self.threshold {
             self.run += 1;
         } else {
             self.run = 0;
@@ -980,19 +1023,62 @@ impl LockMonitor {
     /// Forget the fixes (at every (re)start: the offsets refer to the old state).
     pub fn clear(&mut self) {
         self.history.clear();
+        self.sorted.iter_mut().for_each(Vec::clear);
+        self.rows = (0, 0);
         self.run = 0;
     }
 }
 
 /// Median of a non-empty slice (NaN-free).
+#[cfg(test)]
 fn median_of(xs: &[f64]) -> f64 {
     let mut v = xs.to_vec();
     v.sort_by(|a, b| a.total_cmp(b));
+    median_of_sorted(&v)
+}
+
+/// Median of a non-empty ascending slice.
+fn median_of_sorted(v: &[f64]) -> f64 {
     let n = v.len();
     if n % 2 == 1 {
         v[n / 2]
     } else {
         0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Median of |x − m| over a non-empty ascending, NaN-free slice: the deviations below m and
+/// those from m up are each ordered, so they are merged outward from m up to the middle rank
+/// instead of sorted (the same values as sorting them, so the same median bit for bit).
+fn median_abs_deviation_of_sorted(v: &[f64], m: f64) -> f64 {
+    let n = v.len();
+    let mut below = v.partition_point(|&x| x < m);
+    let mut above = below;
+    let (mut prev, mut cur) = (0.0, 0.0);
+    for _ in 0..=n / 2 {
+        let left = (below > 0).then(|| (v[below - 1] - m).abs());
+        let right = (above < n).then(|| (v[above] - m).abs());
+        prev = cur;
+        match (left, right) {
+            (Some(l), Some(r)) if l <= r => {
+                cur = l;
+                below -= 1;
+            }
+            (Some(l), None) => {
+                cur = l;
+                below -= 1;
+            }
+            (_, Some(r)) => {
+                cur = r;
+                above += 1;
+            }
+            (None, None) => break,
+        }
+    }
+    if n % 2 == 1 {
+        cur
+    } else {
+        0.5 * (prev + cur)
     }
 }
 
@@ -1235,6 +1321,46 @@ mod tests {
         assert!(run_lock_monitor(Vector3::zeros(), 1.5, rho, 0, 3000, 18).is_none());
         assert!(run_lock_monitor(Vector3::new(4.0, 3.0, 0.0), 3.0, 0.0, 1, 1000, 7).is_none());
         assert!(run_lock_monitor(Vector3::new(2.0, 0.0, 2.5), 0.3, 0.0, 4, 1000, 7).is_none());
+    }
+
+    /// The monitor's sorted windows give the medians and the MAD of sorting the window
+    /// afresh, bit for bit: odd and even sizes, repeated values, values equal to the median,
+    /// signed zeros, and windows that slide (entries inserted and removed in time order).
+    #[test]
+    fn sorted_window_median_and_mad_equal_the_sorts_bit_for_bit() {
+        let mut seed = 7u64;
+        let mut next = || {
+            seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        let mut window: std::collections::VecDeque<f64> = std::collections::VecDeque::new();
+        let mut sorted: Vec<f64> = Vec::new();
+        for k in 0..600 {
+            // Coarse values repeat; a few are signed zeros.
+            let x = match k % 7 {
+                0 => (next() * 4.0).round() * 0.25,
+                1 => -0.0,
+                2 => 0.0,
+                _ => next() * 3.0,
+            };
+            window.push_back(x);
+            sorted.insert(sorted.partition_point(|y| y.total_cmp(&x).is_lt()), x);
+            if window.len() > 1 + k % 121 {
+                let old = window.pop_front().unwrap();
+                let i = sorted.binary_search_by(|y| y.total_cmp(&old)).unwrap();
+                sorted.remove(i);
+            }
+            let xs: Vec<f64> = window.iter().copied().collect();
+            let m = median_of(&xs);
+            assert_eq!(median_of_sorted(&sorted).to_bits(), m.to_bits(), "median, k = {k}");
+            let dev: Vec<f64> = xs.iter().map(|x| (x - m).abs()).collect();
+            assert_eq!(
+                median_abs_deviation_of_sorted(&sorted, m).to_bits(),
+                median_of(&dev).to_bits(),
+                "MAD, k = {k}, n = {}",
+                xs.len()
+            );
+        }
     }
 
     /// The median's variance: π σ² / 2N for independent samples (the Gaussian efficiency of
