@@ -552,17 +552,23 @@ fn linearize(
 }
 
 /// log N(z; 0, S) up to the constant (−∞ if S is not positive definite).
-fn log_likelihood(z: &DVector<f64>, s: DMatrix<f64>) -> f64 {
-    match s.cholesky() {
-        Some(c) => {
-            // The solve and the diagonal read only the factor's lower triangle.
-            let l = c.l_dirty();
-            let y = l.solve_lower_triangular(z).map_or(f64::INFINITY, |y| y.norm_squared());
-            let log_det: f64 = l.diagonal().iter().map(|d| 2.0 * d.ln()).sum();
-            -0.5 * (y + log_det)
-        }
-        None => f64::NEG_INFINITY,
+fn log_likelihood(z: &DVector<f64>, mut s: DMatrix<f64>) -> f64 {
+    let n = z.len();
+    // Factorized in place (nalgebra's factor bit for bit, `kalman::cholesky_in_place`); the
+    // solve and the diagonal read only the factor's lower triangle.
+    let l = s.as_mut_slice();
+    if !kalman::cholesky_in_place(l, n) {
+        return f64::NEG_INFINITY;
     }
+    let y = if (0..n).any(|i| l[i + i * n] == 0.0) {
+        f64::INFINITY
+    } else {
+        let mut y = z.as_slice().to_vec();
+        kalman::solve_lower_in_place(l, &mut y);
+        0.0 + kalman::dot(&y, &y)
+    };
+    let log_det: f64 = (0..n).map(|i| 2.0 * l[i + i * n].ln()).sum();
+    -0.5 * (y + log_det)
 }
 
 /// The m Doppler DDs (one pivot) mapped to the DDs of the satellite set with satellite `left_out`

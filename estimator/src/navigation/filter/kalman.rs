@@ -84,9 +84,16 @@ pub struct UpdateOutcome {
 pub struct Workspace {
     tmp_nn: DMatrix<f64>,
     a_nn: DMatrix<f64>,
+    /// (I − K H)ᵀ and Kᵀ of the Joseph step, copied here instead of transposed into fresh
+    /// matrices.
+    at_nn: DMatrix<f64>,
+    kt: DMatrix<f64>,
     pht: DMatrix<f64>,
     k: DMatrix<f64>,
     kr: DMatrix<f64>,
+    /// The Cholesky factor of S and the whitened residual L⁻¹ dz.
+    chol: Vec<f64>,
+    whitened: Vec<f64>,
 }
 
 fn fit(m: &mut DMatrix<f64>, r: usize, c: usize) {
@@ -293,15 +300,30 @@ fn gain_and_joseph(
     ws: &mut Workspace,
 ) -> Result<(DVector<f64>, f64), KalmanError> {
     let (n, k_rows) = (p.nrows(), dz.len());
-    let chol = s.clone().cholesky().ok_or(KalmanError::InnovationNotPositiveDefinite(k_rows))?;
+    ws.chol.clear();
+    ws.chol.extend_from_slice(s.as_slice());
+    if !cholesky_in_place(&mut ws.chol, k_rows) {
+        return Err(KalmanError::InnovationNotPositiveDefinite(k_rows));
+    }
     // K = P Hᵀ S⁻¹  ⇔  S Kᵀ = H P  (S symmetric): one Cholesky solve for Kᵀ.
-    let mut kt = pht.transpose();
-    chol.solve_mut(&mut kt);
+    fit(&mut ws.kt, k_rows, n);
+    ws.kt.tr_copy_from(pht);
+    for col in ws.kt.as_mut_slice().chunks_exact_mut(k_rows) {
+        solve_lower_in_place(&ws.chol, col);
+        solve_lower_transposed_in_place(&ws.chol, col);
+    }
     fit(&mut ws.k, n, k_rows);
-    ws.k.tr_copy_from(&kt);
+    ws.k.tr_copy_from(&ws.kt);
     let dx = &ws.k * dz;
     // NIS via the triangular factor: ‖L⁻¹ dz‖² (the solve reads only the lower triangle).
-    let nis = chol.l_dirty().solve_lower_triangular(dz).map_or(f64::NAN, |y| y.norm_squared());
+    ws.whitened.clear();
+    ws.whitened.extend_from_slice(dz.as_slice());
+    let nis = if (0..k_rows).any(|i| ws.chol[i + i * k_rows] == 0.0) {
+        f64::NAN
+    } else {
+        solve_lower_in_place(&ws.chol, &mut ws.whitened);
+        0.0 + dot(&ws.whitened, &ws.whitened)
+    };
     // Joseph form: A = I − K H; P ← A P Aᵀ + K R Kᵀ.
     fit(&mut ws.a_nn, n, n);
     ws.a_nn.fill_with_identity();
@@ -312,10 +334,92 @@ fn gain_and_joseph(
     ws.tmp_nn.gemm(1.0, &ws.a_nn, p, 0.0);
     fit(&mut ws.kr, n, k_rows);
     gemm(&mut ws.kr, 1.0, &ws.k, r, false, 0.0);
-    p.gemm(1.0, &ws.kr, &ws.k.transpose(), 0.0);
-    p.gemm(1.0, &ws.tmp_nn, &ws.a_nn.transpose(), 1.0);
+    p.gemm(1.0, &ws.kr, &ws.kt, 0.0);
+    fit(&mut ws.at_nn, n, n);
+    ws.at_nn.tr_copy_from(&ws.a_nn);
+    p.gemm(1.0, &ws.tmp_nn, &ws.at_nn, 1.0);
     symmetrize(p);
     Ok((dx, nis))
+}
+
+/// Cholesky factorization L Lᵀ of the n × n column-major SPD matrix `a`, in place: the lower
+/// triangle becomes L, the strict upper triangle is left as it was. False where nalgebra's
+/// `cholesky()` returns `None` (a pivot zero, negative or NaN). The column-by-column
+/// (left-looking) algorithm of nalgebra 0.34's `Cholesky::new_internal`, with the same
+/// operations in the same order (y ← y + (−L_jk)·x, then the division by the pivot), so
+/// the factor is nalgebra's bit for bit (`cholesky_and_solves_equal_nalgebra_bit_for_bit`),
+/// on a reused buffer instead of a fresh matrix.
+pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
+    debug_assert_eq!(a.len(), n * n);
+    for j in 0..n {
+        let (left, right) = a.split_at_mut(j * n);
+        let col_j = &mut right[j..n];
+        for k in 0..j {
+            let col_k = &left[k * n + j..(k + 1) * n];
+            let factor = -col_k[0];
+            for (y, &x) in col_j.iter_mut().zip(col_k) {
+                *y += factor * x;
+            }
+        }
+        let diag = col_j[0];
+        // nalgebra: `None` for a zero pivot, and `try_sqrt` refuses what is not ≥ 0.
+        if diag.is_nan() || diag <= 0.0 {
+            return false;
+        }
+        let denom = diag.sqrt();
+        col_j[0] = denom;
+        for v in &mut col_j[1..] {
+            *v /= denom;
+        }
+    }
+    true
+}
+
+/// b ← L⁻¹ b for the lower-triangular factor `l` (n × n column-major, n = b's length):
+/// nalgebra's `solve_lower_triangular` column solve, operation for operation.
+pub(crate) fn solve_lower_in_place(l: &[f64], b: &mut [f64]) {
+    let n = b.len();
+    for i in 0..n {
+        let coeff = b[i] / l[i + i * n];
+        b[i] = coeff;
+        let neg = -coeff;
+        for (y, &x) in b[i + 1..].iter_mut().zip(&l[i * n + i + 1..(i + 1) * n]) {
+            *y += neg * x;
+        }
+    }
+}
+
+/// b ← L⁻ᵀ b: nalgebra's `ad_solve_lower_triangular` column solve (each unknown from the
+/// dot product of the factor's column below the diagonal with the unknowns already found).
+pub(crate) fn solve_lower_transposed_in_place(l: &[f64], b: &mut [f64]) {
+    let n = b.len();
+    for i in (0..n).rev() {
+        let d = dot(&l[i * n + i + 1..(i + 1) * n], &b[i + 1..]);
+        b[i] = (b[i] - d) / l[i + i * n];
+    }
+}
+
+/// The dot product of two equal-length slices as nalgebra 0.34 sums a dynamic one
+/// (`Matrix::dotx`): eight interleaved partial sums over blocks of eight, combined as
+/// (s₀ + s₄) + (s₁ + s₅) + (s₂ + s₆) + (s₃ + s₇), then the remaining terms one by one.
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    debug_assert_eq!(a.len(), b.len());
+    let mut res = 0.0;
+    let mut acc = [0.0f64; 8];
+    let blocks = a.len() / 8;
+    for (xa, xb) in a.chunks_exact(8).zip(b.chunks_exact(8)) {
+        for q in 0..8 {
+            acc[q] += xa[q] * xb[q];
+        }
+    }
+    res += acc[0] + acc[4];
+    res += acc[1] + acc[5];
+    res += acc[2] + acc[6];
+    res += acc[3] + acc[7];
+    for (xa, xb) in a[8 * blocks..].iter().zip(&b[8 * blocks..]) {
+        res += xa * xb;
+    }
+    res
 }
 
 /// Update with a pseudo-measurement that is not a GNSS row (a vehicle constraint: zero
@@ -391,13 +495,7 @@ impl Workspace {
         }
         fit(&mut self.tmp_nn, n, n);
         self.tmp_nn.copy_from(p);
-        match std::mem::take(&mut self.tmp_nn).cholesky() {
-            Some(chol) => {
-                self.tmp_nn = chol.unpack_dirty();
-                true
-            }
-            None => false,
-        }
+        cholesky_in_place(self.tmp_nn.as_mut_slice(), n)
     }
 }
 
@@ -493,6 +591,55 @@ mod tests {
             assert_eq!(ws.is_positive_definite(m), *want, "case {k}");
         }
         assert!(!ws.is_positive_definite(&DMatrix::zeros(2, 3)));
+    }
+
+    proptest! {
+        /// The in-place Cholesky factorization, the two triangular solves and the dot product
+        /// against nalgebra's `cholesky()`, `solve_mut`, `solve_lower_triangular` and
+        /// `norm_squared`, bit for bit (lower triangle, solutions, squared norm), on SPD
+        /// matrices of 1–24 rows (the dot product's blocks of eight and its tail), and the
+        /// same refusals on indefinite ones.
+        #[test]
+        fn cholesky_and_solves_equal_nalgebra_bit_for_bit(
+            v in proptest::collection::vec(-1.0f64..1.0, 30..60),
+            n in 1usize..25,
+            eps in 1e-6f64..2.0,
+            flip in 0usize..30,
+        ) {
+            let mut a = spd(n, &v, eps);
+            if flip < n {
+                // Some become indefinite: both must refuse them.
+                a[(flip, flip)] -= 3.0 * a[(flip, flip)] * v[flip % v.len()].abs();
+            }
+            let b = DMatrix::from_fn(n, 3, |i, j| v[(5 * i + 11 * j + 3) % v.len()] * 7.0);
+            let mut mine = a.as_slice().to_vec();
+            let ok = cholesky_in_place(&mut mine, n);
+            let theirs = a.clone().cholesky();
+            prop_assert_eq!(ok, theirs.is_some());
+            if let Some(chol) = theirs {
+                let l = chol.l_dirty();
+                for j in 0..n {
+                    for i in j..n {
+                        prop_assert_eq!(mine[i + j * n].to_bits(), l[(i, j)].to_bits(), "L[{}, {}]", i, j);
+                    }
+                }
+                let mut x = b.clone();
+                chol.solve_mut(&mut x);
+                let mut y = b.clone();
+                for col in y.as_mut_slice().chunks_exact_mut(n) {
+                    solve_lower_in_place(&mine, col);
+                    solve_lower_transposed_in_place(&mine, col);
+                }
+                for (p, q) in x.iter().zip(y.iter()) {
+                    prop_assert_eq!(p.to_bits(), q.to_bits());
+                }
+                let z = b.column(1).into_owned();
+                let w = l.solve_lower_triangular(&z).unwrap();
+                let mut u = z.as_slice().to_vec();
+                solve_lower_in_place(&mine, &mut u);
+                prop_assert_eq!((0.0 + dot(&u, &u)).to_bits(), w.norm_squared().to_bits());
+            }
+        }
     }
 
     proptest! {
