@@ -94,6 +94,8 @@ pub struct Workspace {
     /// The Cholesky factor of S and the whitened residual L⁻¹ dz.
     chol: Vec<f64>,
     whitened: Vec<f64>,
+    /// Partial sums of [`solve_rows_in_place`].
+    acc: Vec<f64>,
 }
 
 fn fit(m: &mut DMatrix<f64>, r: usize, c: usize) {
@@ -305,15 +307,13 @@ fn gain_and_joseph(
     if !cholesky_in_place(&mut ws.chol, k_rows) {
         return Err(KalmanError::InnovationNotPositiveDefinite(k_rows));
     }
-    // K = P Hᵀ S⁻¹  ⇔  S Kᵀ = H P  (S symmetric): one Cholesky solve for Kᵀ.
-    fit(&mut ws.kt, k_rows, n);
-    ws.kt.tr_copy_from(pht);
-    for col in ws.kt.as_mut_slice().chunks_exact_mut(k_rows) {
-        solve_lower_in_place(&ws.chol, col);
-        solve_lower_transposed_in_place(&ws.chol, col);
-    }
+    // K = P Hᵀ S⁻¹  ⇔  S Kᵀ = H P  (S symmetric): one Cholesky solve for Kᵀ, done on K's
+    // rows all at once.
     fit(&mut ws.k, n, k_rows);
-    ws.k.tr_copy_from(&ws.kt);
+    ws.k.copy_from(pht);
+    solve_rows_in_place(&ws.chol, ws.k.as_mut_slice(), n, &mut ws.acc);
+    fit(&mut ws.kt, k_rows, n);
+    ws.kt.tr_copy_from(&ws.k);
     let dx = &ws.k * dz;
     // NIS via the triangular factor: ‖L⁻¹ dz‖² (the solve reads only the lower triangle).
     ws.whitened.clear();
@@ -390,12 +390,75 @@ pub(crate) fn solve_lower_in_place(l: &[f64], b: &mut [f64]) {
 }
 
 /// b ← L⁻ᵀ b: nalgebra's `ad_solve_lower_triangular` column solve (each unknown from the
-/// dot product of the factor's column below the diagonal with the unknowns already found).
-pub(crate) fn solve_lower_transposed_in_place(l: &[f64], b: &mut [f64]) {
+/// dot product of the factor's column below the diagonal with the unknowns already found);
+/// the one-column reference of [`solve_rows_in_place`].
+#[cfg(test)]
+fn solve_lower_transposed_in_place(l: &[f64], b: &mut [f64]) {
     let n = b.len();
     for i in (0..n).rev() {
         let d = dot(&l[i * n + i + 1..(i + 1) * n], &b[i + 1..]);
         b[i] = (b[i] - d) / l[i + i * n];
+    }
+}
+
+/// X ← X S⁻¹ for S = L Lᵀ (`l`: k × k column-major) and X n × k column-major: each row x of
+/// X solved as xᵀ ← L⁻ᵀ L⁻¹ xᵀ with exactly the operations of [`solve_lower_in_place`] then
+/// [`solve_lower_transposed_in_place`] on it (so nalgebra's `solve_mut` on Xᵀ bit for bit),
+/// but all rows at once, column by column of X: the divisions of the n rows are independent
+/// and pipeline, where one row's chain of them waits on each. `acc` holds the partial sums.
+pub(crate) fn solve_rows_in_place(l: &[f64], x: &mut [f64], n: usize, acc: &mut Vec<f64>) {
+    if n == 0 {
+        return;
+    }
+    let k = x.len() / n;
+    debug_assert_eq!(l.len(), k * k);
+    for i in 0..k {
+        let d = l[i + i * k];
+        let (done, rest) = x.split_at_mut((i + 1) * n);
+        let col_i = &mut done[i * n..];
+        for v in col_i.iter_mut() {
+            *v /= d;
+        }
+        for (r, col_r) in (i + 1..k).zip(rest.chunks_exact_mut(n)) {
+            let l_ri = l[r + i * k];
+            for (y, &c) in col_r.iter_mut().zip(col_i.iter()) {
+                *y += -c * l_ri;
+            }
+        }
+    }
+    acc.clear();
+    acc.resize(9 * n, 0.0);
+    for i in (0..k).rev() {
+        let (head, tail) = x.split_at_mut((i + 1) * n);
+        let col_i = &mut head[i * n..];
+        let below = &l[i * k + i + 1..(i + 1) * k];
+        let blocks = below.len() / 8;
+        let (sums, res) = acc.split_at_mut(8 * n);
+        sums.fill(0.0);
+        for (lb, xb) in below.chunks_exact(8).zip(tail.chunks_exact(8 * n)) {
+            for q in 0..8 {
+                for (a, &v) in sums[q * n..(q + 1) * n].iter_mut().zip(&xb[q * n..(q + 1) * n]) {
+                    *a += lb[q] * v;
+                }
+            }
+        }
+        for (c, r) in res.iter_mut().enumerate() {
+            let s = |q: usize| sums[q * n + c];
+            let mut v = 0.0;
+            v += s(0) + s(4);
+            v += s(1) + s(5);
+            v += s(2) + s(6);
+            v += s(3) + s(7);
+            *r = v;
+        }
+        for (&l_ri, col_r) in below[8 * blocks..].iter().zip(tail[8 * blocks * n..].chunks_exact(n)) {
+            for (r, &v) in res.iter_mut().zip(col_r) {
+                *r += l_ri * v;
+            }
+        }
+        for (v, &r) in col_i.iter_mut().zip(res.iter()) {
+            *v = (*v - r) / l[i + i * k];
+        }
     }
 }
 
@@ -631,6 +694,12 @@ mod tests {
                     solve_lower_transposed_in_place(&mine, col);
                 }
                 for (p, q) in x.iter().zip(y.iter()) {
+                    prop_assert_eq!(p.to_bits(), q.to_bits());
+                }
+                // The same solve on the rows of a 3 × n matrix at once.
+                let mut rows = b.transpose();
+                solve_rows_in_place(&mine, rows.as_mut_slice(), 3, &mut Vec::new());
+                for (p, q) in x.transpose().iter().zip(rows.iter()) {
                     prop_assert_eq!(p.to_bits(), q.to_bits());
                 }
                 let z = b.column(1).into_owned();
