@@ -21,10 +21,11 @@
 
 use crate::analysis::consistency::chi2_quantile;
 use crate::navigation::double_difference::GnssEpoch;
+use crate::navigation::filter::kalman;
 use crate::types::frames::Ecef;
 use crate::types::sat::SatId;
 use crate::types::time::GpsTime;
-use nalgebra::{Cholesky, DMatrix, DVector, Dyn, Matrix3, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix4, Vector3};
 
 /// Options of the least-squares fix.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -109,20 +110,71 @@ pub enum LsqError {
     NoConvergence(GpsTime),
 }
 
-/// Solve the weighted normal equations (Hᵀ W H) x = Hᵀ W y by Cholesky; returns x and the
-/// factorization, whose `inverse()` (solving against the identity) is the covariance
-/// (Hᵀ W H)⁻¹ where the caller needs it.
+/// Solve the weighted normal equations (Hᵀ W H) x = Hᵀ W y (H n × 4) by Cholesky; returns x
+/// and the factorization, whose [`NormalFactor::covariance`] is (Hᵀ W H)⁻¹ where the caller
+/// needs it. On the stack: the products are summed as nalgebra 0.34 sums
+/// `(H W)ᵀ * H` and `(H W)ᵀ * y` for four rows (one column of (H W)ᵀ after the other, the
+/// first term not added to zero), and the factorization and solves are nalgebra's
+/// operations ([`kalman::cholesky_in_place`]), so x and the covariance are what
+/// `DMatrix::cholesky().solve()` / `.inverse()` gave, bit for bit (the default run and
+/// `process` outputs are byte-identical).
 fn weighted_solve(
     h: &DMatrix<f64>,
     w: &DVector<f64>,
     y: &DVector<f64>,
     t: GpsTime,
-) -> Result<(DVector<f64>, Cholesky<f64, Dyn>), LsqError> {
-    let hw = DMatrix::from_fn(h.nrows(), h.ncols(), |i, j| h[(i, j)] * w[i]);
-    let n = hw.transpose() * h;
-    let chol = n.cholesky().ok_or(LsqError::Singular(t))?;
-    let x = chol.solve(&(hw.transpose() * y));
-    Ok((x, chol))
+) -> Result<(DVector<f64>, NormalFactor), LsqError> {
+    let n = h.nrows();
+    debug_assert!(n > 0 && h.ncols() == 4 && w.len() == n && y.len() == n);
+    let hw = |k: usize, i: usize| h[(k, i)] * w[k];
+    let sum = |i: usize, b: &dyn Fn(usize) -> f64| {
+        let mut v = hw(0, i) * b(0);
+        for k in 1..n {
+            v += hw(k, i) * b(k);
+        }
+        v
+    };
+    let mut l = [0.0; 16];
+    for j in 0..4 {
+        for i in 0..4 {
+            l[i + 4 * j] = sum(i, &|k| h[(k, j)]);
+        }
+    }
+    if !kalman::cholesky_in_place(&mut l, 4) {
+        return Err(LsqError::Singular(t));
+    }
+    let factor = NormalFactor { l };
+    let mut x = [0.0; 4];
+    for (i, v) in x.iter_mut().enumerate() {
+        *v = sum(i, &|k| y[k]);
+    }
+    factor.solve(&mut x);
+    Ok((DVector::from_column_slice(&x), factor))
+}
+
+/// The Cholesky factor of a 4 × 4 normal matrix (column-major, lower triangle).
+struct NormalFactor {
+    l: [f64; 16],
+}
+
+impl NormalFactor {
+    /// b ← (L Lᵀ)⁻¹ b (nalgebra's `Cholesky::solve_mut`).
+    fn solve(&self, b: &mut [f64; 4]) {
+        kalman::solve_lower_in_place(&self.l, b);
+        kalman::solve_lower_transposed_in_place(&self.l, b);
+    }
+
+    /// The inverse, column by column from the identity (nalgebra's `Cholesky::inverse`).
+    fn covariance(&self) -> Matrix4<f64> {
+        let mut c = Matrix4::zeros();
+        for j in 0..4 {
+            let mut e = [0.0; 4];
+            e[j] = 1.0;
+            self.solve(&mut e);
+            c.column_mut(j).copy_from_slice(&e);
+        }
+        c
+    }
 }
 
 /// The fix of one epoch, with fault exclusion if enabled: if the all-satellite fix fails the
@@ -285,7 +337,7 @@ fn fix_without(epoch: &GnssEpoch, opts: &LsqOptions, excluded: &[SatId]) -> Resu
         pos += Vector3::new(dx[0], dx[1], dx[2]);
         clk += dx[3];
         if dx.norm() < 1e-4 {
-            cov = Some(chol.inverse());
+            cov = Some(chol.covariance());
             break;
         }
     }
@@ -350,9 +402,50 @@ fn velocity_fix(
     }
     match weighted_solve(&h, &wv, &y, epoch.t) {
         Ok((v, chol)) => {
-            let c = chol.inverse();
+            let c = chol.covariance();
             (Some(Ecef::new(v[0], v[1], v[2])), Some(c.fixed_view::<3, 3>(0, 0).into_owned()))
         }
         Err(_) => (None, None),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The stack normal equations give nalgebra's `DMatrix` solution and covariance bit
+        /// for bit (the formulation they replace), for 4–14 rows; a rank-deficient H is
+        /// refused by both.
+        #[test]
+        fn weighted_solve_equals_the_dmatrix_formulation_bit_for_bit(
+            v in proptest::collection::vec(-1.0f64..1.0, 64),
+            n in 4usize..15,
+            degenerate in proptest::bool::ANY,
+        ) {
+            let h = DMatrix::from_fn(n, 4, |i, j| if j == 3 { 1.0 } else { v[(3 * i + j) % 64] });
+            let h = if degenerate { DMatrix::from_fn(n, 4, |i, j| if j == 2 { h[(i, 1)] } else { h[(i, j)] }) } else { h };
+            let w = DVector::from_fn(n, |i, _| 0.5 + v[(7 * i + 5) % 64].abs());
+            let y = DVector::from_fn(n, |i, _| 1e3 * v[(11 * i + 1) % 64]);
+            let t = GpsTime::from_week_tow(2100, 0.0);
+            let hw = DMatrix::from_fn(n, 4, |i, j| h[(i, j)] * w[i]);
+            let reference = (hw.transpose() * &h).cholesky();
+            match (weighted_solve(&h, &w, &y, t), reference) {
+                (Ok((x, factor)), Some(chol)) => {
+                    let x0 = chol.solve(&(hw.transpose() * &y));
+                    let c0 = chol.inverse();
+                    let c = factor.covariance();
+                    for (a, b) in x.iter().zip(x0.iter()) {
+                        prop_assert_eq!(a.to_bits(), b.to_bits());
+                    }
+                    for (a, b) in c.iter().zip(c0.iter()) {
+                        prop_assert_eq!(a.to_bits(), b.to_bits());
+                    }
+                }
+                (Err(LsqError::Singular(_)), None) => {}
+                (mine, theirs) => prop_assert!(false, "{:?} against {:?}", mine.map(|r| r.0), theirs.is_some()),
+            }
+        }
     }
 }

@@ -391,9 +391,8 @@ pub(crate) fn solve_lower_in_place(l: &[f64], b: &mut [f64]) {
 
 /// b ← L⁻ᵀ b: nalgebra's `ad_solve_lower_triangular` column solve (each unknown from the
 /// dot product of the factor's column below the diagonal with the unknowns already found);
-/// the one-column reference of [`solve_rows_in_place`].
-#[cfg(test)]
-fn solve_lower_transposed_in_place(l: &[f64], b: &mut [f64]) {
+/// the one-column form of [`solve_rows_in_place`].
+pub(crate) fn solve_lower_transposed_in_place(l: &[f64], b: &mut [f64]) {
     let n = b.len();
     for i in (0..n).rev() {
         let d = dot(&l[i * n + i + 1..(i + 1) * n], &b[i + 1..]);
