@@ -600,6 +600,60 @@ fn leave_one_satellite_out(
     }
 }
 
+/// [`log_likelihood`] of each of the m + 1 sets of [`leave_one_satellite_out`], in that
+/// order. A set that drops row a < m has the matrix S without row and column a, whose
+/// factor's first a columns are those of S's own factor without row a (column j of the
+/// left-looking factorization reads only columns < j): they are copied from one factorization
+/// of S and the rest continued ([`kalman::cholesky_columns`]), with the same operations as a
+/// fresh factorization, so every value is [`log_likelihood`]'s bit for bit
+/// (`leave_one_out_log_likelihoods_equal_the_fresh_ones_bit_for_bit`).
+fn leave_one_out_log_likelihoods(dz: &DVector<f64>, s: &DMatrix<f64>) -> Vec<f64> {
+    let m = dz.len();
+    let d = m.saturating_sub(1);
+    let mut full = s.as_slice().to_vec();
+    let factored = match kalman::cholesky_columns(&mut full, m, 0) {
+        Ok(()) => m,
+        Err(c) => c,
+    };
+    let two_ln_diag: Vec<f64> = (0..factored).map(|i| 2.0 * full[i + i * m].ln()).collect();
+    let mut sub = vec![0.0; d * d];
+    let mut y = vec![0.0; d];
+    let mut out = Vec::with_capacity(m + 1);
+    for a in 0..m {
+        let keep = |i: usize| if i < a { i } else { i + 1 };
+        // The sub-factorization refuses the same pivot as the full one if it comes first.
+        if factored < a {
+            out.push(f64::NEG_INFINITY);
+            continue;
+        }
+        for j in 0..d {
+            let src = if j < a { &full } else { s.as_slice() };
+            for i in j..d {
+                sub[i + j * d] = src[keep(i) + keep(j) * m];
+            }
+        }
+        if kalman::cholesky_columns(&mut sub, d, a).is_err() {
+            out.push(f64::NEG_INFINITY);
+            continue;
+        }
+        let quad = if (0..d).any(|i| sub[i + i * d] == 0.0) {
+            f64::INFINITY
+        } else {
+            for (i, v) in y.iter_mut().enumerate() {
+                *v = dz[keep(i)];
+            }
+            kalman::solve_lower_in_place(&sub, &mut y);
+            0.0 + kalman::dot(&y, &y)
+        };
+        let log_det: f64 =
+            (0..d).map(|i| if i < a { two_ln_diag[i] } else { 2.0 * sub[i + i * d].ln() }).sum();
+        out.push(-0.5 * (quad + log_det));
+    }
+    let (z, s_pivot) = leave_one_satellite_out(dz, s, m);
+    out.push(log_likelihood(&z, s_pivot));
+    out
+}
+
 /// S = H_d P H_dᵀ + R_d of the Doppler rows: H_d P formed as (P H_dᵀ)ᵀ (the same terms in the
 /// same order, P being symmetric) so that the sparse H_d is on the right of both products.
 fn doppler_innovation_covariance(hd: &DMatrix<f64>, p: &DMatrix<f64>, rd: &DMatrix<f64>) -> DMatrix<f64> {
@@ -652,13 +706,9 @@ fn adapt_to_manoeuvre(
         let dz = DVector::from_fn(rows.len(), |a, _| meas.dz[rows[a]]);
         let s_m = doppler_innovation_covariance(&hd, p, &rd);
         let s_q = doppler_innovation_covariance(&hd, &prior, &rd);
-        let log_ratio = (0..=rows.len())
-            .map(|left_out| {
-                let (z, s_m) = leave_one_satellite_out(&dz, &s_m, left_out);
-                let (_, s_q) = leave_one_satellite_out(&dz, &s_q, left_out);
-                log_likelihood(&z, s_m) - log_likelihood(&z, s_q)
-            })
-            .fold(f64::INFINITY, f64::min);
+        let ll_m = leave_one_out_log_likelihoods(&dz, &s_m);
+        let ll_q = leave_one_out_log_likelihoods(&dz, &s_q);
+        let log_ratio = ll_m.iter().zip(&ll_q).map(|(m, q)| m - q).fold(f64::INFINITY, f64::min);
         // μ = c_m Λ_m / (c_q Λ_q + c_m Λ_m), in the log domain.
         let odds = prior_mu.ln() - (1.0 - prior_mu).ln() + log_ratio;
         if odds.is_nan() {
@@ -1494,6 +1544,30 @@ mod tests {
                 let (z, sub) = leave_one_satellite_out(&dz, &s, left_out);
                 proptest::prop_assert_eq!(z, &t * &dz);
                 proptest::prop_assert_eq!(sub, &t * &s * t.transpose());
+            }
+        }
+
+        /// The leave-one-out log-likelihoods from one factorization continued per set equal
+        /// a fresh factorization of every set, bit for bit, also where S or some of its
+        /// subsets are not positive definite.
+        #[test]
+        fn leave_one_out_log_likelihoods_equal_the_fresh_ones_bit_for_bit(
+            v in proptest::collection::vec(-3.0f64..3.0, 12..40),
+            m in 2usize..12,
+            spoil in 0usize..24,
+        ) {
+            let a = DMatrix::from_fn(m, m, |i, j| v[(i * m + j) % v.len()]);
+            let mut s = &a * a.transpose() + DMatrix::identity(m, m) * 0.1;
+            if spoil < m {
+                s[(spoil, spoil)] = -s[(spoil, spoil)];
+            }
+            let dz = DVector::from_fn(m, |i, _| v[(3 * i + 1) % v.len()]);
+            let fast = leave_one_out_log_likelihoods(&dz, &s);
+            proptest::prop_assert_eq!(fast.len(), m + 1);
+            for (left_out, got) in fast.iter().enumerate() {
+                let (z, sub) = leave_one_satellite_out(&dz, &s, left_out);
+                let want = log_likelihood(&z, sub);
+                proptest::prop_assert_eq!(got.to_bits(), want.to_bits(), "set {}", left_out);
             }
         }
     }

@@ -350,8 +350,16 @@ fn gain_and_joseph(
 /// the factor is nalgebra's bit for bit (`cholesky_and_solves_equal_nalgebra_bit_for_bit`),
 /// on a reused buffer instead of a fresh matrix.
 pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
+    cholesky_columns(a, n, 0).is_ok()
+}
+
+/// [`cholesky_in_place`] from column `from` on, the columns before it already holding the
+/// factor's (column j of the left-looking algorithm reads only columns < j and rows ≥ j,
+/// so a factor whose leading columns are known continues with the same operations). On a
+/// refusal, the column whose pivot was refused.
+pub(crate) fn cholesky_columns(a: &mut [f64], n: usize, from: usize) -> Result<(), usize> {
     debug_assert_eq!(a.len(), n * n);
-    for j in 0..n {
+    for j in from..n {
         let (left, right) = a.split_at_mut(j * n);
         let col_j = &mut right[j..n];
         for k in 0..j {
@@ -364,7 +372,7 @@ pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
         let diag = col_j[0];
         // nalgebra: `None` for a zero pivot, and `try_sqrt` refuses what is not ≥ 0.
         if diag.is_nan() || diag <= 0.0 {
-            return false;
+            return Err(j);
         }
         let denom = diag.sqrt();
         col_j[0] = denom;
@@ -372,7 +380,7 @@ pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
             *v /= denom;
         }
     }
-    true
+    Ok(())
 }
 
 /// b ← L⁻¹ b for the lower-triangular factor `l` (n × n column-major, n = b's length):
