@@ -671,13 +671,32 @@ fn adapt_to_manoeuvre(
     lambda
 }
 
+/// Default window of [`StartConsensus`]: ten fixes (10 s at 1 Hz), chosen by measurement on
+/// the outlier grid (docs/findings.md, session 11): with five (and a spherical radius) the INS
+/// still started up to 250 s late at μ = 6 m, twenty no earlier than ten; a third of the rover
+/// multipath's correlation time, so the window's fixes share one satellite geometry.
+pub const DEFAULT_CONSENSUS_WINDOW: usize = 10;
+
 /// Start protection (seed §IX-A: a filter started metres off rejects the good data that
-/// follow): the last `needed` least-squares fixes, each carried to the newest one with the
-/// mean of its own and the newest velocity (exact for constant acceleration: a car pulling
-/// away at 2 m/s² moves 4 m more in 2 s than v·Δt predicts), must agree within `radius_m`.
+/// follow): of the last `window` least-squares fixes, `needed` (the newest included) must
+/// agree with the newest one, each carried to it with the mean of its own and the newest
+/// velocity (exact for constant acceleration: a car pulling away at 2 m/s² moves 4 m more in
+/// 2 s than v·Δt predicts). Agreement: within `radius_m` horizontally and within `radius_m`
+/// times the newest fix's VDOP/HDOP ratio vertically (the ratio of its vertical to its
+/// per-axis horizontal σ, at least 1; Misra & Enge, *Global Positioning System*, 2nd ed.,
+/// §6.1.2: a fix's vertical error is the larger by that ratio, about 2 with a 10° mask).
+///
+/// Why `needed` of `window` and not `needed` consecutive fixes: under two outliers per
+/// epoch the fixes that escape them are rare and isolated, and a run of consecutive good ones
+/// rarer still — the filters started 200–300 s late, from whichever fixes happened to agree
+/// (docs/findings.md). Counting confirmations in a sliding window is the M-of-N logic of
+/// track confirmation (Blackman & Popoli, *Design and Analysis of Modern Tracking Systems*,
+/// 1999, §6.2), which keeps the protection (`needed` fixes must still agree) without asking
+/// for an unbroken run. On clean data the first `needed` fixes agree and nothing changes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StartConsensus {
     needed: usize,
+    window: usize,
     radius_m: f64,
     step_s: f64,
     history: Vec<(GpsTime, Ecef, Option<Ecef>)>,
@@ -686,13 +705,15 @@ pub struct StartConsensus {
 }
 
 impl StartConsensus {
-    /// Require `needed` (≥ 1) agreeing fixes within `radius_m`, spread over at most
-    /// `needed · step` seconds (older fixes are forgotten), where the step is `step_s` or the
-    /// data's own epoch interval when that is longer (a 30 s receiver) — once two
-    /// consecutive intervals agree within 10 %, so that one gap is not mistaken for a rate.
-    pub fn new(needed: usize, radius_m: f64, step_s: f64) -> Self {
+    /// Require `needed` (≥ 1) agreeing fixes within `radius_m` among the last `window` (at
+    /// least `needed`), spread over at most `window · step` seconds (older fixes are
+    /// forgotten), where the step is `step_s` or the data's own epoch interval when that is
+    /// longer (a 30 s receiver) — once two consecutive intervals agree within 10 %, so that
+    /// one gap is not mistaken for a rate.
+    pub fn new(needed: usize, window: usize, radius_m: f64, step_s: f64) -> Self {
         let needed = needed.max(1);
-        Self { needed, radius_m, step_s, history: Vec::new(), last_interval_s: None, rate_s: 0.0 }
+        let window = window.max(needed);
+        Self { needed, window, radius_m, step_s, history: Vec::new(), last_interval_s: None, rate_s: 0.0 }
     }
 
     /// Fixes needed.
@@ -709,12 +730,18 @@ impl StartConsensus {
             }
             self.last_interval_s = Some(dt);
         }
-        let max_span_s = self.needed as f64 * self.step_s.max(self.rate_s);
+        let max_span_s = self.window as f64 * self.step_s.max(self.rate_s);
         self.history.retain(|(tf, _, _)| t.seconds_since(*tf) <= max_span_s && *tf < t);
         self.history.push((t, fix.pos_m, fix.vel_m_s));
-        while self.history.len() > self.needed {
+        while self.history.len() > self.window {
             self.history.remove(0);
         }
+        let c_ne = fix.pos_m.to_geodetic().rot_ned_from_ecef();
+        let c = c_ne * fix.cov_pos_m2 * c_ne.transpose();
+        let per_axis_h = 0.5 * (c[(0, 0)] + c[(1, 1)]);
+        let ratio =
+            if per_axis_h > 0.0 && c[(2, 2)].is_finite() { (c[(2, 2)] / per_axis_h).sqrt() } else { 1.0 };
+        let radius_v_m = self.radius_m * ratio.max(1.0);
         self.history
             .iter()
             .filter(|(tf, p, v)| {
@@ -725,7 +752,8 @@ impl StartConsensus {
                     (None, Some(b)) => b.0,
                     (None, None) => Vector3::zeros(),
                 };
-                (p.0 + v_mean * dt - fix.pos_m.0).norm() <= self.radius_m
+                let d = c_ne * (p.0 + v_mean * dt - fix.pos_m.0);
+                d.xy().norm() <= self.radius_m && d.z.abs() <= radius_v_m
             })
             .count()
     }
@@ -1129,7 +1157,7 @@ mod tests {
     /// acceleration), forgets fixes older than its span, and a spoiled fix breaks it.
     #[test]
     fn start_consensus_agrees_on_consistent_fixes_only() {
-        let mut c = StartConsensus::new(3, 3.0, 10.0);
+        let mut c = StartConsensus::new(3, 3, 3.0, 10.0);
         // 2 m/s² from rest: x = t², v = 2t. v·Δt alone would be 4 m off over 2 s.
         assert!(!c.agrees(&fix(0.0, 0.0, 0.0)));
         assert!(!c.agrees(&fix(1.0, 1.0, 2.0)));
@@ -1139,14 +1167,72 @@ mod tests {
         assert!(!c.agrees(&fix(11.0, 0.0, 0.0)));
         assert_eq!(c.push(&fix(12.0, 8.0, 0.0)), 1, "an 8 m jump agrees with nothing but itself");
         // Older than 3 × 10 s: forgotten.
-        let mut c = StartConsensus::new(2, 3.0, 10.0);
+        let mut c = StartConsensus::new(2, 2, 3.0, 10.0);
         assert!(!c.agrees(&fix(0.0, 0.0, 0.0)));
         assert!(!c.agrees(&fix(100.0, 0.0, 0.0)));
         assert!(c.agrees(&fix(101.0, 0.0, 0.0)));
         // A 30 s receiver: once its rate is seen twice, its fixes stay within the span.
-        let mut c = StartConsensus::new(3, 3.0, 10.0);
+        let mut c = StartConsensus::new(3, 3, 3.0, 10.0);
         let n: Vec<usize> = [0.0, 30.0, 60.0, 90.0].iter().map(|&t| c.push(&fix(t, 0.0, 0.0))).collect();
         assert_eq!(n, [1, 2, 3, 3]);
+    }
+
+    /// A fix at rest `ned_m` from a site at 34° N, 117° W, with position variances `var_ned_m2`
+    /// (north, east, down).
+    fn fix_ned(t_s: f64, ned_m: Vector3<f64>, var_ned_m2: Vector3<f64>) -> PointFix {
+        let site = crate::types::frames::Geodetic { lat_rad: 0.593, lon_rad: -2.048, h_m: 250.0 };
+        let c_en = site.rot_ned_from_ecef().transpose();
+        let mut f = fix(t_s, 0.0, 0.0);
+        f.pos_m = Ecef(site.to_ecef().0 + c_en * ned_m);
+        f.vel_m_s = Some(Ecef::zeros());
+        f.cov_pos_m2 = c_en * nalgebra::Matrix3::from_diagonal(&var_ned_m2) * c_en.transpose();
+        f
+    }
+
+    /// Under outliers at every epoch the good fixes come isolated: three of five agree, never
+    /// three in a row. Consecutive counting (window = needed) never starts; three of the last
+    /// five does, at the fifth fix, and a spoiled newest fix agrees only with itself.
+    #[test]
+    fn start_consensus_counts_agreeing_fixes_in_its_window() {
+        let one = Vector3::new(1.0, 1.0, 1.0);
+        let at = |n: f64, e: f64| Vector3::new(n, e, 0.0);
+        let seq = [at(0.0, 0.0), at(8.0, 0.0), at(0.5, 0.0), at(0.0, -7.0), at(0.0, 0.5)];
+        let mut consecutive = StartConsensus::new(3, 3, 3.0, 10.0);
+        let mut windowed = StartConsensus::new(3, 5, 3.0, 10.0);
+        let mut got = Vec::new();
+        for (k, ned) in seq.iter().enumerate() {
+            let f = fix_ned(k as f64, *ned, one);
+            assert!(!consecutive.agrees(&f), "fix {k}: no three consecutive fixes agree");
+            got.push(windowed.push(&f));
+        }
+        assert_eq!(got, [1, 1, 2, 1, 3]);
+        assert_eq!(windowed.push(&fix_ned(5.0, at(-9.0, 0.0), one)), 1);
+        // Fixes older than the window's span are forgotten however many agree.
+        let mut w = StartConsensus::new(3, 5, 3.0, 10.0);
+        assert_eq!(w.push(&fix_ned(0.0, at(0.0, 0.0), one)), 1);
+        assert_eq!(w.push(&fix_ned(1.0, at(0.0, 0.0), one)), 2);
+        assert_eq!(w.push(&fix_ned(60.0, at(0.0, 0.0), one)), 1);
+    }
+
+    /// The vertical agreement radius is the horizontal one times the newest fix's VDOP/HDOP
+    /// ratio (never less than the horizontal radius): 5 m of height disagree for a fix with
+    /// equal σ per axis and agree for one whose vertical σ is twice its horizontal; the
+    /// horizontal radius does not grow with it.
+    #[test]
+    fn start_consensus_vertical_radius_follows_the_fix_geometry() {
+        let pair = |second: Vector3<f64>, var: Vector3<f64>| {
+            let mut c = StartConsensus::new(2, 2, 3.0, 10.0);
+            c.push(&fix_ned(0.0, Vector3::zeros(), var));
+            c.push(&fix_ned(1.0, second, var))
+        };
+        let (even, tall) = (Vector3::new(1.0, 1.0, 1.0), Vector3::new(1.0, 1.0, 4.0));
+        assert_eq!(pair(Vector3::new(0.0, 0.0, 5.0), even), 1);
+        assert_eq!(pair(Vector3::new(0.0, 0.0, 5.0), tall), 2);
+        assert_eq!(pair(Vector3::new(0.0, 0.0, 6.5), tall), 1);
+        assert_eq!(pair(Vector3::new(3.5, 0.0, 0.0), tall), 1);
+        assert_eq!(pair(Vector3::new(2.0, 2.0, 0.0), even), 2);
+        // A fix whose vertical σ is the smaller keeps the horizontal radius vertically.
+        assert_eq!(pair(Vector3::new(0.0, 0.0, 3.5), Vector3::new(4.0, 4.0, 1.0)), 1);
     }
 
     #[test]

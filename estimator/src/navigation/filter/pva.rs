@@ -53,7 +53,8 @@
 //!
 //! **Initialization** (no truth): a single-epoch weighted least-squares fix with fault
 //! exclusion ([`crate::navigation::lsq`]) gives position and velocity, accepted once
-//! `init_consensus_epochs` consecutive fixes agree (protection against undetected outliers,
+//! `init_consensus_epochs` of the last `init_consensus_window` fixes agree ([`StartConsensus`];
+//! protection against undetected outliers,
 //! seed §IX-A: a filter started metres off rejects the good data that follow); they are used as the mean of a *vague*
 //! prior (σ_p = `init_pos_sigma_m`, σ_v = `init_vel_sigma_m_s`, acceleration at its
 //! stationary σ, multipath at σ_M(el)), followed by the normal measurement update with the
@@ -74,7 +75,7 @@
 use super::discretization;
 use super::gnss_step::{
     self, AntennaPrior, BiasStates, GnssStepOptions, GnssUpdate, LockMonitor, LockMonitorOptions,
-    MultipathModel, RejectionGuard, StartConsensus,
+    MultipathModel, RejectionGuard, StartConsensus, DEFAULT_CONSENSUS_WINDOW,
 };
 use super::kalman::{self, Workspace};
 use super::{Divergence, FilterError, RoverFilter, Solution, SolutionStatus};
@@ -144,9 +145,12 @@ pub struct PvaConfig {
     /// more than half of the pseudorange rows (a filter that is metres off rejects the good
     /// data and never recovers by itself); 0 disables the guard.
     pub max_rejection_epochs: usize,
-    /// Initialize only when this many consecutive least-squares fixes agree (1: the first
-    /// fix is used).
+    /// Initialize only when this many least-squares fixes agree (1: the first fix is used)
+    /// among the last `init_consensus_window` ([`StartConsensus`]).
     pub init_consensus_epochs: usize,
+    /// Window of fixes the agreeing ones are counted in (at least `init_consensus_epochs`;
+    /// equal to it: consecutive fixes).
+    pub init_consensus_window: usize,
     /// Agreement radius of those fixes, each propagated with its velocity, m.
     pub init_consensus_m: f64,
     /// The position-lock monitor against the recent least-squares fixes ([`LockMonitor`];
@@ -175,6 +179,7 @@ impl Default for PvaConfig {
             max_gap_s: 30.0,
             max_rejection_epochs: 10,
             init_consensus_epochs: 3,
+            init_consensus_window: DEFAULT_CONSENSUS_WINDOW,
             init_consensus_m: 3.0,
             lock_monitor: Some(LockMonitorOptions::default()),
         }
@@ -293,6 +298,7 @@ impl PvaFilter {
             guard: RejectionGuard::new(cfg.max_rejection_epochs),
             consensus: StartConsensus::new(
                 cfg.init_consensus_epochs,
+                cfg.init_consensus_window,
                 cfg.init_consensus_m,
                 cfg.max_gap_s.min(10.0),
             ),

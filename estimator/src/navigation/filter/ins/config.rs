@@ -66,8 +66,12 @@ pub struct InsConfig {
     /// Start (and restart) only on a least-squares fix whose pseudorange residual RMS is at
     /// most this, m (after its fault exclusion).
     pub init_max_rms_m: f64,
-    /// Start only when this many consecutive LS fixes agree (see `init_consensus_m`).
+    /// Start only when this many LS fixes agree (see `init_consensus_m`) among the last
+    /// `init_consensus_window` ([`StartConsensus`](crate::navigation::filter::gnss_step::StartConsensus)).
     pub init_consensus_epochs: usize,
+    /// Window of fixes the agreeing ones are counted in (at least `init_consensus_epochs`;
+    /// equal to it: consecutive fixes).
+    pub init_consensus_window: usize,
     /// Agreement radius of the start consensus, m.
     pub init_consensus_m: f64,
     /// Remove a multipath state after this long without a measurement, s.
@@ -129,6 +133,7 @@ impl Default for InsConfig {
             nhc_min_speed_m_s: 1.0,
             init_max_rms_m: 3.0,
             init_consensus_epochs: 3,
+            init_consensus_window: crate::navigation::filter::gnss_step::DEFAULT_CONSENSUS_WINDOW,
             init_consensus_m: 3.0,
             drop_after_s: 5.0,
             max_gap_s: 30.0,

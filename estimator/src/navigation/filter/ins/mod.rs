@@ -55,8 +55,10 @@
 //! (yaw 0) is then carried forward by the strapdown mechanization; (2) at the first epoch at
 //! which the least-squares velocity exceeds `heading_min_speed_m_s` the yaw is set from the
 //! velocity's direction (no-slip assumption) — provided the fix is self-consistent
-//! (residual RMS ≤ `init_max_rms_m`) and the last `init_consensus_epochs` fixes agree within
-//! `init_consensus_m` (as the PVA filter's start: §IX-A outliers at every epoch scatter
+//! (residual RMS ≤ `init_max_rms_m`) and `init_consensus_epochs` of the last
+//! `init_consensus_window` fixes agree within `init_consensus_m` (the shared
+//! [`StartConsensus`](super::gnss_step::StartConsensus), as the PVA filter's start: §IX-A
+//! outliers at every epoch scatter
 //! spoiled fixes by metres, and a start metres off with a tight covariance afterwards makes
 //! the residual test reject the good data) — and the filter starts with position/velocity
 //! from the least-squares fix (vague σ, as the PVA filter), tilt σ from the levelling budget,
@@ -219,7 +221,12 @@ impl InsFilter {
             phi: DMatrix::zeros(0, 0),
             q: DMatrix::zeros(0, 0),
             guard: RejectionGuard::new(cfg.max_rejection_epochs),
-            consensus: StartConsensus::new(cfg.init_consensus_epochs, cfg.init_consensus_m, 10.0),
+            consensus: StartConsensus::new(
+                cfg.init_consensus_epochs,
+                cfg.init_consensus_window,
+                cfg.init_consensus_m,
+                10.0,
+            ),
             lock: cfg.lock_monitor.map(LockMonitor::new).transpose()?,
             cfg,
         })
