@@ -697,8 +697,9 @@ pub const DEFAULT_CONSENSUS_WINDOW: usize = 10;
 /// rarer still — the filters started 200–300 s late, from whichever fixes happened to agree
 /// (docs/findings.md). Counting confirmations in a sliding window is the M-of-N logic of
 /// track confirmation (Blackman & Popoli, *Design and Analysis of Modern Tracking Systems*,
-/// 1999, §6.2), which keeps the protection (`needed` fixes must still agree) without asking
-/// for an unbroken run. On clean data the first `needed` fixes agree and nothing changes.
+/// Artech House 1999), which keeps the protection (`needed` fixes must still agree) without
+/// asking for an unbroken run. On clean data the first `needed` fixes agree and nothing
+/// changes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StartConsensus {
     needed: usize,
