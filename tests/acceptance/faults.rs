@@ -187,7 +187,7 @@ fn correction_outage_of_300_s() {
 /// monitor's law gives them σ_c ≈ 2.5 m per satellite (k·age = 2.4 m), and the default filters,
 /// which weigh them as fresh, are slow to recover.
 #[test]
-#[ignore = "with the default filters (no aged-correction states) the GNSS/INS is not back within its envelope 30 s after a 300 s outage of a 120 s line-fit window (95th percentile 0.629 m, envelope 0.586 m; measured on eeb8c2e): against its fault-free twin it is 0.2-0.35 m further south and down 80-110 s after the outage, an offset that decays over minutes; with the aged-correction model it holds (next test), and with the seed's 500 s window the default filters hold (previous test: INS 0.484 / 0.630 m, PVA 0.612 / 1.092 m). The model is not the default: on the default drive it costs the INS 7 mm of H mean at l = 0 (issue 14 item 5, docs/findings.md)"]
+#[ignore = "with the default filters (no aged-correction states) the GNSS/INS is not back within its envelope 30 s after a 300 s outage of a 120 s line-fit window (95th percentile 0.628 m, envelope 0.589 m; measured on 51b8dab): against its fault-free twin it is 0.2-0.35 m further south and down 80-110 s after the outage, an offset that decays over minutes; with the aged-correction model it holds (next test), and with the seed's 500 s window the default filters hold (previous test: INS 0.484 / 0.630 m, PVA 0.612 / 1.092 m). The model is not the default: on the default drive it costs the INS 7 mm of H mean at l = 0 (issue 14 item 5, docs/findings.md)"]
 fn correction_outage_of_300_s_on_a_120_s_window() {
     fault_case("correction-outage.toml", 180.0, 480.0);
 }
