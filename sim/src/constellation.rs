@@ -577,16 +577,21 @@ fn fit_broadcast(
         fit_interval_s: FIT_INTERVAL_S,
         transmit_time: Some(toe.add_seconds(-UPLOAD_LEAD_S)),
     };
-    let resid = |e: &BroadcastEphemeris| -> DVector<f64> {
+    // Residuals truth − model at every time, each evaluation reusing the transcendental
+    // results of `memos` (the last unperturbed set's) where its arguments are unchanged.
+    let resid = |e: &BroadcastEphemeris, memos: &[PositionMemo]| -> (DVector<f64>, Vec<PositionMemo>) {
         let mut out = DVector::zeros(3 * times.len());
+        let mut evaluated = Vec::with_capacity(times.len());
         for (j, (t, p)) in times.iter().zip(&truth).enumerate() {
-            let d = p - e.state_at(*t).pos_m.0;
+            let (pos, memo) = fit_position(e, *t, &memos[j]);
+            let d = p - pos;
             out.fixed_rows_mut::<3>(3 * j).copy_from(&d);
+            evaluated.push(memo);
         }
-        out
+        (out, evaluated)
     };
     let rms = |r: &DVector<f64>| (r.norm_squared() / times.len() as f64).sqrt();
-    let mut res = resid(&eph);
+    let (mut res, mut memos) = resid(&eph, &vec![PositionMemo::default(); times.len()]);
     for _ in 0..12 {
         let p0 = params_of(&eph);
         let mut jac = DMatrix::zeros(3 * times.len(), N_PAR);
@@ -597,9 +602,9 @@ fn fit_broadcast(
             pm[k] -= PAR_STEP[k];
             let mut ep = eph.clone();
             set_params(&mut ep, &pp);
-            let rp = resid(&ep);
+            let (rp, _) = resid(&ep, &memos);
             set_params(&mut ep, &pm);
-            let rm = resid(&ep);
+            let (rm, _) = resid(&ep, &memos);
             // d(model)/d(x_k) with x_k = p_k / step_k: residual = truth − model.
             jac.set_column(k, &((&rm - &rp) * 0.5));
         }
@@ -610,9 +615,10 @@ fn fit_broadcast(
             p1[k] += dx[k] * PAR_STEP[k];
         }
         set_params(&mut eph, &p1);
-        let new_res = resid(&eph);
+        let (new_res, new_memos) = resid(&eph, &memos);
         let improvement = rms(&res) - rms(&new_res);
         res = new_res;
+        memos = new_memos;
         if improvement.abs() < 1e-5 {
             break;
         }
@@ -631,11 +637,106 @@ fn fit_broadcast(
         p[k] = quantise(p[k], PAR_LSB[k]);
     }
     set_params(&mut eph, &p);
-    let final_rms = rms(&resid(&eph));
+    let final_rms = rms(&resid(&eph, &memos).0);
     if final_rms.is_nan() || final_rms >= MAX_FIT_RMS_M {
         return Err(fail(final_rms));
     }
     Ok(eph)
+}
+
+/// One memoized pure function value: the result for the argument whose exact bits are `key`.
+#[derive(Debug, Clone, Copy, Default)]
+struct Memo<const N: usize, V: Copy + Default> {
+    key: Option<[u64; N]>,
+    value: V,
+}
+
+impl<const N: usize, V: Copy + Default> Memo<N, V> {
+    /// `f(args)`, from `self` when it holds the result for the same bits (`−0 ≠ +0`, and a NaN
+    /// argument matches only its own bit pattern, for which `f` is deterministic too).
+    fn get(&self, args: [f64; N], f: impl FnOnce() -> V) -> (V, Self) {
+        let key = args.map(f64::to_bits);
+        if self.key == Some(key) {
+            return (self.value, *self);
+        }
+        let value = f();
+        (value, Self { key: Some(key), value })
+    }
+}
+
+/// The transcendental results of one broadcast position evaluation at one time
+/// ([`fit_position`]), keyed by their arguments.
+#[derive(Debug, Clone, Copy, Default)]
+struct PositionMemo {
+    /// a → n₀ = √(μ/a³).
+    mean_motion: Memo<1, f64>,
+    /// (M_k, e) → (cos E_k, ν_k).
+    kepler: Memo<2, (f64, f64)>,
+    /// 2Φ_k → (sin 2Φ_k, cos 2Φ_k).
+    harmonics: Memo<1, (f64, f64)>,
+    /// u_k → (sin u_k, cos u_k).
+    latitude: Memo<1, (f64, f64)>,
+    /// i_k → (sin i_k, cos i_k).
+    inclination: Memo<1, (f64, f64)>,
+    /// Ω_k → (sin Ω_k, cos Ω_k).
+    node: Memo<1, (f64, f64)>,
+}
+
+/// The ECEF position of [`BroadcastEphemeris::state_at`] (IS-GPS-200 Table 20-IV), the same
+/// floating-point operations on the same operands, with each transcendental function taken
+/// from `memo` when its argument has the same bits as there. A Jacobian column of
+/// [`fit_broadcast`] perturbs one parameter, which changes only some of the arguments (a
+/// harmonic amplitude or the node rate leaves the Kepler solve alone; C_rc and C_rs leave
+/// every argument alone), so the columns reuse the unperturbed set's solves. Returns the
+/// memo of this evaluation. `kepler_eccentric_anomaly` is the estimator's Newton iteration.
+fn fit_position(e: &BroadcastEphemeris, t: GpsTime, memo: &PositionMemo) -> (Vector3<f64>, PositionMemo) {
+    let a = e.sqrt_a_sqrt_m * e.sqrt_a_sqrt_m;
+    let (n0, mean_motion) = memo.mean_motion.get([a], || (wgs84::GM_M3_S2 / (a * a * a)).sqrt());
+    let n = n0 + e.delta_n_rad_s;
+    let tk = t.seconds_since(e.toe);
+    let mk = e.m0_rad + n * tk;
+    let ((cek, nu), kepler) = memo.kepler.get([mk, e.e], || {
+        let ek = kepler_eccentric_anomaly(e.e, mk);
+        let (sek, cek) = ek.sin_cos();
+        let sq = (1.0 - e.e * e.e).sqrt();
+        (cek, (sq * sek).atan2(cek - e.e))
+    });
+    let one_m_ecos = 1.0 - e.e * cek;
+    let phi = nu + e.omega_rad;
+    let two_phi = 2.0 * phi;
+    let ((s2p, c2p), harmonics) = memo.harmonics.get([two_phi], || two_phi.sin_cos());
+    let du = e.cus_rad * s2p + e.cuc_rad * c2p;
+    let dr = e.crs_m * s2p + e.crc_m * c2p;
+    let di = e.cis_rad * s2p + e.cic_rad * c2p;
+    let u = phi + du;
+    let r = a * one_m_ecos + dr;
+    let i = e.i0_rad + di + e.idot_rad_s * tk;
+    let ((su, cu), latitude) = memo.latitude.get([u], || u.sin_cos());
+    let xp = r * cu;
+    let yp = r * su;
+    let toe_tow = e.toe.tow_s();
+    let omega =
+        e.omega0_rad + (e.omega_dot_rad_s - wgs84::OMEGA_E_RAD_S) * tk - wgs84::OMEGA_E_RAD_S * toe_tow;
+    let ((so, co), node) = memo.node.get([omega], || omega.sin_cos());
+    let ((si, ci), inclination) = memo.inclination.get([i], || i.sin_cos());
+    let x = xp * co - yp * ci * so;
+    let y = xp * so + yp * ci * co;
+    let z = yp * si;
+    (Vector3::new(x, y, z), PositionMemo { mean_motion, kepler, harmonics, latitude, inclination, node })
+}
+
+/// Kepler's equation E − e·sin E = M by the Newton iteration of
+/// `BroadcastEphemeris::state_at` (IS-GPS-200 Table 20-IV), operation for operation.
+fn kepler_eccentric_anomaly(e: f64, m: f64) -> f64 {
+    let mut ea = m;
+    for _ in 0..30 {
+        let d = (ea - e * ea.sin() - m) / (1.0 - e * ea.cos());
+        ea -= d;
+        if d.abs() < 1e-15 {
+            break;
+        }
+    }
+    ea
 }
 
 /// Default elevation mask, deg.
@@ -762,6 +863,204 @@ pub fn visible_satellites(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `fit_broadcast` as it was before [`fit_position`] (verbatim): every residual by
+    /// `BroadcastEphemeris::state_at`.
+    fn reference_fit_broadcast(
+        sat: SatId,
+        orbit: &IntegratedOrbit,
+        clock: &SatClock,
+        toe: GpsTime,
+        issue_k: i64,
+    ) -> Result<BroadcastEphemeris, ConstellationError> {
+        let fail = |rms_m: f64| ConstellationError::FitFailed { sat, toe, rms_m };
+        let times: Vec<GpsTime> = (0..)
+            .map(|j| toe.add_seconds(-0.5 * FIT_INTERVAL_S + j as f64 * FIT_SAMPLE_S))
+            .take_while(|t| t.seconds_since(toe) <= 0.5 * FIT_INTERVAL_S + 1e-6)
+            .collect();
+        let truth: Vec<Vector3<f64>> =
+            times.iter().map(|t| orbit.ecef_at(*t)).collect::<Option<_>>().ok_or(fail(f64::NAN))?;
+
+        // Initial guess: osculating elements at toe and J2 mean rates.
+        let (r, v, theta) = orbit.inertial_at(toe).ok_or(fail(f64::NAN))?;
+        let [a, e, i, raan_in, argp, m] = state_to_elements(&r, &v);
+        let (od, wd, md) = j2_rates(a, e, i);
+        // Node longitude in ECEF at toe is raan_in − θ; Ω0 = that + ω_e·toe_tow.
+        let omega0 = wrap_pi(raan_in - theta + wgs84::OMEGA_E_RAD_S * toe.tow_s());
+        let iode = ((issue_k + 11 * i64::from(sat.prn)).rem_euclid(256)) as u16;
+        let mut eph = BroadcastEphemeris {
+            sat,
+            iode,
+            iodc: iode,
+            toc: toe,
+            af0_s: quantise(clock.af0_at(toe, orbit.anchor), 1.0 / (1u64 << 31) as f64),
+            af1_s_s: quantise(clock.af1_s_s, 1.0 / (1u64 << 43) as f64),
+            af2_s_s2: 0.0,
+            toe,
+            sqrt_a_sqrt_m: a.sqrt(),
+            e,
+            i0_rad: i,
+            omega0_rad: omega0,
+            omega_rad: argp,
+            m0_rad: m,
+            delta_n_rad_s: wd + md,
+            omega_dot_rad_s: od,
+            idot_rad_s: 0.0,
+            cuc_rad: 0.0,
+            cus_rad: 0.0,
+            crc_m: 0.0,
+            crs_m: 0.0,
+            cic_rad: 0.0,
+            cis_rad: 0.0,
+            tgd_s: quantise(clock.tgd_s, 1.0 / (1u64 << 31) as f64),
+            health: 0,
+            ura_m: URA_INDEX0_M,
+            fit_interval_s: FIT_INTERVAL_S,
+            transmit_time: Some(toe.add_seconds(-UPLOAD_LEAD_S)),
+        };
+        let resid = |e: &BroadcastEphemeris| -> DVector<f64> {
+            let mut out = DVector::zeros(3 * times.len());
+            for (j, (t, p)) in times.iter().zip(&truth).enumerate() {
+                let d = p - e.state_at(*t).pos_m.0;
+                out.fixed_rows_mut::<3>(3 * j).copy_from(&d);
+            }
+            out
+        };
+        let rms = |r: &DVector<f64>| (r.norm_squared() / times.len() as f64).sqrt();
+        let mut res = resid(&eph);
+        for _ in 0..12 {
+            let p0 = params_of(&eph);
+            let mut jac = DMatrix::zeros(3 * times.len(), N_PAR);
+            for k in 0..N_PAR {
+                let mut pp = p0;
+                let mut pm = p0;
+                pp[k] += PAR_STEP[k];
+                pm[k] -= PAR_STEP[k];
+                let mut ep = eph.clone();
+                set_params(&mut ep, &pp);
+                let rp = resid(&ep);
+                set_params(&mut ep, &pm);
+                let rm = resid(&ep);
+                // d(model)/d(x_k) with x_k = p_k / step_k: residual = truth − model.
+                jac.set_column(k, &((&rm - &rp) * 0.5));
+            }
+            let svd = jac.svd(true, true);
+            let dx = svd.solve(&res, 1e-12).map_err(|_| fail(rms(&res)))?;
+            let mut p1 = p0;
+            for k in 0..N_PAR {
+                p1[k] += dx[k] * PAR_STEP[k];
+            }
+            set_params(&mut eph, &p1);
+            let new_res = resid(&eph);
+            let improvement = rms(&res) - rms(&new_res);
+            res = new_res;
+            if improvement.abs() < 1e-5 {
+                break;
+            }
+        }
+        // Keep e ≥ 0 and the angles in their broadcast ranges, then quantise.
+        let mut p = params_of(&eph);
+        if p[1] < 0.0 {
+            p[1] = -p[1];
+            p[4] += PI;
+            p[5] -= PI;
+        }
+        for k in [3, 4, 5] {
+            p[k] = wrap_pi(p[k]);
+        }
+        for k in 0..N_PAR {
+            p[k] = quantise(p[k], PAR_LSB[k]);
+        }
+        set_params(&mut eph, &p);
+        let final_rms = rms(&resid(&eph));
+        if final_rms.is_nan() || final_rms >= MAX_FIT_RMS_M {
+            return Err(fail(final_rms));
+        }
+        Ok(eph)
+    }
+
+    #[test]
+    fn memoized_fit_equals_the_state_at_fit_bit_for_bit() {
+        // 6 h: four issues per satellite, 124 fits of 4–6 Gauss–Newton iterations, each
+        // with 30 perturbed sets at 25 times.
+        let start = GpsTime::from_calendar(2026, 3, 20, 15, 0, 0.0);
+        let duration_s = 6.0 * 3600.0;
+        let mut compared = 0;
+        for slot in default_slots() {
+            let new = satellite_ephemerides(&slot, start, duration_s).unwrap();
+            // The reference computed on the same orbit and issues as `satellite_ephemerides`.
+            let issue_ns = (ISSUE_INTERVAL_S * 1e9) as i64;
+            let half_fit_ns = (0.5 * FIT_INTERVAL_S * 1e9) as i64;
+            let first_k = (start.nanos() - half_fit_ns).div_euclid(issue_ns)
+                + i64::from((start.nanos() - half_fit_ns).rem_euclid(issue_ns) != 0);
+            let last_k = (start.add_seconds(duration_s).nanos() + half_fit_ns).div_euclid(issue_ns);
+            let day_ns = SECONDS_PER_DAY * 1_000_000_000;
+            let anchor = GpsTime::from_nanos((first_k * issue_ns - half_fit_ns).div_euclid(day_ns) * day_ns);
+            let end = GpsTime::from_nanos(last_k * issue_ns).add_seconds(0.5 * FIT_INTERVAL_S);
+            let orbit = IntegratedOrbit::new(&slot, anchor, end);
+            let clock = SatClock::for_sat(slot.sat);
+            let old: Vec<BroadcastEphemeris> = (first_k..=last_k)
+                .map(|k| {
+                    reference_fit_broadcast(slot.sat, &orbit, &clock, GpsTime::from_nanos(k * issue_ns), k)
+                })
+                .collect::<Result<_, _>>()
+                .unwrap();
+            // Debug prints every f64 in full (shortest round trip, signed zeros).
+            assert_eq!(format!("{new:?}"), format!("{old:?}"), "{:?}", slot.sat);
+            compared += new.len();
+        }
+        assert!(compared >= 31 * 4, "{compared}");
+    }
+
+    #[test]
+    fn memoized_position_equals_state_at_for_any_memo() {
+        // Every single-parameter perturbation the fit makes, at each fit time, evaluated with
+        // the unperturbed set's memo, with an unrelated set's memo and with none.
+        let start = GpsTime::from_calendar(2026, 3, 20, 18, 0, 0.0);
+        let store = nominal_ephemerides(start, 1800.0).unwrap();
+        let sets: Vec<&BroadcastEphemeris> =
+            store.satellites().filter_map(|s| store.select(s, start).ok()).collect();
+        let mut compared = 0;
+        for (n, eph) in sets.iter().enumerate() {
+            let other = sets[(n + 1) % sets.len()];
+            for j in 0..25 {
+                let t = eph.toe.add_seconds(-7200.0 + 600.0 * j as f64 + 0.37);
+                let (_, base_memo) = fit_position(eph, t, &PositionMemo::default());
+                let (_, other_memo) = fit_position(other, t, &PositionMemo::default());
+                let p0 = params_of(eph);
+                for k in 0..N_PAR {
+                    for sign in [-1.0, 0.0, 1.0] {
+                        let mut p = p0;
+                        p[k] += sign * PAR_STEP[k];
+                        let mut e = (*eph).clone();
+                        set_params(&mut e, &p);
+                        let want = e.state_at(t).pos_m.0;
+                        for memo in [&base_memo, &other_memo, &PositionMemo::default()] {
+                            let (got, _) = fit_position(&e, t, memo);
+                            assert_eq!(
+                                got.map(f64::to_bits),
+                                want.map(f64::to_bits),
+                                "{:?} parameter {k} at {t:?}",
+                                eph.sat
+                            );
+                            compared += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(compared > 100_000, "{compared}");
+    }
+
+    #[test]
+    fn memo_keys_on_the_bits_of_the_argument() {
+        let (s0, m) = Memo::<1, f64>::default().get([0.0], || 0.0f64.sin());
+        // −0 equals +0 but has other bits (and sin −0 = −0): not a hit.
+        let (s1, _) = m.get([-0.0], || (-0.0f64).sin());
+        assert_eq!((s0.to_bits(), s1.to_bits()), (0.0f64.to_bits(), (-0.0f64).to_bits()));
+        let (v, _) = m.get([0.0], || unreachable!("a hit must not recompute"));
+        assert_eq!(v.to_bits(), s0.to_bits());
+    }
 
     #[test]
     fn default_constellation_has_31_distinct_prns() {
