@@ -428,6 +428,8 @@ pub struct World {
     rover: Receiver,
     base_ecef: Ecef,
     sats: Vec<SatId>,
+    /// The last horizon pre-check of each satellite ([`Ctx::observe`]), base and rover.
+    horizon: [Vec<Option<HorizonCheck>>; 2],
     nav_sent: BTreeSet<(SatId, i64)>,
     k: u64,
     n_epochs: u64,
@@ -492,6 +494,7 @@ impl World {
             tropo,
             base,
             rover,
+            horizon: [vec![None; sats.len()], vec![None; sats.len()]],
             sats,
             nav_sent: BTreeSet::new(),
             k: 0,
@@ -625,6 +628,9 @@ impl World {
             in_use: &in_use,
         };
         let base_site = self.cfg.base_site;
+        let rover_stress =
+            self.cfg.switches.cycle_slips.then(|| self.antenna_loop_dynamics(t, rover_clock.bias_s));
+        let [base_horizon, rover_horizon] = &mut self.horizon;
         let base = ctx.observe(
             &mut self.base,
             t,
@@ -633,13 +639,12 @@ impl World {
             &base_site,
             None,
             None,
+            base_horizon,
             &mut ledger,
         );
         let (rover_antenna_pos_m, rover_antenna_vel_m_s) =
             rover_truth.at_lever_arm(&self.cfg.rover_antenna_lever_arm_b_m);
         let rover_geod = rover_antenna_pos_m.to_geodetic();
-        let rover_stress =
-            self.cfg.switches.cycle_slips.then(|| self.antenna_loop_dynamics(t, rover_clock.bias_s));
         let mut rover = ctx.observe(
             &mut self.rover,
             t,
@@ -648,6 +653,7 @@ impl World {
             &rover_geod,
             Some(heading_rad(&rover_truth)),
             rover_stress,
+            rover_horizon,
             &mut ledger,
         );
         if let Some(b) = self.cfg.faults.sky_blockage.filter(|b| b.contains_s(self.k as f64 * dt)) {
@@ -680,6 +686,88 @@ impl Iterator for World {
     }
 }
 
+/// Upper bound on the ECEF speed of the broadcast position, m/s, of a set with GPS-like
+/// elements ([`HorizonCheck::new`]). From the Table 20-IV equations,
+/// |v| ≤ ṙ + r·u̇ + r·|Ω̇ − ω_e| + r·|i̇|, with √a ∈ [5100, 5200] √m, e ≤ 0.03, the harmonic
+/// amplitudes and rates within their IS-GPS-200 Table 20-III ranges: ν̇ ≤ n(1 + e)/(1 − e)²
+/// ≤ 1.65·10⁻⁴ rad/s, r ≤ a(1 + e) + 2·1 024 m ≤ 2.79·10⁷ m, so r·u̇ ≤ 4.6 km/s, ṙ ≤ 0.13 km/s,
+/// r·|Ω̇ − ω_e| ≤ 2.1 km/s, the inclination term < 1 m/s: 6.8 km/s (GPS satellites move at
+/// about 3–4 km/s in ECEF).
+const LNAV_SPEED_BOUND_M_S: f64 = 8_000.0;
+
+/// The outcome of one horizon pre-check of [`Ctx::observe`] and what bounds how fast it can
+/// change: while the elevation provably stays on the same side of the threshold, the
+/// pre-check is not repeated (its result, not its value, is all the world uses, so the
+/// observations are the same bits).
+///
+/// Over a time step δt and a receiver displacement d (chord), the broadcast position moves
+/// by s ≤ [`LNAV_SPEED_BOUND_M_S`]·|δt|, the line of sight of length ρ₀ turns by at most
+/// asin((s + d)/ρ₀) ≤ 1.01 (s + d)/ρ₀ for (s + d)/ρ₀ ≤ 0.1, and the local vertical by at
+/// most d/(M + h) ≤ d/6.0·10⁶ m (M ≥ a(1 − e²) = 6.335·10⁶ m the smallest WGS-84 radius
+/// of curvature, h ≥ −10 km): the elevation changes by at most their sum. 10⁻⁹ rad more
+/// covers the rounding of the computed elevation (≈ 10⁻¹⁵ rad).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct HorizonCheck {
+    /// The set the check evaluated (satellite, t_oe, IODE).
+    set: (SatId, GpsTime, u16),
+    /// Reception time of the check.
+    t: GpsTime,
+    /// Receiver position of the check, ECEF, m.
+    rx_pos_m: Ecef,
+    /// Receiver-to-satellite distance at the check, m.
+    range_m: f64,
+    /// Elevation minus the threshold at the check, rad.
+    margin_rad: f64,
+}
+
+impl HorizonCheck {
+    /// The check just made, or `None` when its outcome cannot be carried forward: a set whose
+    /// elements are outside the GPS-like ranges that [`LNAV_SPEED_BOUND_M_S`] assumes, a
+    /// receiver below −10 km, or a non-finite elevation.
+    fn new(
+        eph: &BroadcastEphemeris,
+        t: GpsTime,
+        rx_pos_m: &Ecef,
+        geod: &Geodetic,
+        sat_pos_m: &Ecef,
+        margin_rad: f64,
+    ) -> Option<Self> {
+        let within = |x: f64, lim: f64| x.abs() <= lim;
+        let gps_like = (5100.0..=5200.0).contains(&eph.sqrt_a_sqrt_m)
+            && (0.0..=0.03).contains(&eph.e)
+            && within(eph.delta_n_rad_s, 1.2e-8)
+            && within(eph.omega_dot_rad_s, 3.0e-6)
+            && within(eph.idot_rad_s, 3.0e-9)
+            && [eph.cuc_rad, eph.cus_rad, eph.cic_rad, eph.cis_rad].iter().all(|&c| within(c, 6.2e-5))
+            && within(eph.crc_m, 1024.0)
+            && within(eph.crs_m, 1024.0);
+        let range_m = (sat_pos_m.0 - rx_pos_m.0).norm();
+        (gps_like && geod.h_m >= -1e4 && margin_rad.is_finite() && range_m.is_finite()).then_some(Self {
+            set: (eph.sat, eph.toe, eph.iode),
+            t,
+            rx_pos_m: *rx_pos_m,
+            range_m,
+            margin_rad,
+        })
+    }
+
+    /// Whether the pre-check of `eph` at `t` from `rx_pos_m` would find the satellite below
+    /// the threshold, when the bound settles it; `None` when it has to be evaluated.
+    fn below(&self, eph: &BroadcastEphemeris, t: GpsTime, rx_pos_m: &Ecef) -> Option<bool> {
+        if self.set != (eph.sat, eph.toe, eph.iode) {
+            return None;
+        }
+        let s_m = LNAV_SPEED_BOUND_M_S * t.seconds_since(self.t).abs();
+        let d_m = (rx_pos_m.0 - self.rx_pos_m.0).norm();
+        let x = (s_m + d_m) / self.range_m;
+        if !(x <= 0.1 && d_m <= 1e4) {
+            return None;
+        }
+        let change_bound_rad = 1.01 * x + d_m / 6.0e6 + 1e-9;
+        (self.margin_rad.abs() > change_bound_rad).then_some(self.margin_rad < 0.0)
+    }
+}
+
 /// Half the span of the central difference of the atmosphere rates of [`Ctx::observe`], s.
 const RATE_HALF_SPAN_S: f64 = 0.5;
 
@@ -707,6 +795,7 @@ impl Ctx<'_> {
         geod: &Geodetic,
         heading: Option<f64>,
         loop_dynamics_m: Option<Ecef>,
+        horizon: &mut [Option<HorizonCheck>],
         ledger: &mut Vec<LedgerEntry>,
     ) -> ObservationEpoch {
         let sw = self.cfg.switches;
@@ -725,15 +814,26 @@ impl Ctx<'_> {
             (here, here.to_geodetic())
         });
         let mut obs = Vec::new();
-        for (&sat, eph) in self.sats.iter().zip(self.in_use) {
+        for ((&sat, eph), last_check) in self.sats.iter().zip(self.in_use).zip(horizon) {
             let Some(eph) = eph else {
                 rx.draw_noise(sat, 0.0, sw.noise);
                 rx.ambiguity(sat, false);
                 continue;
             };
-            // Cheap horizon pre-check with the broadcast position at the epoch.
-            let (_, el_approx) = azimuth_elevation(geod, pos_m, &eph.state_at(t_true).pos_m);
-            if el_approx < mask_rad - 2f64.to_radians() {
+            // Cheap horizon pre-check with the broadcast position at the epoch, or its outcome
+            // from the last check where that provably still holds.
+            let threshold_rad = mask_rad - 2f64.to_radians();
+            let below = match last_check.as_ref().and_then(|c| c.below(eph, t_true, pos_m)) {
+                Some(below) => below,
+                None => {
+                    let sat_pos = eph.state_at(t_true).pos_m;
+                    let (_, el_approx) = azimuth_elevation(geod, pos_m, &sat_pos);
+                    *last_check =
+                        HorizonCheck::new(eph, t_true, pos_m, geod, &sat_pos, el_approx - threshold_rad);
+                    el_approx < threshold_rad
+                }
+            };
+            if below {
                 rx.draw_noise(sat, 0.0, sw.noise);
                 rx.ambiguity(sat, false);
                 continue;
@@ -903,6 +1003,72 @@ mod tests {
             broadcast_clock_s: bc.clock_s,
             offset,
         }
+    }
+
+    #[test]
+    fn horizon_check_outcome_is_carried_only_where_the_bound_settles_it() {
+        // Every satellite, every 1 s over 1 800 s, from the base and from a receiver flying
+        // east at 250 m/s: each carried outcome against the pre-check evaluated there, with
+        // checks 1, 10, 100 and 1 000 s old.
+        let start = GpsTime::from_calendar(2026, 3, 20, 18, 0, 0.0);
+        let store = nominal_ephemerides(start, 1800.0).unwrap();
+        let threshold_rad = 8f64.to_radians();
+        let site = default_rover_site();
+        let (mut settled, mut total) = (0, 0);
+        for speed_m_s in [0.0, 250.0] {
+            let rx_at = |k: i64| {
+                let g = Geodetic { lon_rad: site.lon_rad + speed_m_s * k as f64 / 5.3e6, ..site };
+                (g.to_ecef(), g)
+            };
+            for sat in store.satellites() {
+                let mut checks: Vec<Option<HorizonCheck>> = Vec::new();
+                for k in 0..=1800usize {
+                    let t = start.add_seconds(k as f64 + 0.25);
+                    let Ok(eph) = store.select(sat, t) else {
+                        checks.push(None);
+                        continue;
+                    };
+                    let (pos, geod) = rx_at(k as i64);
+                    let sat_pos = eph.state_at(t).pos_m;
+                    let (_, el) = azimuth_elevation(&geod, &pos, &sat_pos);
+                    for lag in [1, 10, 100, 1000] {
+                        let Some(Some(c)) = k.checked_sub(lag).map(|k0| checks[k0]) else { continue };
+                        if let Some(below) = c.below(eph, t, &pos) {
+                            assert_eq!(below, el < threshold_rad, "{sat:?} at {k} s, checked {lag} s before");
+                            settled += 1;
+                        }
+                        total += 1;
+                    }
+                    checks.push(HorizonCheck::new(eph, t, &pos, &geod, &sat_pos, el - threshold_rad));
+                }
+            }
+        }
+        // Most outcomes carry over (GPS elevations change by < 0.01°/s).
+        assert!(settled * 2 > total, "{settled} of {total}");
+    }
+
+    #[test]
+    fn horizon_check_is_not_carried_for_a_set_it_cannot_bound() {
+        let start = GpsTime::from_calendar(2026, 3, 20, 18, 0, 0.0);
+        let store = nominal_ephemerides(start, 1800.0).unwrap();
+        let sat = store.satellites().next().unwrap();
+        let eph = store.select(sat, start).unwrap();
+        let geod = default_rover_site();
+        let pos = geod.to_ecef();
+        let sat_pos = eph.state_at(start).pos_m;
+        let c = HorizonCheck::new(eph, start, &pos, &geod, &sat_pos, -1.0).unwrap();
+        assert_eq!(c.below(eph, start.add_seconds(1.0), &pos), Some(true));
+        // Another set of the same satellite, a far receiver, an old check: evaluate again.
+        let mut other = eph.clone();
+        other.iode += 1;
+        assert_eq!(c.below(&other, start.add_seconds(1.0), &pos), None);
+        assert_eq!(c.below(eph, start.add_seconds(1.0), &Ecef(pos.0 + Vector3::new(2e4, 0.0, 0.0))), None);
+        assert_eq!(c.below(eph, start.add_seconds(1e4), &pos), None);
+        // Elements outside the GPS-like ranges the speed bound assumes.
+        let mut odd = eph.clone();
+        odd.e = 0.2;
+        assert_eq!(HorizonCheck::new(&odd, start, &pos, &geod, &sat_pos, -1.0), None);
+        assert_eq!(HorizonCheck::new(eph, start, &pos, &geod, &sat_pos, f64::NAN), None);
     }
 
     #[test]
