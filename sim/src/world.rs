@@ -617,7 +617,7 @@ impl World {
         let rover_clock =
             ClockTruth { bias_s: self.rover.clock().bias_s(), drift_s_s: self.rover.clock().drift_s_s() };
         let rover_truth = self.trajectory.state_at(t.add_seconds(-rover_clock.bias_s));
-        let mut ledger = Vec::new();
+        let mut ledger = Vec::with_capacity(2 * self.sats.len());
         let ctx = Ctx {
             first_epoch: self.k == 0,
             cfg: &self.cfg,
@@ -813,7 +813,7 @@ impl Ctx<'_> {
             let here = Ecef(pos_m.0 + vel_m_s.0 * dt);
             (here, here.to_geodetic())
         });
-        let mut obs = Vec::new();
+        let mut obs = Vec::with_capacity(self.sats.len());
         for ((&sat, eph), last_check) in self.sats.iter().zip(self.in_use).zip(horizon) {
             let Some(eph) = eph else {
                 rx.draw_noise(sat, 0.0, sw.noise);
