@@ -339,8 +339,16 @@ pub struct TrueGeometry {
 }
 
 /// dR₃(θ)/dθ for the Earth-rotation matrix of [`earth_rotation`].
+#[cfg(test)]
 fn earth_rotation_derivative(dt_s: f64) -> Matrix3<f64> {
     let (s, c) = (wgs84::OMEGA_E_RAD_S * dt_s).sin_cos();
+    Matrix3::new(-s, c, 0.0, -c, -s, 0.0, 0.0, 0.0, 0.0)
+}
+
+/// dR₃(θ)/dθ from R₃(θ) itself ([`earth_rotation`]: rows (c, s, 0), (−s, c, 0)), the same
+/// sine and cosine without computing them again.
+fn rotation_derivative(rot: &Matrix3<f64>) -> Matrix3<f64> {
+    let (s, c) = (rot[(0, 1)], rot[(0, 0)]);
     Matrix3::new(-s, c, 0.0, -c, -s, 0.0, 0.0, 0.0, 0.0)
 }
 
@@ -358,27 +366,30 @@ pub fn true_geometry(
     let mut iterations = 0;
     // The loop hands out the state at its last transmit time: the geometry below refers to
     // that same time, and evaluating it again would give the same bits.
-    let (t_tx, (s, offset, bc)) = loop {
+    // So does the Earth rotation of that last iterate; after the tenth iterate τ has moved on
+    // and the rotation is made again.
+    let (t_tx, (s, offset, bc), last_rot) = loop {
         let t_tx = t_rx.add_seconds(-tau);
         let state = true_state_full(orbit, switches, eph, t_tx);
-        let pos = earth_rotation(tau) * state.0.pos_m.0;
+        let rot = earth_rotation(tau);
+        let pos = rot * state.0.pos_m.0;
         let new_tau = (rx_pos_m.0 - pos).norm() / SPEED_OF_LIGHT_M_S;
         iterations += 1;
         if (new_tau - tau).abs() < 1e-12 {
-            break (t_tx, state);
+            break (t_tx, state, Some(rot));
         }
         tau = new_tau;
         if iterations == 10 {
-            break (t_tx, state);
+            break (t_tx, state, None);
         }
     };
-    let rot = earth_rotation(tau);
+    let rot = last_rot.unwrap_or_else(|| earth_rotation(tau));
     let pos = rot * s.pos_m.0;
     let d = rx_pos_m.0 - pos;
     let range_m = d.norm();
     let u = d / range_m;
     let rv = rot * s.vel_m_s.0;
-    let dp = earth_rotation_derivative(tau) * s.pos_m.0;
+    let dp = rotation_derivative(&rot) * s.pos_m.0;
     let range_rate_m_s = u.dot(&(rx_vel_m_s.0 - rv))
         / (1.0 - (u.dot(&rv) - wgs84::OMEGA_E_RAD_S * u.dot(&dp)) / SPEED_OF_LIGHT_M_S);
     let broadcast_range_m = (rx_pos_m.0 - rot * bc.pos_m.0).norm();
