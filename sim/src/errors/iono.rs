@@ -233,7 +233,7 @@ fn cos_wave(x: f64) -> f64 {
     if x.is_nan() || x.abs() > COS_WAVE_MAX_ARG {
         return x.cos();
     }
-    let n = round_half_away(x * std::f64::consts::FRAC_2_PI);
+    let n = (x * std::f64::consts::FRAC_2_PI).round();
     let r = ((x - n * PIO2_1) - n * PIO2_2) - n * PIO2_3;
     let z = r * r;
     // Both series side by side and the quadrant chosen without a branch: the quadrants of
@@ -248,28 +248,9 @@ fn cos_wave(x: f64) -> f64 {
     // x = n·π/2 + r, |n| ≤ 63 662 (exact in i64): cos x = cos r, −sin r, −cos r, sin r for
     // n ≡ 0, 1, 2, 3 (mod 4) (two's complement: the low bits are n mod 4 for negative n too);
     // the sign flips for n ≡ 1, 2, i.e. where bit 1 of n + 1 is set.
-    // The odd quadrants' sine picked by indexing: written as a choice (or a bit mask), the
-    // compiler turned it into a branch again.
     let q = n as i64 as u64;
-    let v = [cos_r, sin_r][(q & 1) as usize];
+    let v = if q & 1 == 1 { sin_r } else { cos_r };
     f64::from_bits(v.to_bits() ^ ((q.wrapping_add(1) & 2) << 62))
-}
-
-/// `y.round()` (half away from zero) for |y| < 2⁵², without the library call that `round`
-/// is on the baseline x86-64 target: the truncation `y as i64` is exact there, so is the
-/// fraction `y − trunc y`, and a fraction of at least one half in magnitude rounds away.
-/// The sign of a zero result may differ from `round`'s (−0.3 gives +0, not −0), which
-/// [`cos_wave`] does not see: n·π/2 is then a zero added to x.
-fn round_half_away(y: f64) -> f64 {
-    let t = y as i64 as f64;
-    let f = y - t;
-    t + if f >= 0.5 {
-        1.0
-    } else if f <= -0.5 {
-        -1.0
-    } else {
-        0.0
-    }
 }
 
 /// Thin-shell slant factor M(E) = 1/√(1 − (R_e cos E/(R_e + h))²).
@@ -467,92 +448,6 @@ mod tests {
         }
         let ratio = (num / den).sqrt();
         assert!((0.25..0.75).contains(&ratio), "{ratio}");
-    }
-
-    /// `cos_wave` as it was before `round_half_away` and the masked quadrant (verbatim).
-    fn reference_cos_wave(x: f64) -> f64 {
-        const C: [f64; 8] = [
-            -1.0 / 2.0,
-            1.0 / 24.0,
-            -1.0 / 720.0,
-            1.0 / 40_320.0,
-            -1.0 / 3_628_800.0,
-            1.0 / 479_001_600.0,
-            -1.0 / 87_178_291_200.0,
-            1.0 / 20_922_789_888_000.0,
-        ];
-        const S: [f64; 8] = [
-            -1.0 / 6.0,
-            1.0 / 120.0,
-            -1.0 / 5_040.0,
-            1.0 / 362_880.0,
-            -1.0 / 39_916_800.0,
-            1.0 / 6_227_020_800.0,
-            -1.0 / 1_307_674_368_000.0,
-            1.0 / 355_687_428_096_000.0,
-        ];
-        // NaN and huge phases (not met with the configured periods and spans) go to the library.
-        if x.is_nan() || x.abs() > COS_WAVE_MAX_ARG {
-            return x.cos();
-        }
-        let n = (x * std::f64::consts::FRAC_2_PI).round();
-        let r = ((x - n * PIO2_1) - n * PIO2_2) - n * PIO2_3;
-        let z = r * r;
-        // Both series side by side and the quadrant chosen without a branch: the quadrants of
-        // the waves' phases are random, and a mispredicted branch per wave cost more than the
-        // second polynomial.
-        let (mut pc, mut ps) = (C[7], S[7]);
-        for k in (0..7).rev() {
-            pc = pc * z + C[k];
-            ps = ps * z + S[k];
-        }
-        let (cos_r, sin_r) = (1.0 + z * pc, r + r * z * ps);
-        // x = n·π/2 + r, |n| ≤ 63 662 (exact in i64): cos x = cos r, −sin r, −cos r, sin r for
-        // n ≡ 0, 1, 2, 3 (mod 4) (two's complement: the low bits are n mod 4 for negative n too);
-        // the sign flips for n ≡ 1, 2, i.e. where bit 1 of n + 1 is set.
-        let q = n as i64 as u64;
-        let v = if q & 1 == 1 { sin_r } else { cos_r };
-        f64::from_bits(v.to_bits() ^ ((q.wrapping_add(1) & 2) << 62))
-    }
-
-    #[test]
-    fn wave_cosine_equals_its_previous_form_bit_for_bit() {
-        // Log-uniform phases of both signs over the reduced range, every tie of x·2/π
-        // (k + ½ for |k| < 2¹⁶, where `round` and truncation could part), their neighbours,
-        // the quadrant edges, zeros of both signs and the library's range.
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(61);
-        let mut xs: Vec<f64> = (0..400_000)
-            .map(|_| {
-                let x = 10f64.powf(rng.random_range(-8.0..5.2));
-                if rng.random::<bool>() {
-                    x
-                } else {
-                    -x
-                }
-            })
-            .collect();
-        for k in -65_536..=65_536 {
-            let tie = (f64::from(k) + 0.5) / std::f64::consts::FRAC_2_PI;
-            let edge = f64::from(k) * std::f64::consts::FRAC_PI_2;
-            xs.extend([tie, tie.next_up(), tie.next_down(), edge, edge.next_up(), edge.next_down()]);
-        }
-        xs.extend([
-            0.0,
-            -0.0,
-            1e-300,
-            -1e-300,
-            COS_WAVE_MAX_ARG,
-            -COS_WAVE_MAX_ARG,
-            2e5,
-            f64::INFINITY,
-            f64::NAN,
-        ]);
-        for &x in &xs {
-            assert_eq!(cos_wave(x).to_bits(), reference_cos_wave(x).to_bits(), "x = {x:e}");
-        }
-        for y in [0.5, -0.5, 1.5, -1.5, 2.5, 0.499_999_999_999_999_94, -0.3, 63_661.5, 4.0, -7.0] {
-            assert_eq!(round_half_away(y), y.round(), "{y}");
-        }
     }
 
     #[test]
