@@ -17,7 +17,8 @@
 //! with the two-sample strapdown algorithm of [`mechanization::Strapdown`] using the
 //! bias-compensated increments, and adds its linearization point to a
 //! [`model::TransitionAccumulator`], which discretizes the inertial error dynamics once per
-//! 0.1 s block of samples; at the GNSS epoch the full covariance is propagated once with the
+//! block of samples (0.1 s while F changes, up to the whole GNSS interval while it does not);
+//! at the GNSS epoch the full covariance is propagated once with the
 //! accumulated Φ_k, Q_k (equivalent to propagating the inertial block at every block; see
 //! [`model`] for the reasons). The bias estimates follow the expected
 //! value of their first-order Markov model (b̂ ← e^{−Δt/τ} b̂).

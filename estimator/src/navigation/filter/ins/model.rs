@@ -34,12 +34,16 @@
 //! bias *increments* over the filter's memory (seconds to minutes) have the right variance.
 //!
 //! **Discretization** (eq. 29, 31). The error dynamics are linearized at the mean Ĉ, Ĉf̂, p̂
-//! of a block of IMU samples (0.1 s, [`COVARIANCE_BLOCK_SAMPLES`]) and discretized over the
-//! block by the Taylor series of Van Loan's expression (Van Loan 1978; Farrell §4.7.2),
+//! of a block of IMU samples (0.1 s sub-blocks, [`COVARIANCE_BLOCK_SAMPLES`], merged up to
+//! the GNSS interval while F stays nearly constant, [`TransitionAccumulator`]) and discretized
+//! over the block by the Taylor series of Van Loan's expression (Van Loan 1978; Farrell §4.7.2),
 //! Φ_b = Σ (FΔt)^k/k!, Q_b = WΔt + (FW + WFᵀ)Δt²/2 + (F²W + 2FWFᵀ + WF²ᵀ)Δt³/6 + …
-//! (W = G Q_c Gᵀ) to fifth order ([`discretization::taylor`]). The longest coupling chain of F is bias → attitude → velocity → position (three
-//! steps), so Φ's cubic and Q's fifth-order terms are the last that carry anything beyond
-//! Earth rate, the gravity gradient (|Γ|Δt² ~ 1e-8) and bias decay.
+//! (W = G Q_c Gᵀ) to fifth order, seventh beyond 0.2 s ([`discretization::taylor`],
+//! [`series_order`]). The longest coupling chain of F is bias → attitude → velocity → position (three
+//! steps), so Φ's cubic terms are the last that carry anything beyond Earth rate, the gravity
+//! gradient (|Γ|Δt² ~ 1e-8) and bias decay; Q's fifth-order term is the last that carries the
+//! white sensor noise, and the gyro-bias driving noise reaches the position block one chain
+//! step later, at seventh order (negligible over 0.1 s, not over 1 s: [`series_order`]).
 //! [`discretization::van_loan`] is the exact reference the tests compare. [`TransitionAccumulator`] chains the block factors over a
 //! GNSS interval: Φ_k = Φ_B ⋯ Φ_1 and Q_k by Q ← Φ_b Q Φ_bᵀ + Q_b, which is what propagating
 //! the 15×15 INS covariance at every block would give. The full (15+m)² covariance is then
@@ -330,30 +334,50 @@ pub const COVARIANCE_BLOCK_SAMPLES: usize = 20;
 /// higher terms being closed only by Earth rate, gravity gradient and bias decay.
 pub const COVARIANCE_SERIES_ORDER: usize = 5;
 
-/// Chains the inertial error transitions over one GNSS interval (module docs).
+/// Bound on a merged block of [`TransitionAccumulator`], m/s: the block's duration times the
+/// largest deviation of one of its 0.1 s sub-blocks' mean linearization from the block's mean
+/// (m/s², [`sub_block_deviation`]).
 ///
-/// The mechanization runs at the IMU rate but F is built once per block of
-/// [`COVARIANCE_BLOCK_SAMPLES`] samples, from the block's time averages of Ĉ_eb, Ĉ f̂ and p̂
-/// (F is linear in Ĉ and Ĉf̂, so this is the block's mean F), and discretized over the whole
-/// block ([`discretization::taylor`]). Holding the mean F over the block is the first term of the
-/// Magnus expansion of the time-varying transition, Φ ≈ exp(∫F dt) (Magnus 1954; Blanes,
-/// Casas, Oteo & Ros, Phys. Rep. 470, 2009, §2): the error is the second Magnus term,
-/// ½∬[F(s₁), F(s₂)], of order Δt²|F||Ḟ| per block, i.e. it grows with the block length
-/// and with how fast the manoeuvre changes F. A propagation interval of the error model
-/// longer than the IMU's is the usual INS/GNSS design (Groves 2013, §14.2); the effect of
-/// this block size on NEES and on Table I is in `docs/findings.md`.
-/// Blocks are chained as Φ_k = Φ_B ⋯ Φ_1, Q ← Φ_b Q Φ_bᵀ + Q_b; a partial block at the end of
-/// the interval is flushed by [`Self::finish`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct TransitionAccumulator {
-    phi: Mat15,
-    q: Mat15,
-    /// Total time accumulated (flushed blocks and the pending one), s.
-    pub dt_s: f64,
-    block_samples: usize,
-    pending: usize,
-    pending_dt_s: f64,
-    /// Σ Ĉ_eb τ_i over the pending block.
+/// Why this value: the error of holding F at its block mean is the second Magnus term,
+/// ½∬[F(s₁), F(s₂)] (the accumulator's docs), of order Δt²·ΔF for a block of duration Δt
+/// over which F changes by ΔF. The case the fixed 0.1 s blocks were shown to handle is a
+/// U-turn (30 °/s, 0.5 g lateral: ΔF ≈ 0.8 m/s² per 0.1 s block, the module tests: Φ within
+/// 1.8e-3 and Q within 2.4e-4 of the per-sample chaining over 1 s). With this bound, in
+/// one-second turns of 0.5–30 °/s (0.5–5 m/s² lateral) the merged blocks stay within that
+/// same error (largest: Φ 1.7e-3 at 5 °/s), while the fixed blocks at those rates are up to 30×
+/// better than it: merging spends the margin the slow turns had, never more. Twice this value
+/// (0.04) gives one block through a 0.5 °/s turn and 4.2e-3 (test
+/// `merged_blocks_keep_the_u_turn_bound_and_cost_one_block_when_f_is_constant`). In the
+/// reference U-turn no two sub-blocks merge (the fixed blocks, bit for bit); on a straight
+/// road or at rest, where the sub-block means differ only by the sensors' noise (≈ 0.02 m/s² for
+/// the ADIS16360's 0.05 m/s² per 5 ms sample), blocks of 0.5–1 s form.
+pub const COVARIANCE_BLOCK_CHANGE_LIMIT_M_S: f64 = 0.02;
+
+/// Longest merged block, s: the GNSS interval (1 s) ends a block anyway; through a GNSS
+/// outage blocks stop here, so the Taylor series never runs over more than 1 s (where it was
+/// checked against Van Loan, module tests).
+pub const COVARIANCE_BLOCK_MAX_S: f64 = 1.0;
+
+/// Deviation of a sub-block's mean linearization from a block's, m/s²: |Δ(Ĉf̂)| plus
+/// |Ĉf̂|·‖ΔĈ‖_F/√2 (for a small rotation θ, ‖R − I‖_F = √2·θ, and F_vε = −[(Ĉf̂)×] moves by
+/// |f|·θ when the body turns by θ under a fixed body-frame force). The two blocks of F that Ĉ
+/// enters alone (F_vb_a = F_εb_g = −Ĉ) change by ‖ΔĈ‖, which this bounds with the weight
+/// |f| ≈ g: the coupling that makes heading observable, F_vε, is the one weighted at its size.
+fn sub_block_deviation(
+    c_sub: &Matrix3<f64>,
+    fe_sub: &Vector3<f64>,
+    c_block: &Matrix3<f64>,
+    fe_block: &Vector3<f64>,
+) -> f64 {
+    (fe_sub - fe_block).norm() + fe_block.norm() * (c_sub - c_block).norm() * std::f64::consts::FRAC_1_SQRT_2
+}
+
+/// Time sums of a linearization over a run of IMU samples (a sub-block or a block).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct LinearizationSums {
+    samples: usize,
+    dt_s: f64,
+    /// Σ Ĉ_eb τ_i.
     c_dt: Matrix3<f64>,
     /// Σ Ĉ_eb f̂ τ_i, m/s.
     fe_dt: Vector3<f64>,
@@ -361,65 +385,174 @@ pub struct TransitionAccumulator {
     pos_dt: Vector3<f64>,
 }
 
+impl Default for LinearizationSums {
+    fn default() -> Self {
+        Self {
+            samples: 0,
+            dt_s: 0.0,
+            c_dt: Matrix3::zeros(),
+            fe_dt: Vector3::zeros(),
+            pos_dt: Vector3::zeros(),
+        }
+    }
+}
+
+impl LinearizationSums {
+    fn add(&mut self, other: &Self) {
+        self.samples += other.samples;
+        self.dt_s += other.dt_s;
+        self.c_dt += other.c_dt;
+        self.fe_dt += other.fe_dt;
+        self.pos_dt += other.pos_dt;
+    }
+
+    /// (mean Ĉ, mean Ĉf̂); only for dt_s > 0.
+    fn means(&self) -> (Matrix3<f64>, Vector3<f64>) {
+        (self.c_dt / self.dt_s, self.fe_dt / self.dt_s)
+    }
+}
+
+/// Taylor order for a block of `dt_s` ([`discretization::taylor`]): [`COVARIANCE_SERIES_ORDER`]
+/// up to 0.2 s, 7 beyond. Over a long block the gyro-bias driving noise reaches the position
+/// block through the four-step chain w_bg → b_g → ε → v → p, i.e. the order-7 term of Q:
+/// over 1 s order 5 leaves 6.5e-4 of Q's position block out, order 7 1.7e-7 and order 8
+/// 4e-11 (relative to Van Loan's exact value, ADIS16360 model, module tests), against 1.1e-7 for
+/// order 5 over 0.1 s; Φ is exact to 1e-14 at either order.
+pub fn series_order(dt_s: f64) -> usize {
+    if dt_s <= 0.2 {
+        COVARIANCE_SERIES_ORDER
+    } else {
+        7
+    }
+}
+
+/// Chains the inertial error transitions over one GNSS interval (module docs).
+///
+/// The mechanization runs at the IMU rate but F is built once per block of IMU samples, from
+/// the block's time averages of Ĉ_eb, Ĉ f̂ and p̂ (F is linear in Ĉ and Ĉf̂, so this is the
+/// block's mean F), and discretized over the whole block ([`discretization::taylor`]). Holding
+/// the mean F over the block is the first term of the Magnus expansion of the time-varying
+/// transition, Φ ≈ exp(∫F dt) (Magnus 1954; Blanes, Casas, Oteo & Ros, Phys. Rep. 470,
+/// 2009, §2): the error is the second Magnus term, ½∬[F(s₁), F(s₂)], of order Δt²|F||Ḟ|
+/// per block, i.e. it grows with the block length and with how fast the manoeuvre changes
+/// F. A propagation interval of the error model longer than the IMU's is the usual INS/GNSS
+/// design (Groves 2013, §14.2); the effect of the block sizes on NEES and on Table I is in
+/// `docs/findings.md`.
+///
+/// Block length. Samples are summed in sub-blocks of [`COVARIANCE_BLOCK_SAMPLES`] (0.1 s at
+/// 200 Hz). [`Self::default`] merges consecutive sub-blocks into one block while F stays
+/// nearly constant — the block's duration times the largest deviation of a sub-block from
+/// the block's mean stays within [`COVARIANCE_BLOCK_CHANGE_LIMIT_M_S`], and the block within
+/// [`COVARIANCE_BLOCK_MAX_S`] — so a turn or a change of acceleration is cut into 0.1 s
+/// blocks as before while a straight stretch or a stop costs one discretization per GNSS
+/// interval instead of ten. [`Self::with_block`] gives fixed blocks (the per-sample
+/// reference and the former 0.1 s blocks of the tests and benches).
+/// Blocks are chained as Φ_k = Φ_B ⋯ Φ_1, Q ← Φ_b Q Φ_bᵀ + Q_b; a pending block at the end
+/// of the interval is flushed by [`Self::finish`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct TransitionAccumulator {
+    phi: Mat15,
+    q: Mat15,
+    /// Total time accumulated (flushed blocks and the pending one), s.
+    pub dt_s: f64,
+    block_samples: usize,
+    /// Bound on a merged block's duration × deviation, m/s; 0 never merges.
+    change_limit_m_s: f64,
+    /// The pending block's closed sub-blocks.
+    block: LinearizationSums,
+    /// The largest deviation of one of them from the block's mean when it joined, m/s².
+    block_deviation: f64,
+    /// The open sub-block.
+    sub: LinearizationSums,
+}
+
 impl Default for TransitionAccumulator {
     fn default() -> Self {
-        Self::with_block(COVARIANCE_BLOCK_SAMPLES)
+        Self::merging(COVARIANCE_BLOCK_CHANGE_LIMIT_M_S)
     }
 }
 
 impl TransitionAccumulator {
     /// An empty accumulator building F every `block_samples` samples (at least 1; 1 is the
-    /// per-sample discretization).
+    /// per-sample discretization), never merging blocks.
     pub fn with_block(block_samples: usize) -> Self {
         Self {
             phi: Mat15::identity(),
             q: Mat15::zeros(),
             dt_s: 0.0,
             block_samples: block_samples.max(1),
-            pending: 0,
-            pending_dt_s: 0.0,
-            c_dt: Matrix3::zeros(),
-            fe_dt: Vector3::zeros(),
-            pos_dt: Vector3::zeros(),
+            change_limit_m_s: 0.0,
+            block: LinearizationSums::default(),
+            block_deviation: 0.0,
+            sub: LinearizationSums::default(),
         }
+    }
+
+    /// Sub-blocks of [`COVARIANCE_BLOCK_SAMPLES`] merged while a block's duration × its
+    /// largest sub-block deviation stays within `change_limit_m_s` (the default:
+    /// [`COVARIANCE_BLOCK_CHANGE_LIMIT_M_S`]).
+    pub fn merging(change_limit_m_s: f64) -> Self {
+        Self { change_limit_m_s, ..Self::with_block(COVARIANCE_BLOCK_SAMPLES) }
     }
 
     /// Start a new interval.
     pub fn reset(&mut self) {
-        *self = Self::with_block(self.block_samples);
+        *self = Self { change_limit_m_s: self.change_limit_m_s, ..Self::with_block(self.block_samples) };
     }
 
     /// Add one IMU interval linearized at `lin`.
     pub fn push(&mut self, lin: &Linearization, imu: &ImuErrorModel, w: &Mat15, dt_s: f64) {
-        self.c_dt += lin.c_eb * dt_s;
-        self.fe_dt += lin.c_eb * (lin.f_ib_b_m_s2 * dt_s);
-        self.pos_dt += lin.pos_m * dt_s;
-        self.pending_dt_s += dt_s;
-        self.pending += 1;
+        self.sub.c_dt += lin.c_eb * dt_s;
+        self.sub.fe_dt += lin.c_eb * (lin.f_ib_b_m_s2 * dt_s);
+        self.sub.pos_dt += lin.pos_m * dt_s;
+        self.sub.dt_s += dt_s;
+        self.sub.samples += 1;
         self.dt_s += dt_s;
-        if self.pending >= self.block_samples {
-            self.flush(imu, w);
+        if self.sub.samples >= self.block_samples {
+            self.close_sub(imu, w);
         }
+    }
+
+    /// End the open sub-block: it joins the pending block if F stayed nearly constant,
+    /// otherwise the pending block is discretized and the sub-block starts the next one.
+    fn close_sub(&mut self, imu: &ImuErrorModel, w: &Mat15) {
+        let sub = std::mem::take(&mut self.sub);
+        if sub.samples == 0 || sub.dt_s <= 0.0 {
+            return;
+        }
+        if self.change_limit_m_s > 0.0 && self.block.samples > 0 && self.block.dt_s > 0.0 {
+            let (c_b, fe_b) = self.block.means();
+            let (c_s, fe_s) = sub.means();
+            let deviation = self.block_deviation.max(sub_block_deviation(&c_s, &fe_s, &c_b, &fe_b));
+            let dt = self.block.dt_s + sub.dt_s;
+            if dt <= COVARIANCE_BLOCK_MAX_S * (1.0 + 1e-9) && dt * deviation <= self.change_limit_m_s {
+                self.block.add(&sub);
+                self.block_deviation = deviation;
+                return;
+            }
+        }
+        self.flush(imu, w);
+        self.block = sub;
+        self.block_deviation = 0.0;
     }
 
     /// Discretize the pending block and chain it.
     fn flush(&mut self, imu: &ImuErrorModel, w: &Mat15) {
-        let t = self.pending_dt_s;
-        if self.pending > 0 && t > 0.0 {
-            let f = system_matrix_ecef(&(self.c_dt / t), &(self.fe_dt / t), &(self.pos_dt / t), imu);
-            let (phi_b, q_b) = discretization::taylor(&f, w, t, COVARIANCE_SERIES_ORDER);
+        let b = std::mem::take(&mut self.block);
+        let t = b.dt_s;
+        if b.samples > 0 && t > 0.0 {
+            let f = system_matrix_ecef(&(b.c_dt / t), &(b.fe_dt / t), &(b.pos_dt / t), imu);
+            let (phi_b, q_b) = discretization::taylor(&f, w, t, series_order(t));
             // Φ_b Q Φ_bᵀ + Q_b and Φ_b Φ over Φ_b's nonzeros, bit for bit the dense products.
             discretization::chain(&phi_b, &q_b, &mut self.q, &mut self.phi);
         }
-        self.pending = 0;
-        self.pending_dt_s = 0.0;
-        self.c_dt = Matrix3::zeros();
-        self.fe_dt = Vector3::zeros();
-        self.pos_dt = Vector3::zeros();
+        self.block_deviation = 0.0;
     }
 
-    /// Flush the pending partial block and return (Φ_k, Q_k) over the whole interval.
+    /// Close the open sub-block, flush the pending block and return (Φ_k, Q_k) over the
+    /// whole interval.
     pub fn finish(&mut self, imu: &ImuErrorModel, w: &Mat15) -> (&Mat15, &Mat15) {
+        self.close_sub(imu, w);
         self.flush(imu, w);
         (&self.phi, &self.q)
     }
@@ -599,6 +732,85 @@ mod tests {
         assert!(e_phi_b < 5e-3 && e_q_b < 1e-2, "blocks: Φ {e_phi_b:e}, Q {e_q_b:e}");
         assert!(e_phi_1 > 10.0 * e_phi_b, "frozen F: Φ {e_phi_1:e} vs blocks {e_phi_b:e}");
         assert!(e_q_1 > e_q_b, "frozen F: Q {e_q_1:e} vs blocks {e_q_b:e}");
+    }
+
+    /// A turn at `rate_deg_s` with the lateral force ω·v of a car at 10 m/s, turning with the
+    /// body.
+    fn turn(k: usize, dt: f64, rate_deg_s: f64) -> Linearization {
+        let site = Geodetic::from_deg(33.97, -117.33, 250.0);
+        let c_en = site.rot_ned_from_ecef().transpose();
+        let rate = rate_deg_s.to_radians();
+        let q_nb = UnitQuaternion::from_euler_angles(0.0, 0.0, rate * dt * k as f64);
+        Linearization {
+            c_eb: c_en * q_nb.to_rotation_matrix().into_inner(),
+            f_ib_b_m_s2: Vector3::new(0.0, rate * 10.0, -9.8),
+            pos_m: site.to_ecef().0,
+        }
+    }
+
+    /// (Φ, Q) of 1 s of `lin` samples through `acc`.
+    fn one_second(mut acc: TransitionAccumulator, lin: impl Fn(usize) -> Linearization) -> (Mat15, Mat15) {
+        let imu = ImuErrorModel::adis16360();
+        let w = gqgt(&imu);
+        for k in 0..200 {
+            acc.push(&lin(k), &imu, &w, 0.005);
+        }
+        let (phi, q) = acc.finish(&imu, &w);
+        (*phi, *q)
+    }
+
+    /// The merged blocks of the default accumulator: in the reference U-turn they are the
+    /// fixed 0.1 s blocks bit for bit (no two sub-blocks merge); at constant F the whole
+    /// second is one block, closer to Van Loan's exact step than ten chained blocks; and
+    /// through turns from 0.5 to 30 °/s their error against the per-sample chaining stays
+    /// within the bound the fixed blocks meet in the U-turn.
+    #[test]
+    fn merged_blocks_keep_the_u_turn_bound_and_cost_one_block_when_f_is_constant() {
+        let dt = 0.005;
+        let fixed = |lin: &dyn Fn(usize) -> Linearization| {
+            one_second(TransitionAccumulator::with_block(COVARIANCE_BLOCK_SAMPLES), lin)
+        };
+        let (phi_f, q_f) = fixed(&|k| u_turn(k, dt));
+        let (phi_m, q_m) = one_second(TransitionAccumulator::default(), |k| u_turn(k, dt));
+        assert!(phi_m == phi_f && q_m == q_f, "U-turn: merged blocks differ from the fixed ones");
+
+        let imu = ImuErrorModel::adis16360();
+        let w = gqgt(&imu);
+        let l = lin();
+        let (phi_v, q_v) = van_loan::<15, 30>(&system_matrix(&l, &imu), &w, 1.0);
+        let (phi_1, q_1) = one_second(TransitionAccumulator::default(), |_| l);
+        let (phi_10, q_10) = fixed(&|_| l);
+        let (e1, e10) = ((phi_1 - phi_v).abs().max(), (phi_10 - phi_v).abs().max());
+        assert!(e1 < 1e-9, "constant F, one block: Φ off by {e1:e}");
+        assert!(worst_relative(&q_1, &q_v, &q_v) < 1e-6, "constant F, one block: Q");
+        assert!(worst_relative(&q_10, &q_v, &q_v) < 1e-6 && e10 < 1e-9, "constant F, fixed blocks");
+        // One block means one series: Φ over 1 s is not the 10-fold product's rounding.
+        assert!(phi_1 != phi_10, "constant F: one block expected");
+
+        let phi_err = |a: &Mat15, r: &Mat15| {
+            let mut worst: f64 = 0.0;
+            for i in 0..15 {
+                for j in 0..15 {
+                    worst = worst.max((a[(i, j)] - r[(i, j)]).abs() / (1.0 + r[(i, j)].abs()));
+                }
+            }
+            worst
+        };
+        let (phi_r, q_r) = one_second(TransitionAccumulator::with_block(1), |k| u_turn(k, dt));
+        let (bound_phi, bound_q) = (phi_err(&phi_f, &phi_r), worst_relative(&q_f, &q_r, &q_r));
+        for rate in [0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 30.0] {
+            let lin = |k| turn(k, dt, rate);
+            let (phi_r, q_r) = one_second(TransitionAccumulator::with_block(1), lin);
+            let (phi_m, q_m) = one_second(TransitionAccumulator::default(), lin);
+            let (phi_f, q_f) = fixed(&lin);
+            let (e_phi, e_q) = (phi_err(&phi_m, &phi_r), worst_relative(&q_m, &q_r, &q_r));
+            let (f_phi, f_q) = (phi_err(&phi_f, &phi_r), worst_relative(&q_f, &q_r, &q_r));
+            eprintln!("turn {rate} °/s: merged Φ {e_phi:e} Q {e_q:e}, fixed 0.1 s Φ {f_phi:e} Q {f_q:e}");
+            assert!(
+                e_phi <= bound_phi.max(f_phi) && e_q <= bound_q.max(f_q),
+                "{rate} °/s: merged Φ {e_phi:e}, Q {e_q:e}; U-turn bound {bound_phi:e}, {bound_q:e}"
+            );
+        }
     }
 
     #[test]
