@@ -43,9 +43,9 @@
 //! Limitations: no vibration-rectification terms beyond the two-sample level (not needed for
 //! a 200 Hz car IMU); no size-effect or g-sensitivity compensation.
 
-use crate::types::frames::{earth_rate_ecef_rad_s, gravity_ecef_m_s2, skew, wgs84, Body, Ecef};
+use crate::types::frames::{earth_rate_ecef_rad_s, gravity_ecef_m_s2, wgs84, Body, Ecef};
 use crate::types::time::GpsTime;
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Errors of the mechanization.
@@ -147,6 +147,9 @@ pub struct Strapdown {
     /// T is the same at every sample of a fixed-rate IMU, so its sine and cosine are computed
     /// once instead of at every step (the same value, bit for bit).
     earth_turn: Option<(f64, UnitQuaternion<f64>)>,
+    /// Gravity at the last step's mid-interval point, used for the next step's mid-point
+    /// prediction ([`step_impl`]).
+    g_mid_prev: Option<Vector3<f64>>,
 }
 
 impl Strapdown {
@@ -158,6 +161,7 @@ impl Strapdown {
     /// Forget the previous increments (e.g. after a data gap).
     pub fn reset(&mut self) {
         self.prev = None;
+        self.g_mid_prev = None;
     }
 
     /// Advance `state` over `sample`, compensating the accelerometer and gyro biases (m/s²,
@@ -177,9 +181,17 @@ impl Strapdown {
                 q
             }
         };
-        let (next, cur) =
-            step_impl(state, self.prev.as_ref(), sample, bias_accel_m_s2, bias_gyro_rad_s, &q_earth)?;
+        let (next, cur, g_mid) = step_impl(
+            state,
+            self.prev.as_ref(),
+            sample,
+            bias_accel_m_s2,
+            bias_gyro_rad_s,
+            &q_earth,
+            self.g_mid_prev.as_ref(),
+        )?;
         self.prev = Some(cur);
+        self.g_mid_prev = Some(g_mid);
         Ok(next)
     }
 }
@@ -192,7 +204,8 @@ pub fn propagate(
     bias_accel_m_s2: &Body,
     bias_gyro_rad_s: &Body,
 ) -> Result<NavState, InsMechError> {
-    step_impl(state, None, sample, bias_accel_m_s2, bias_gyro_rad_s, &earth_turn(sample.dt_s)).map(|(s, _)| s)
+    step_impl(state, None, sample, bias_accel_m_s2, bias_gyro_rad_s, &earth_turn(sample.dt_s), None)
+        .map(|(s, _, _)| s)
 }
 
 /// The Earth's rotation over an interval of `t_s`, as the frame update R_z(−ω_ie T).
@@ -200,6 +213,13 @@ fn earth_turn(t_s: f64) -> UnitQuaternion<f64> {
     UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -wgs84::OMEGA_E_RAD_S * t_s)
 }
 
+/// One step; also returns the gravity at the mid-interval point. `g_start` stands in for the
+/// gravity at the start of the interval, which only predicts the mid-interval point: the
+/// previous step's mid-interval gravity, half an interval (and any injected correction δp)
+/// away, differs from it by |Γ|·|Δp| ≤ 3e-6 s⁻² × |Δp| and moves the predicted point by T²/8
+/// of that (3e-6 s² at 200 Hz), so the mid-interval gravity by ≈ 3e-17 m/s² per metre of
+/// Δp — far below the ADIS16360's 0.05 m/s² of noise per sample — for one gravity evaluation
+/// per step instead of two.
 fn step_impl(
     state: &NavState,
     prev: Option<&Previous>,
@@ -207,7 +227,8 @@ fn step_impl(
     bias_accel_m_s2: &Body,
     bias_gyro_rad_s: &Body,
     q_earth: &UnitQuaternion<f64>,
-) -> Result<(NavState, Previous), InsMechError> {
+    g_start: Option<&Vector3<f64>>,
+) -> Result<(NavState, Previous, Vector3<f64>), InsMechError> {
     let t_s = sample.dt_s;
     if !(t_s > 0.0 && t_s.is_finite()) {
         return Err(InsMechError::BadInterval { t: sample.t, dt_s: t_s });
@@ -230,7 +251,7 @@ fn step_impl(
     let q_new = UnitQuaternion::new_normalize((q_earth * q_old * q_body).into_inner());
 
     // 2. Specific-force velocity increment in ECEF at t_{k-1}.
-    let dv_b = rotation_average(&phi) * dv + sculling;
+    let dv_b = rotation_average_times(&phi, &dv) + sculling;
     let omega_ie = earth_rate_ecef_rad_s().0;
     let c_old_dv = q_old * dv;
     let dv_sf_e = q_old * dv_b - 0.5 * t_s * omega_ie.cross(&c_old_dv);
@@ -238,7 +259,10 @@ fn step_impl(
     // 3. Velocity with gravity and Coriolis at the predicted mid-interval point.
     let p0 = state.pos_m.0;
     let v0 = state.vel_m_s.0;
-    let g0 = gravity_ecef_m_s2(&state.pos_m).0;
+    let g0 = match g_start {
+        Some(g) => *g,
+        None => gravity_ecef_m_s2(&state.pos_m).0,
+    };
     let v_mid_pred = v0 + 0.5 * (dv_sf_e + (g0 - 2.0 * omega_ie.cross(&v0)) * t_s);
     // p(T/2) = p0 + v0 T/2 + a T²/8 with a T/2 ≈ v_mid − v0.
     let p_mid = Ecef(p0 + 0.5 * t_s * v0 + 0.25 * t_s * (v_mid_pred - v0));
@@ -249,27 +273,35 @@ fn step_impl(
     let p1 = p0 + 0.5 * t_s * (v0 + v1);
 
     let next = NavState { t: sample.t, pos_m: Ecef(p1), vel_m_s: Ecef(v1), att_ecef_from_body: q_new };
-    Ok((next, Previous { dtheta, dv }))
+    Ok((next, Previous { dtheta, dv }, g_mid))
 }
 
-/// `(1/T)∫₀ᵀ exp([φ τ/T ×]) dτ = I + (1−cos θ)/θ² [φ×] + (1 − sin θ/θ)/θ² [φ×]²`, the average
-/// body-attitude change over an interval of constant rate (Groves eq. 5.97). Series near θ = 0.
-fn rotation_average(phi: &Vector3<f64>) -> Matrix3<f64> {
+/// `(1/T)∫₀ᵀ exp([φ τ/T ×]) dτ · v = v + a [φ×] v + b [φ×]² v` with
+/// `a = (1−cos θ)/θ²`, `b = (1 − sin θ/θ)/θ²`: the average body-attitude change over an
+/// interval of constant rate (Groves eq. 5.97) applied to `v` by two cross products. For
+/// θ < 0.1 rad (20 rad/s at 200 Hz) a and b are their Taylor series to θ⁶, whose omitted
+/// θ⁸ terms are below 6e-15 relative; the closed forms lose ~1e-16/θ² relative to
+/// cancellation there (2e-11 at a car's 0.5 rad/s).
+fn rotation_average_times(phi: &Vector3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
     let th2 = phi.norm_squared();
-    let (a, b) = if th2 < 1e-8 {
-        (0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0)
+    let (a, b) = if th2 < 1e-2 {
+        (
+            0.5 - th2 * (1.0 / 24.0 - th2 * (1.0 / 720.0 - th2 / 40_320.0)),
+            1.0 / 6.0 - th2 * (1.0 / 120.0 - th2 * (1.0 / 5_040.0 - th2 / 362_880.0)),
+        )
     } else {
         let th = th2.sqrt();
         ((1.0 - th.cos()) / th2, (1.0 - th.sin() / th) / th2)
     };
-    let s = skew(phi);
-    Matrix3::identity() + a * s + b * s * s
+    let c = phi.cross(v);
+    v + a * c + b * phi.cross(&c)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::types::frames::Geodetic;
+    use crate::types::frames::{skew, Geodetic};
+    use nalgebra::Matrix3;
 
     /// Exact IMU output of a vehicle at rest on the Earth with attitude `q`.
     fn at_rest_sample(t: GpsTime, dt_s: f64, pos: &Ecef, q: &UnitQuaternion<f64>) -> ImuSample {
@@ -335,17 +367,18 @@ mod tests {
             vel_m_s: Ecef::new(3.0, -1.0, 0.5),
             att_ecef_from_body: q,
         };
-        let (mut s, mut prev) = (Strapdown::new(), None);
+        let (mut s, mut prev, mut g_mid) = (Strapdown::new(), None, None);
         for (k, dt) in [0.005, 0.005, 0.0075, 0.005, 0.01, 0.005].into_iter().enumerate() {
             let mut sample = at_rest_sample(state.t.add_seconds(dt), dt, &pos, &q);
             sample.delta_theta_b_rad.0.x += 1e-4 * k as f64;
             sample.delta_v_b_m_s.0.y += 2e-3 * k as f64;
             let (ba, bg) = (Body::new(1e-3, 0.0, -2e-3), Body::new(0.0, 1e-5, 0.0));
             let fresh = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -wgs84::OMEGA_E_RAD_S * dt);
-            let (want, cur) = step_impl(&state, prev.as_ref(), &sample, &ba, &bg, &fresh).unwrap();
+            let (want, cur, g) =
+                step_impl(&state, prev.as_ref(), &sample, &ba, &bg, &fresh, g_mid.as_ref()).unwrap();
             let got = s.step(&state, &sample, &ba, &bg).unwrap();
             assert_eq!(got, want, "step {k}, dt {dt}");
-            (state, prev) = (got, Some(cur));
+            (state, prev, g_mid) = (got, Some(cur), Some(g));
         }
     }
 
@@ -369,22 +402,77 @@ mod tests {
         ));
     }
 
+    /// The closed form of the rotation average, as a matrix (the test reference).
+    fn rotation_average_closed_form(phi: &Vector3<f64>) -> Matrix3<f64> {
+        let th2 = phi.norm_squared();
+        let th = th2.sqrt();
+        let s = skew(phi);
+        Matrix3::identity() + (1.0 - th.cos()) / th2 * s + (1.0 - th.sin() / th) / th2 * s * s
+    }
+
     #[test]
     fn rotation_average_matches_numerical_average() {
-        let phi = Vector3::new(0.3, -0.2, 0.5);
-        let n = 2000;
-        let mut acc = Matrix3::zeros();
-        for i in 0..n {
-            let tau = (i as f64 + 0.5) / n as f64;
-            acc += UnitQuaternion::from_scaled_axis(phi * tau).to_rotation_matrix().into_inner();
+        let v = Vector3::new(0.7, -1.9, 9.8);
+        for phi in [Vector3::new(0.3, -0.2, 0.5), Vector3::new(0.05, 0.06, -0.04)] {
+            let n = 2000;
+            let mut acc = Matrix3::zeros();
+            for i in 0..n {
+                let tau = (i as f64 + 0.5) / n as f64;
+                acc += UnitQuaternion::from_scaled_axis(phi * tau).to_rotation_matrix().into_inner();
+            }
+            acc /= n as f64;
+            // Midpoint rule error ~ θ²/(24 n²).
+            assert!((acc * v - rotation_average_times(&phi, &v)).norm() < 1e-7 * v.norm(), "{phi}");
         }
-        acc /= n as f64;
-        // Midpoint rule error ~ θ²/(24 n²).
-        assert!((acc - rotation_average(&phi)).norm() < 1e-7);
         let small = Vector3::new(1e-6, 2e-6, -1e-6);
-        let exact = Matrix3::identity() + 0.5 * skew(&small);
+        let exact = v + 0.5 * small.cross(&v);
         // Second-order term |φ|²/6 ≈ 1e-12 is what separates the two.
-        assert!((rotation_average(&small) - exact).norm() < 1e-11);
+        assert!((rotation_average_times(&small, &v) - exact).norm() < 1e-11 * v.norm());
+    }
+
+    /// The series branch (θ < 0.1 rad) equals the closed form to its cancellation error: at
+    /// θ = 0.1 − ε both are accurate (cancellation 1e-14), and below the series is the
+    /// better of the two.
+    #[test]
+    fn rotation_average_series_matches_the_closed_form() {
+        let v = Vector3::new(0.7, -1.9, 9.8);
+        let axis = Vector3::new(0.3, -0.8, 0.52).normalize();
+        for th in [0.0999, 0.05, 0.01, 2.5e-3] {
+            let phi = axis * th;
+            let d = (rotation_average_times(&phi, &v) - rotation_average_closed_form(&phi) * v).norm();
+            // The closed form's cancellation error, ~1e-16/θ² relative in a and b, times
+            // their weights θ and θ² in the result.
+            assert!(d < 4e-16 * v.norm() / th + 1e-15 * v.norm(), "θ {th}: {d:e}");
+        }
+    }
+
+    /// Gravity carried from the previous step's mid-point for the mid-point prediction moves
+    /// the step by far less than the noise of any IMU: after a 100 m jump of the state (an
+    /// injected correction much larger than any), the step differs from the one with fresh
+    /// gravity by < 1e-12 m and m/s.
+    #[test]
+    fn carried_gravity_changes_a_step_by_nothing_measurable() {
+        let pos = Geodetic::from_deg(33.97, -117.33, 250.0).to_ecef();
+        let q = UnitQuaternion::from_euler_angles(0.02, -0.01, 1.1);
+        let state = NavState {
+            t: GpsTime::EPOCH,
+            pos_m: pos,
+            vel_m_s: Ecef::new(12.0, -5.0, 0.3),
+            att_ecef_from_body: q,
+        };
+        let sample = at_rest_sample(GpsTime::from_nanos(5_000_000), 0.005, &pos, &q);
+        let turn = earth_turn(0.005);
+        let z = Body::zeros();
+        let (fresh, _, _) = step_impl(&state, None, &sample, &z, &z, &turn, None).unwrap();
+        let far = gravity_ecef_m_s2(&Ecef(pos.0 + Vector3::new(60.0, -50.0, 60.0))).0;
+        let (carried, _, _) = step_impl(&state, None, &sample, &z, &z, &turn, Some(&far)).unwrap();
+        assert!((fresh.pos_m.0 - carried.pos_m.0).norm() < 1e-12);
+        assert!((fresh.vel_m_s.0 - carried.vel_m_s.0).norm() < 1e-12);
+        assert!(
+            fresh.pos_m != carried.pos_m
+                || fresh.vel_m_s != carried.vel_m_s
+                || far == gravity_ecef_m_s2(&pos).0
+        );
     }
 
     #[test]
