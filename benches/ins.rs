@@ -8,7 +8,9 @@
 //! - `ins/covariance_per_second/block_N`: the 15-state inertial error transition over one
 //!   simulated second — 200 `TransitionAccumulator::push` (F and its discretization once per
 //!   block of N samples) and `finish`; N = 1 is the per-sample discretization, N = 20 the
-//!   filter's default (`model::COVARIANCE_BLOCK_SAMPLES`).
+//!   fixed 0.1 s blocks (`model::COVARIANCE_BLOCK_SAMPLES`). `ins/covariance_per_second/merged`:
+//!   the filter's default accumulator, which merges those blocks while F stays nearly constant
+//!   (here F is constant, so the second is one block at the order-7 series).
 //! - `ins/covariance_per_gnss_epoch/n`: the full (15 + m)² propagation P ← Φ P Φᵀ + Q once
 //!   per GNSS epoch, with the running filter's P and the accumulated Φ, Q of 200 samples.
 //! - `ins/gnss_epoch_update/m`: one `process_gnss` on the running filter (bridging,
@@ -59,10 +61,11 @@ fn benches(c: &mut Criterion) {
         f_ib_b_m_s2: sample.f_ib_b_m_s2().0 - ba.0,
         pos_m: nav.pos_m.0,
     };
-    for block in [1, model::COVARIANCE_BLOCK_SAMPLES] {
-        g.bench_function(BenchmarkId::new("covariance_per_second", format!("block_{block}")), |b| {
+    for block in [Some(1), Some(model::COVARIANCE_BLOCK_SAMPLES), None] {
+        let name = block.map_or("merged".to_string(), |n| format!("block_{n}"));
+        g.bench_function(BenchmarkId::new("covariance_per_second", name), |b| {
             b.iter_batched_ref(
-                || TransitionAccumulator::with_block(block),
+                || block.map_or_else(TransitionAccumulator::default, TransitionAccumulator::with_block),
                 |acc| {
                     for _ in 0..200 {
                         acc.push(black_box(&lin), &cfg.imu, &w, dt_s);
