@@ -448,3 +448,43 @@ fn process_thirty_second_base_with_one_second_rover() {
     // with margin, and within 2x of the 1 s base, fails on a base that restarts its fits.
     assert!(h(&a) < 1.0 && h(&a) < 2.0 * h(&b), "30 s base {:.3} m vs 1 s base {:.3} m", h(&a), h(&b));
 }
+
+/// `scenarios/mis-modelled.toml` against the default scenario (the same world and seed; the
+/// README's "filters assume" table): halving the assumed rover noise leaves the PVA as
+/// accurate and makes it optimistic, and an INS that assumes a navigation-grade IMU on the
+/// ADIS16360 world diverges. The bounds are far from the measured values (PVA mean H 0.239 vs
+/// 0.263 m, NEES 3.07 vs 2.11; INS mean H 6.5 vs 0.30 m, NEES 462 vs 2.59) and from what a
+/// correct filter would give, so the test fails if the `[filter]` section stops reaching the
+/// filters (or starts reaching the world).
+#[test]
+fn mis_modelled_filters_degrade_as_the_readme_says() {
+    let dir = tmp("mis-modelled");
+    let summary = |scenario: &Path, name: &str| -> serde_json::Value {
+        let out = dir.join(name);
+        let o = Command::new(env!("CARGO_BIN_EXE_dgnss"))
+            .args(["run", scenario.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+    };
+    let scenarios = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let good = summary(&scenarios.join("columbia-ave.toml"), "default");
+    let bad = summary(&scenarios.join("mis-modelled.toml"), "mis-modelled");
+    let get = |v: &serde_json::Value, f: &str, path: &[&str]| -> f64 {
+        path.iter().fold(&v["filters"][f], |v, k| &v[*k]).as_f64().unwrap()
+    };
+    let (h, nees) = (["horizontal", "mean_m"], ["nees_mean"]);
+    let (pva_h, pva_h0) = (get(&bad, "pva", &h), get(&good, "pva", &h));
+    let (pva_nees, pva_nees0) = (get(&bad, "pva", &nees), get(&good, "pva", &nees));
+    let (ins_h, ins_h0) = (get(&bad, "ins", &h), get(&good, "ins", &h));
+    let (ins_nees, ins_nees0) = (get(&bad, "ins", &nees), get(&good, "ins", &nees));
+    eprintln!(
+        "PVA mean H {pva_h:.3} (default {pva_h0:.3}) m, NEES {pva_nees:.2} ({pva_nees0:.2}); \
+         INS mean H {ins_h:.3} ({ins_h0:.3}) m, NEES {ins_nees:.1} ({ins_nees0:.2})"
+    );
+    assert!((pva_h - pva_h0).abs() < 0.05, "PVA mean H {pva_h} vs {pva_h0} m");
+    assert!(pva_nees > 1.2 * pva_nees0, "PVA NEES {pva_nees} vs {pva_nees0}: not optimistic");
+    assert!(ins_h > 2.0 && ins_h > 5.0 * ins_h0, "INS mean H {ins_h} vs {ins_h0} m: did not diverge");
+    assert!(ins_nees > 20.0 * ins_nees0, "INS NEES {ins_nees} vs {ins_nees0}");
+}
