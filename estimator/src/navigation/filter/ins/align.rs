@@ -539,9 +539,9 @@ impl StationarityDetector {
         if w_mean.norm() > self.gyro_threshold_rad_s {
             return false;
         }
-        let norms: Vec<f64> = self.window.iter().map(|(f, _)| f.norm()).collect();
-        let m = norms.iter().sum::<f64>() / n;
-        let var = norms.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
+        // No allocation per IMU sample; the same sums in the same order as before.
+        let m = self.window.iter().map(|(f, _)| f.norm()).sum::<f64>() / n;
+        let var = self.window.iter().map(|(f, _)| (f.norm() - m).powi(2)).sum::<f64>() / (n - 1.0);
         var.sqrt() < self.accel_std_threshold_m_s2
     }
 }
