@@ -294,16 +294,11 @@ impl BiasStates {
     /// each had just been added (a released lock: the old estimates absorbed its offset).
     pub fn reset_to_prior(&mut self, p: &mut DMatrix<f64>) {
         let s = self.stride();
-        let n = p.nrows();
         for (i, t) in self.sats.iter_mut().enumerate() {
             let k = self.offset + s * i;
-            for d in 0..s {
-                for j in 0..n {
-                    p[(k + d, j)] = 0.0;
-                    p[(j, k + d)] = 0.0;
-                }
-                self.est[s * i + d] = 0.0;
-            }
+            p.rows_mut(k, s).fill(0.0);
+            p.columns_mut(k, s).fill(0.0);
+            self.est[s * i..s * i + s].fill(0.0);
             p[(k, k)] = self.multipath.variance_m2(t.el_rad);
             if s == 2 {
                 t.ce_var_m2 = self.correction_error.variance_m2(t.correction_age_s);
@@ -942,13 +937,8 @@ impl LockRelease {
     /// and the per-satellite bias states go back to their priors (the old estimates absorbed
     /// the offset). The caller moves its position by [`Self::offset_m`] and resets its guard.
     pub fn reset_covariance(&self, p: &mut DMatrix<f64>, pos: usize, biases: &mut BiasStates) -> Divergence {
-        let n = p.nrows();
-        for k in pos..pos + 3 {
-            for i in 0..n {
-                p[(k, i)] = 0.0;
-                p[(i, k)] = 0.0;
-            }
-        }
+        p.rows_mut(pos, 3).fill(0.0);
+        p.columns_mut(pos, 3).fill(0.0);
         for a in 0..3 {
             for b in 0..3 {
                 p[(pos + a, pos + b)] = 0.5 * (self.cov_m2[(a, b)] + self.cov_m2[(b, a)]);
