@@ -116,15 +116,22 @@ fn trial_mean_h(filter: &str, trial: u64, mu_m: f64, gamma: f64, start: Start) -
 /// lock, so the lock is made with the old start.)
 #[test]
 fn ins_locked_metres_off_by_mu10_outliers_is_released() {
-    let locked = trial_mean_h("INS", 7, 10.0, 4.0, Start::Consecutive { lock_monitor: false });
-    let (clean, dirty) = trial_mean_h("INS", 7, 10.0, 4.0, Start::Consecutive { lock_monitor: true });
+    assert_lock_released("INS", 7, 10.0, 4.0);
+}
+
+/// Trial `trial` at μ = `mu_m`, γ = `gamma` with the consecutive start consensus: without the
+/// lock monitor `filter` locks (more than 3× its outlier-free mean H), with it it is back
+/// within 1.3× (issue 14 item 4's INS bound).
+fn assert_lock_released(filter: &str, trial: u64, mu_m: f64, gamma: f64) {
+    let locked = trial_mean_h(filter, trial, mu_m, gamma, Start::Consecutive { lock_monitor: false });
+    let (clean, dirty) = trial_mean_h(filter, trial, mu_m, gamma, Start::Consecutive { lock_monitor: true });
     println!(
-        "trial 7, μ = 10 m, γ = 4: INS mean H {dirty:.3} m with outliers, {clean:.3} m without; \
-         {:.3} m without the monitor",
+        "trial {trial}, μ = {mu_m} m, γ = {gamma}: {filter} mean H {dirty:.3} m with outliers, \
+         {clean:.3} m without; {:.3} m without the monitor",
         locked.1
     );
     assert!(locked.1 > 3.0 * locked.0, "no lock to release: {:.3} m against {:.3} m", locked.1, locked.0);
-    assert!(dirty < 1.3 * clean, "INS {dirty:.3} m against {clean:.3} m outlier-free: still locked");
+    assert!(dirty < 1.3 * clean, "{filter} {dirty:.3} m against {clean:.3} m outlier-free: still locked");
 }
 
 /// The same lock in the PVA filter: trial 7 at μ = 12 m, γ = 4 with the consecutive start
@@ -132,15 +139,7 @@ fn ins_locked_metres_off_by_mu10_outliers_is_released() {
 /// trial 9 6.4×).
 #[test]
 fn pva_locked_metres_off_by_mu12_outliers_is_released() {
-    let locked = trial_mean_h("PVA", 7, 12.0, 4.0, Start::Consecutive { lock_monitor: false });
-    let (clean, dirty) = trial_mean_h("PVA", 7, 12.0, 4.0, Start::Consecutive { lock_monitor: true });
-    println!(
-        "trial 7, μ = 12 m, γ = 4: PVA mean H {dirty:.3} m with outliers, {clean:.3} m without; \
-         {:.3} m without the monitor",
-        locked.1
-    );
-    assert!(locked.1 > 3.0 * locked.0, "no lock to release: {:.3} m against {:.3} m", locked.1, locked.0);
-    assert!(dirty < 1.3 * clean, "PVA {dirty:.3} m against {clean:.3} m outlier-free: still locked");
+    assert_lock_released("PVA", 7, 12.0, 4.0);
 }
 
 /// The first solution's time of each filter (PVA, INS) in one run of trial `trial` at μ =
