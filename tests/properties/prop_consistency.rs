@@ -713,6 +713,39 @@ fn consistency_rows() {
                 h.iter().sum::<f64>() / h.len().max(1) as f64,
                 v.iter().sum::<f64>() / v.len().max(1) as f64
             );
+            // The Doppler block NIS split by the truth's horizontal speed (from consecutive
+            // truth positions, 1 s apart): standing (< 0.05 m/s), slow (< 3 m/s), cruising.
+            let mut by_speed = [(0.0, 0usize, 0usize); 3];
+            for r in &logs {
+                let recs = &r[f].2;
+                for w in recs.windows(2) {
+                    let dt = w[1].t_s - w[0].t_s;
+                    if !(dt > 0.5 && dt < 1.5) {
+                        continue;
+                    }
+                    let d =
+                        [w[1].truth_en_m[0] - w[0].truth_en_m[0], w[1].truth_en_m[1] - w[0].truth_en_m[1]];
+                    let speed = d[0].hypot(d[1]) / dt;
+                    let k = if speed < 0.05 {
+                        0
+                    } else if speed < 3.0 {
+                        1
+                    } else {
+                        2
+                    };
+                    if let Some(e) = r[f].1.iter().find(|e| (e.t_s - w[1].t_s).abs() < 0.25) {
+                        if e.t_s >= t0 - 0.5 && e.t_s < t0 + SPAN_S - 0.5 && !e.rows.is_empty() {
+                            by_speed[k].0 += e.block[1].0;
+                            by_speed[k].1 += e.block[1].1;
+                            by_speed[k].2 += 1;
+                        }
+                    }
+                }
+            }
+            line += " Doppler NIS/row by truth speed:";
+            for (name, (s, m, n)) in ["standing", "< 3 m/s", "moving"].iter().zip(by_speed) {
+                line += &format!(" {name} {:.3} ({n} epochs)", s / m.max(1) as f64);
+            }
             println!("{line}");
         }
     }
