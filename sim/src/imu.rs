@@ -741,19 +741,64 @@ impl<'a, T: Trajectory + ?Sized, R: Rng> ImuSimulator<'a, T, R> {
         Some(self.model.corrupt(&truth, &mut self.rng))
     }
 
+    /// The measured samples from the next one on whose interval ends at or before `end` (and
+    /// within the trajectory): the `next_measured` samples a caller would take while their
+    /// time is ≤ `end`, the same draws, made straight into their shared slice. Their count is
+    /// known beforehand, so the slice is allocated once at its length and filled in place;
+    /// collected into a vector first, the record (23 MB on the default route) was copied
+    /// once more into the `Arc` every INS of a sweep shares.
+    pub fn measured_until(&mut self, end: GpsTime) -> std::sync::Arc<[ImuSample]> {
+        let n = self.count_until(end);
+        // A `Range` mapped is a trusted-length iterator: the slice is filled without a copy.
+        (0..n).map(|_| self.advance_measured()).collect()
+    }
+
+    /// How many samples from `next_k` on exist (interval end within the trajectory, the test
+    /// of `next_truth`) and end at or before `end`. Both tests are monotonic in k: the count
+    /// is found from a closed-form guess corrected by the tests themselves.
+    fn count_until(&self, end: GpsTime) -> usize {
+        let exists = |k: i64| {
+            self.tau_s(k) <= self.traj.duration_s() + 1e-12
+                && self.traj.start().nanos() + k * self.dt_ns <= end.nanos()
+        };
+        let from = self.next_k;
+        let by_time = (end.nanos() - self.traj.start().nanos()).div_euclid(self.dt_ns);
+        let by_span = ((self.traj.duration_s() + 1e-12) * 1e9 / self.dt_ns as f64).floor();
+        // Clamped into [from − 1, i64 range]: a guess, corrected below.
+        let mut last = by_time.min(by_span.min(i64::MAX as f64 / 2.0) as i64).max(from - 1);
+        while last >= from && !exists(last) {
+            last -= 1;
+        }
+        while exists(last + 1) {
+            last += 1;
+        }
+        usize::try_from(last - from + 1).unwrap_or(0)
+    }
+
+    /// The measured sample `next_k` (its existence already checked by the caller).
+    fn advance_measured(&mut self) -> ImuSample {
+        let truth = self.advance_truth();
+        self.model.corrupt(&truth, &mut self.rng)
+    }
+
     /// The next true sample (the error model not advanced), or `None` past the end.
     fn next_truth(&mut self) -> Option<ImuSample> {
+        if self.tau_s(self.next_k) > self.traj.duration_s() + 1e-12 {
+            return None;
+        }
+        Some(self.advance_truth())
+    }
+
+    /// The true sample `next_k`, then the next.
+    fn advance_truth(&mut self) -> ImuSample {
         let k = self.next_k;
         let dt_s = self.dt_s();
         let tau1 = self.tau_s(k);
-        if tau1 > self.traj.duration_s() + 1e-12 {
-            return None;
-        }
         self.next_k += 1;
         let tau0 = self.tau_s(k - 1);
         let (dth, dv) = self.true_sample(k, tau0, tau1);
         let t = GpsTime::from_nanos(self.traj.start().nanos() + k * self.dt_ns);
-        Some(ImuSample { t, dt_s, delta_theta_b_rad: dth, delta_v_b_m_s: dv })
+        ImuSample { t, dt_s, delta_theta_b_rad: dth, delta_v_b_m_s: dv }
     }
 
     /// All samples whose interval ends in `(from, to]` (earlier samples are generated and
@@ -970,6 +1015,53 @@ mod tests {
         }
         assert_eq!(alone.next_measured(), None);
         assert!(n > 100_000, "{n} samples");
+    }
+
+    /// The record made in place is the samples `next_measured` hands out while their time is
+    /// ≤ the end, bit for bit and as many: for ends before the first sample, on a sample, between
+    /// two, at the route's end and past it, from a fresh simulator and from one already
+    /// advanced (the error processes continue on their stream).
+    #[test]
+    fn record_made_in_place_equals_the_samples_taken_one_by_one() {
+        use crate::trajectory::street::{RouteConfig, StreetTrajectory};
+        let start = GpsTime::from_week_tow(2000, 0.0);
+        let route = StreetTrajectory::new(
+            start,
+            &RouteConfig::default(),
+            &mut crate::rng::stream(3, "route/traffic"),
+        )
+        .unwrap();
+        let spec = ImuSpec::adis16360();
+        let span_s = route.duration_s();
+        for (skip, end_s) in [
+            (0, -1.0),
+            (0, 0.004),
+            (0, 0.005),
+            (0, 37.0025),
+            (0, 600.0),
+            (500, 600.005),
+            (0, span_s),
+            (0, span_s + 0.005),
+            (0, span_s + 100.0),
+        ] {
+            let end = start.add_seconds(end_s);
+            let mut one =
+                ImuSimulator::new(&route, &spec, 200.0, crate::rng::stream(3, "imu/rover")).unwrap();
+            let mut all =
+                ImuSimulator::new(&route, &spec, 200.0, crate::rng::stream(3, "imu/rover")).unwrap();
+            for _ in 0..skip {
+                one.next_measured();
+                all.next_measured();
+            }
+            let expected: Vec<ImuSample> =
+                std::iter::from_fn(|| one.next_measured()).take_while(|s| s.t <= end).collect();
+            let record = all.measured_until(end);
+            assert_eq!(record.len(), expected.len(), "end {end_s} s after {skip}");
+            assert_eq!(format!("{:?}", &record[..]), format!("{expected:?}"), "end {end_s} s after {skip}");
+            if end_s >= 0.005 && end_s < span_s {
+                assert!(!expected.is_empty());
+            }
+        }
     }
 
     #[test]

@@ -173,28 +173,26 @@ pub fn prepare_in(sc: &ScenarioFile, world: World) -> Result<Prepared, RunError>
     sc.check_visibility(world.ephemerides()).map_err(RunError::Visibility)?;
     let imu = rover_imu(sc, world.rover_trajectory())?;
     let dataset = Dataset::simulate(world, sc.corrections().clone())?;
-    Ok(Prepared { scenario: sc.clone(), dataset, imu: imu.into() })
+    Ok(Prepared { scenario: sc.clone(), dataset, imu })
 }
 
 /// The rover's measured IMU record along `traj` (the IMU-point trajectory), from the
-/// scenario's own stream `"imu/rover"`.
-fn rover_imu(sc: &Scenario, traj: &dyn Trajectory) -> Result<Vec<ImuSample>, RunError> {
+/// scenario's own stream `"imu/rover"`, made in place in the slice the filters share.
+fn rover_imu(sc: &Scenario, traj: &dyn Trajectory) -> Result<std::sync::Arc<[ImuSample]>, RunError> {
     let rng = sim::rng::stream(sc.seed, "imu/rover");
     let mut imu_sim = ImuSimulator::new(traj, &sc.imu.spec, sc.time.imu_rate_hz, rng)?;
     // The record stops with the scenario (the route's own span may be longer): one interval
-    // past the last GNSS epoch covers the INS's propagation to it.
-    let end = sc.time.start.add_seconds(sc.time.duration_s + 1.0 / sc.time.imu_rate_hz);
-    // Reserved at its final length (64 bytes a sample, 23 MB on the default route) rather
-    // than grown by doubling, where a growth may copy the record; the scenario's validation
+    // past the last GNSS epoch covers the INS's propagation to it. The scenario's validation
     // bounds the count (`MAX_IMU_SAMPLES`).
-    let expected = sc.time.work_estimate().imu_samples.saturating_add(1);
-    let mut imu: Vec<ImuSample> = Vec::with_capacity(usize::try_from(expected).unwrap_or(0));
-    imu.extend(std::iter::from_fn(|| imu_sim.next_measured()).take_while(|s| s.t <= end));
+    let end = sc.time.start.add_seconds(sc.time.duration_s + 1.0 / sc.time.imu_rate_hz);
+    let imu = imu_sim.measured_until(end);
     // An IMU outage (`[faults] imu_gap`): the samples whose interval ends inside it are lost.
-    if let Some(gap) = sc.faults.imu_gap {
-        imu.retain(|s| !gap.contains(s.t.seconds_since(sc.time.start)));
-    }
-    Ok(imu)
+    Ok(match sc.faults.imu_gap {
+        Some(gap) => {
+            imu.iter().filter(|s| !gap.contains(s.t.seconds_since(sc.time.start))).copied().collect()
+        }
+        None => imu,
+    })
 }
 
 #[cfg(test)]
