@@ -1,6 +1,8 @@
 //! IMU hot paths: generating IMU samples from the street route (exact increments by
 //! Gauss–Legendre quadrature of the inertial truth + ADIS16360 error model), the error model
-//! alone, and one strapdown mechanization step (the GNSS/INS filter's 200 Hz propagation).
+//! alone, one strapdown mechanization step (the GNSS/INS filter's 200 Hz propagation), and
+//! the whole 1 800 s measured record of the default route as `dgnss run` makes it (in place
+//! in its shared slice) and as it was made before (a vector, then copied into the slice).
 //! Run: `cargo bench --bench imu`.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
@@ -62,5 +64,27 @@ fn bench_imu(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_imu);
+/// The measured record of the default 1 800 s route (360 000 samples, 23 MB), per record.
+fn bench_imu_record(c: &mut Criterion) {
+    let start = GpsTime::from_week_tow(2000, 345_600.0);
+    let route =
+        StreetTrajectory::new(start, &RouteConfig::default(), &mut stream(1, "route/traffic")).unwrap();
+    let end = start.add_seconds(1_800.005);
+    let simulator =
+        || ImuSimulator::new(&route, &ImuSpec::adis16360(), 200.0, stream(1, "imu/rover")).unwrap();
+    let mut g = c.benchmark_group("imu_record");
+    g.sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(6));
+    g.bench_function("default_1800s_vec_then_arc", |b| {
+        b.iter(|| {
+            let mut sim = simulator();
+            let v: Vec<_> = std::iter::from_fn(|| sim.next_measured()).take_while(|s| s.t <= end).collect();
+            let shared: std::sync::Arc<[_]> = v.into();
+            black_box(shared)
+        })
+    });
+    g.bench_function("default_1800s_in_place", |b| b.iter(|| black_box(simulator().measured_until(end))));
+    g.finish();
+}
+
+criterion_group!(benches, bench_imu, bench_imu_record);
 criterion_main!(benches);
