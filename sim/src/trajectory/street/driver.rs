@@ -80,9 +80,9 @@ pub(super) struct SpeedFluctuation {
 /// b sin ωu_j, B_j = b cos ωu_j − a sin ωu_j, and b cos − a sin at u = B_j cos ωr − A_j sin ωr.
 /// The anchors' sines and cosines are the library's, so no error accumulates from anchor to
 /// anchor (each u is a pure function of its nearest anchor, not of earlier evaluations); the
-/// small angle's by Taylor series. This replaces [`COMPONENTS`] `sin_cos` calls per
-/// evaluation (four evaluations per IMU sample near breakpoints, one elsewhere: 4.7 % of a
-/// default `dgnss run` in a profile) by a polynomial that vectorizes across the sinusoids.
+/// small angle's by Taylor series. This replaces [`COMPONENTS`] `sin_cos` calls per route
+/// evaluation (one per 200 Hz IMU sample, four near breakpoints) by a polynomial that
+/// vectorizes across the sinusoids (BENCHMARKS.md, session 13).
 #[derive(Debug, Clone, PartialEq)]
 struct PhaseAnchors {
     /// Anchor spacing: a power of two (so u_j and u − u_j are exact) at most
