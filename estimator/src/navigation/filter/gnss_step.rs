@@ -626,10 +626,22 @@ fn leave_one_out_log_likelihoods(dz: &DVector<f64>, s: &DMatrix<f64>) -> Vec<f64
     let mut e = vec![0.0; m];
     let mut out = Vec::with_capacity(m + 1);
     for a in 0..m {
+        // L⁻¹e_a is zero above row a, and the forward solve leaves those zeros and the rows
+        // below exactly as they are (each adds (−0)·L_ij, an exact zero, L's entries below
+        // the diagonal being finite where the factorization succeeded): so it is solved from
+        // row a on, with the operations of `kalman::solve_lower_in_place` there.
+        let e = &mut e[a..];
         e.fill(0.0);
-        e[a] = 1.0;
-        kalman::solve_lower_in_place(&l, &mut e);
-        let inv_aa = kalman::dot(&e[a..], &e[a..]);
+        e[0] = 1.0;
+        for i in a..m {
+            let coeff = e[i - a] / l[i + i * m];
+            e[i - a] = coeff;
+            let neg = -coeff;
+            for (y, &x) in e[i + 1 - a..].iter_mut().zip(&l[i * m + i + 1..(i + 1) * m]) {
+                *y += neg * x;
+            }
+        }
+        let inv_aa = kalman::dot(e, e);
         let drop = w[a] * w[a] / inv_aa;
         if quad - drop >= quad * CANCELLATION_KEPT && inv_aa.is_finite() && inv_aa > 0.0 {
             out.push(-0.5 * ((quad - drop) + (log_det + inv_aa.ln())));
@@ -698,15 +710,64 @@ fn leave_one_out_by_factorization(dz: &DVector<f64>, s: &DMatrix<f64>) -> Vec<f6
     out
 }
 
-/// S = H_d P H_dᵀ + R_d of the Doppler rows: H_d P formed as (P H_dᵀ)ᵀ (the same terms in the
-/// same order, P being symmetric) so that the sparse H_d is on the right of both products.
-fn doppler_innovation_covariance(hd: &DMatrix<f64>, p: &DMatrix<f64>, rd: &DMatrix<f64>) -> DMatrix<f64> {
-    let (k, n) = hd.shape();
-    let mut pht = DMatrix::zeros(n, k);
-    kalman::gemm(&mut pht, 1.0, p, hd, true, 0.0);
-    let mut s = DMatrix::zeros(k, k);
-    kalman::gemm(&mut s, 1.0, &pht.transpose(), hd, true, 0.0);
-    s + rd
+/// The Doppler rows of a measurement, H_d kept as each row's nonzero (column, value) pairs and
+/// the columns any row touches (the core velocity states: a Doppler DD does not depend on the
+/// bias states), so that S_d = H_d P H_dᵀ + R_d reads only those rows and columns of P.
+struct DopplerRows {
+    /// Each row's nonzero terms of H_d, columns ascending.
+    terms: Vec<Vec<(usize, f64)>>,
+    /// The columns with a nonzero term in some row, ascending.
+    cols: Vec<usize>,
+    rd: DMatrix<f64>,
+    dz: DVector<f64>,
+}
+
+impl DopplerRows {
+    fn new(meas: &LinearMeasurement, rows: &[usize]) -> Self {
+        let n = meas.h.ncols();
+        let terms: Vec<Vec<(usize, f64)>> = rows
+            .iter()
+            .map(|&r| (0..n).filter(|&c| meas.h[(r, c)] != 0.0).map(|c| (c, meas.h[(r, c)])).collect())
+            .collect();
+        let mut used = vec![false; n];
+        terms.iter().flatten().for_each(|&(c, _)| used[c] = true);
+        let cols = (0..n).filter(|&c| used[c]).collect();
+        Self {
+            terms,
+            cols,
+            rd: DMatrix::from_fn(rows.len(), rows.len(), |a, b| meas.r[(rows[a], rows[b])]),
+            dz: DVector::from_fn(rows.len(), |a, _| meas.dz[rows[a]]),
+        }
+    }
+
+    /// S = H_d P H_dᵀ + R_d, with exactly the operations of the dense formulation by
+    /// [`kalman::gemm`] (H_d P as (P H_dᵀ)ᵀ, P symmetric, each sum over H_d's nonzero terms in
+    /// column order from an exact zero, then R_d added): a term with a zero factor of H_d adds
+    /// an exact zero there, and the rows of P H_dᵀ outside `cols` are never read, so the
+    /// result is the dense one bit for bit (`doppler_covariance_equals_the_dense_products_bit_for_bit`)
+    /// at a fraction of its cost (|cols| of P's n rows).
+    fn innovation_covariance(&self, p: &DMatrix<f64>) -> DMatrix<f64> {
+        let (k, c) = (self.terms.len(), self.cols.len());
+        // (P H_dᵀ) restricted to the rows `cols`: c × k, column-major.
+        let mut pht = vec![0.0; c * k];
+        for (a, terms) in self.terms.iter().enumerate() {
+            for (ci, &i) in self.cols.iter().enumerate() {
+                let mut v = 0.0;
+                for &(col, h) in terms {
+                    v += p[(i, col)] * h;
+                }
+                pht[ci + a * c] = v;
+            }
+        }
+        let pos = |col: usize| self.cols.binary_search(&col).unwrap_or_default();
+        DMatrix::from_fn(k, k, |a, b| {
+            let mut v = 0.0;
+            for &(col, h) in &self.terms[b] {
+                v += pht[pos(col) + a * c] * h;
+            }
+            v + self.rd[(a, b)]
+        })
+    }
 }
 
 /// The two-mode adaptation of the module docs: update `mode`, inflate `p` to the mixed prior
@@ -745,13 +806,11 @@ fn adapt_to_manoeuvre(
         return 1.0;
     }
     let mu = {
-        let hd = DMatrix::from_fn(rows.len(), p.ncols(), |a, b| meas.h[(rows[a], b)]);
-        let rd = DMatrix::from_fn(rows.len(), rows.len(), |a, b| meas.r[(rows[a], rows[b])]);
-        let dz = DVector::from_fn(rows.len(), |a, _| meas.dz[rows[a]]);
-        let s_m = doppler_innovation_covariance(&hd, p, &rd);
-        let s_q = doppler_innovation_covariance(&hd, &prior, &rd);
-        let ll_m = leave_one_out_log_likelihoods(&dz, &s_m);
-        let ll_q = leave_one_out_log_likelihoods(&dz, &s_q);
+        let doppler = DopplerRows::new(meas, &rows);
+        let s_m = doppler.innovation_covariance(p);
+        let s_q = doppler.innovation_covariance(&prior);
+        let ll_m = leave_one_out_log_likelihoods(&doppler.dz, &s_m);
+        let ll_q = leave_one_out_log_likelihoods(&doppler.dz, &s_q);
         let log_ratio = ll_m.iter().zip(&ll_q).map(|(m, q)| m - q).fold(f64::INFINITY, f64::min);
         // μ = c_m Λ_m / (c_q Λ_q + c_m Λ_m), in the log domain.
         let odds = prior_mu.ln() - (1.0 - prior_mu).ln() + log_ratio;
@@ -1647,6 +1706,55 @@ mod tests {
     }
 
     proptest::proptest! {
+        /// The Doppler S from its nonzero terms equals the dense products of `kalman::gemm`
+        /// (as the two-mode weights formed it before) bit for bit: Doppler rows on the
+        /// velocity states (some with exact zeros), pseudorange rows that it must skip, a
+        /// dense symmetric P with bias states.
+        #[test]
+        fn doppler_covariance_equals_the_dense_products_bit_for_bit(
+            v in proptest::collection::vec(-1.0f64..1.0, 400),
+            m in 3usize..8,
+        ) {
+            let n = 9 + m;
+            let a = DMatrix::from_fn(n, n, |i, j| v[(i * n + j) % v.len()]);
+            let p = &a * a.transpose() + DMatrix::identity(n, n);
+            let rows = 2 * m;
+            let h = DMatrix::from_fn(rows, n, |r, c| {
+                let x = v[(7 * r + 3 * c + 1) % v.len()];
+                match (r % 2, c) {
+                    (0, 0..=2) => x,
+                    (0, c) if c == 9 + r / 2 => 1.0,
+                    (0, 9) => -1.0,
+                    (1, 3..=5) if x.abs() > 0.1 => x,
+                    _ => 0.0,
+                }
+            });
+            let r = DMatrix::from_fn(rows, rows, |i, j| if i == j { 2.0 } else { 0.5 });
+            let meas = LinearMeasurement {
+                dz: DVector::from_fn(rows, |i, _| v[i]),
+                h,
+                r,
+                labels: (0..rows)
+                    .map(|i| RowLabel {
+                        kind: if i % 2 == 0 { DdKind::Pseudorange } else { DdKind::RangeRate },
+                        sat: sat(2),
+                        pivot: sat(1),
+                    })
+                    .collect(),
+            };
+            let idx: Vec<usize> = (0..rows).filter(|i| i % 2 == 1).collect();
+            let hd = DMatrix::from_fn(idx.len(), n, |a, b| meas.h[(idx[a], b)]);
+            let rd = DMatrix::from_fn(idx.len(), idx.len(), |a, b| meas.r[(idx[a], idx[b])]);
+            let mut pht = DMatrix::zeros(n, idx.len());
+            kalman::gemm(&mut pht, 1.0, &p, &hd, true, 0.0);
+            let mut dense = DMatrix::zeros(idx.len(), idx.len());
+            kalman::gemm(&mut dense, 1.0, &pht.transpose(), &hd, true, 0.0);
+            let dense = dense + rd;
+            let sparse = DopplerRows::new(&meas, &idx).innovation_covariance(&p);
+            let bits = |s: &DMatrix<f64>| s.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            proptest::prop_assert_eq!(bits(&sparse), bits(&dense));
+        }
+
         /// The leave-one-out sets by selection and differences equal T dz and T S Tᵀ with the
         /// 0/±1 map T, as the two-mode weights were first written, bit for bit.
         #[test]

@@ -92,6 +92,9 @@ pub struct Workspace {
     whitened: Vec<f64>,
     /// Partial sums of [`solve_rows_in_place`].
     acc: Vec<f64>,
+    /// The nonzero terms of H and each row's end in them ([`sparse_rows_times`]).
+    terms: Vec<(usize, f64)>,
+    ends: Vec<usize>,
 }
 
 fn fit(m: &mut DMatrix<f64>, r: usize, c: usize) {
@@ -176,6 +179,41 @@ pub(crate) fn gemm(
     }
 }
 
+/// C ← R + H X for a sparse H (m × n) and a dense X (n × k), element by element from R's
+/// value, adding x h over H's nonzero terms in column order: the arithmetic of [`gemm`] with
+/// β = 1 on Cᵀ = Rᵀ + Xᵀ Hᵀ, bit for bit (`sparse_rows_times_equals_gemm_on_the_transpose`).
+/// `terms` receives H's nonzero (column, value) pairs, `ends` each row's end in them.
+fn sparse_rows_times(
+    c: &mut DMatrix<f64>,
+    r: &DMatrix<f64>,
+    h: &DMatrix<f64>,
+    x: &DMatrix<f64>,
+    (terms, ends): (&mut Vec<(usize, f64)>, &mut Vec<usize>),
+) {
+    let (m, n) = h.shape();
+    let k = x.ncols();
+    debug_assert!(c.shape() == (m, k) && r.shape() == (m, k) && x.nrows() == n);
+    terms.clear();
+    ends.clear();
+    for a in 0..m {
+        terms.extend((0..n).filter(|&col| h[(a, col)] != 0.0).map(|col| (col, h[(a, col)])));
+        ends.push(terms.len());
+    }
+    let xs = x.as_slice();
+    for b in 0..k {
+        let x_col = &xs[b * n..(b + 1) * n];
+        let mut start = 0;
+        for (a, &end) in ends.iter().enumerate() {
+            let mut v = r[(a, b)];
+            for &(col, hv) in &terms[start..end] {
+                v += x_col[col] * hv;
+            }
+            c[(a, b)] = v;
+            start = end;
+        }
+    }
+}
+
 /// Longest inner dimension for which [`gemm`] lists the nonzero terms on the stack.
 const MAX_INNER: usize = 64;
 
@@ -246,11 +284,11 @@ pub fn update(
     // P Hᵀ (n × m) and S = H P Hᵀ + R over all rows.
     fit(&mut ws.pht, n, m);
     gemm(&mut ws.pht, 1.0, p, &meas.h, true, 0.0);
-    // S = R + H (P Hᵀ), formed as its transpose Rᵀ + (P Hᵀ)ᵀ Hᵀ (the same terms in the same
-    // order) so that the sparse H is on the right.
-    let mut s_all = meas.r.transpose();
-    gemm(&mut s_all, 1.0, &ws.pht.transpose(), &meas.h, true, 1.0);
-    s_all.transpose_mut();
+    // S = R + H (P Hᵀ): each element R_ab + Σ_k H_ak (P Hᵀ)_kb over H's nonzero terms in
+    // column order, the terms and order of `gemm` on the transposed product (Rᵀ + (P Hᵀ)ᵀ Hᵀ,
+    // which put the sparse H on the right), without forming the transposes.
+    let mut s_all = DMatrix::zeros(m, m);
+    sparse_rows_times(&mut s_all, &meas.r, &meas.h, &ws.pht, (&mut ws.terms, &mut ws.ends));
     let sigma_all: Vec<f64> = (0..m).map(|i| s_all[(i, i)].max(0.0).sqrt()).collect();
     let s_diag: Vec<f64> = (0..m).map(|i| s_all[(i, i)]).collect();
     let screening =
@@ -762,6 +800,30 @@ mod tests {
                 let bound = 4.0 * k as f64 * f64::EPSILON * (1.0 + c0.abs().max()) * 1.5 * (1.0 + beta.abs());
                 prop_assert!((&got - &want).abs().max() <= bound, "{} > {bound}", (&got - &want).abs().max());
             }
+        }
+    }
+
+    proptest! {
+        /// S = R + H (P Hᵀ) from H's nonzero terms equals `gemm` on the transposed product
+        /// (the update's former formulation) bit for bit, H with exact zeros.
+        #[test]
+        fn sparse_rows_times_equals_gemm_on_the_transpose(
+            v in proptest::collection::vec(-1.0f64..1.0, 8..40),
+            m in 1usize..24, n in 1usize..30, k in 1usize..24,
+        ) {
+            let h = DMatrix::from_fn(m, n, |i, j| {
+                let x = v[(5 * i + j + 1) % v.len()] * 1.5;
+                if x.abs() < 0.5 { 0.0 } else { x }
+            });
+            let x = DMatrix::from_fn(n, k, |i, j| v[(i + 3 * j) % v.len()]);
+            let r = DMatrix::from_fn(m, k, |i, j| v[(i * j + 2) % v.len()]);
+            let mut want = r.transpose();
+            gemm(&mut want, 1.0, &x.transpose(), &h, true, 1.0);
+            want.transpose_mut();
+            let mut got = DMatrix::zeros(m, k);
+            sparse_rows_times(&mut got, &r, &h, &x, (&mut Vec::new(), &mut Vec::new()));
+            let bits = |s: &DMatrix<f64>| s.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            prop_assert_eq!(bits(&got), bits(&want));
         }
     }
 
