@@ -819,7 +819,7 @@ mod tests {
             let r = DMatrix::from_fn(m, k, |i, j| v[(i * j + 2) % v.len()]);
             let mut want = r.transpose();
             gemm(&mut want, 1.0, &x.transpose(), &h, true, 1.0);
-            want.transpose_mut();
+            let want = want.transpose();
             let mut got = DMatrix::zeros(m, k);
             sparse_rows_times(&mut got, &r, &h, &x, (&mut Vec::new(), &mut Vec::new()));
             let bits = |s: &DMatrix<f64>| s.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
