@@ -57,7 +57,7 @@ use super::smoothing::{HatchBank, HatchConfig, SmoothingCounters};
 use super::{DgnssError, IonoModel, TropoModel};
 use crate::models::atmosphere::TropoSite;
 use crate::models::ephemeris::{transmit_state, BroadcastEphemeris, EphemerisStore};
-use crate::types::frames::{azimuth_elevation, Ecef, Geodetic, GPS_L1_WAVELENGTH_M, SPEED_OF_LIGHT_M_S};
+use crate::types::frames::{Ecef, Geodetic, GPS_L1_WAVELENGTH_M, SPEED_OF_LIGHT_M_S};
 use crate::types::observation::ObservationEpoch;
 use crate::types::sat::SatId;
 use crate::types::time::GpsTime;
@@ -291,6 +291,8 @@ pub struct BaseStation {
     config: CorrectionConfig,
     pos_m: Ecef,
     geo: Geodetic,
+    /// The base's NED rotation, for the elevations of every epoch.
+    frame: super::SiteFrame,
     /// The standard troposphere at the base (its `tropo_model` correction part).
     tropo_site: TropoSite,
     tracks: BTreeMap<SatId, SatTrack>,
@@ -331,6 +333,7 @@ impl BaseStation {
             config,
             pos_m,
             geo: pos_m.to_geodetic(),
+            frame: super::SiteFrame::new(&pos_m.to_geodetic()),
             tropo_site: TropoSite::new(&pos_m.to_geodetic()),
             tracks: BTreeMap::new(),
             last_epoch: None,
@@ -518,7 +521,7 @@ impl BaseStation {
             .iter()
             .map(|c| {
                 let ts = transmit_state(c.eph, t_rx, &self.pos_m);
-                let (az, el) = azimuth_elevation(&self.geo, &self.pos_m, &ts.sat.pos_m);
+                let (az, el) = self.frame.azimuth_elevation(&self.pos_m, &ts.sat.pos_m);
                 let iono_m = iono.l1_delay_m(t_rx, &self.geo, az, el);
                 let tropo_m = tropo.slant_delay_m(t_rx, &self.geo, el);
                 let c_before_clock_m = c.pseudorange_m - ts.range_m + SPEED_OF_LIGHT_M_S * ts.sat.clock_s;

@@ -70,7 +70,7 @@ pub use rover::{
 };
 pub use smoothing::{HatchBank, HatchConfig, RestartReason, Smoothed, SmoothingCounters};
 
-use crate::types::frames::Geodetic;
+use crate::types::frames::{Ecef, Geodetic};
 use crate::types::sat::SatId;
 use crate::types::time::GpsTime;
 
@@ -176,5 +176,30 @@ pub struct NoTroposphere;
 impl TropoModel for NoTroposphere {
     fn slant_delay_m(&self, _t: GpsTime, _rx: &Geodetic, _el_rad: f64) -> f64 {
         0.0
+    }
+}
+
+/// A site's NED rotation computed once for all its satellites: the two `sin_cos` of
+/// [`Geodetic::rot_ned_from_ecef`] per satellite (and per atmosphere-rate step) were a
+/// measurable share of the corrections' cost (BENCHMARKS.md, session 13).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct SiteFrame {
+    rot_ned_from_ecef: nalgebra::Matrix3<f64>,
+}
+
+impl SiteFrame {
+    pub(crate) fn new(site: &Geodetic) -> Self {
+        Self { rot_ned_from_ecef: site.rot_ned_from_ecef() }
+    }
+
+    /// [`crate::types::frames::azimuth_elevation`] (rad) with the site's rotation prepared:
+    /// the same operations in the same order, so its values bit for bit
+    /// (`site_frame_azimuth_elevation_equals_the_free_function_bit_for_bit`).
+    pub(crate) fn azimuth_elevation(&self, site_ecef: &Ecef, target_ecef: &Ecef) -> (f64, f64) {
+        let ned = self.rot_ned_from_ecef * (target_ecef.0 - site_ecef.0);
+        let horiz = (ned.x * ned.x + ned.y * ned.y).sqrt();
+        let el = (-ned.z).atan2(horiz);
+        let az = ned.y.atan2(ned.x).rem_euclid(std::f64::consts::TAU);
+        (az, el)
     }
 }

@@ -70,7 +70,7 @@ use super::IonoModel;
 use crate::models::atmosphere::TropoSite;
 use crate::models::ephemeris::{transmit_state, EphemerisStore, TransmitState};
 use crate::navigation::double_difference::{CompensatedMeasurement, GnssEpoch, NoiseModel};
-use crate::types::frames::{azimuth_elevation, Ecef, Geodetic, SPEED_OF_LIGHT_M_S};
+use crate::types::frames::{Ecef, Geodetic, SPEED_OF_LIGHT_M_S};
 use crate::types::observation::{Observation, ObservationEpoch};
 use crate::types::sat::SatId;
 use crate::types::time::GpsTime;
@@ -266,6 +266,7 @@ pub fn reconstruct_m(
 struct ReceiverSite {
     pos_m: Ecef,
     geo: Geodetic,
+    frame: super::SiteFrame,
     t: GpsTime,
     tropo: TropoSite,
     season_cos: f64,
@@ -275,7 +276,14 @@ impl ReceiverSite {
     fn new(pos_m: &Ecef, t: GpsTime) -> Self {
         let geo = pos_m.to_geodetic();
         let tropo = TropoSite::new(&geo);
-        Self { pos_m: *pos_m, geo, t, tropo, season_cos: tropo.season_cos(t) }
+        Self {
+            pos_m: *pos_m,
+            geo,
+            frame: super::SiteFrame::new(&geo),
+            t,
+            tropo,
+            season_cos: tropo.season_cos(t),
+        }
     }
 
     /// The same site at `t + dt_s`.
@@ -308,7 +316,7 @@ fn reconstruct(
     let eph = ephs.by_iode(msg.sat, msg.iode).map_err(|_| DropReason::UnknownIode { iode: msg.iode })?;
     let ts = transmit_state(eph, t, &site.pos_m);
     let geo = &site.geo;
-    let (az, el) = azimuth_elevation(geo, &site.pos_m, &ts.sat.pos_m);
+    let (az, el) = site.frame.azimuth_elevation(&site.pos_m, &ts.sat.pos_m);
     let lin = msg.linear_part_m(t);
     let c = match msg.kind {
         CorrectionKind::Rtcm => lin,
@@ -454,7 +462,7 @@ impl AtmosphereRates {
         let h = RATE_STEP_S;
         let delay = |site: &ReceiverSite, dt: f64| {
             let sat = Ecef(sat_pos_m.0 + sat_vel_m_s.0 * dt);
-            let (az, el) = azimuth_elevation(&site.geo, &site.pos_m, &sat);
+            let (az, el) = site.frame.azimuth_elevation(&site.pos_m, &sat);
             let tropo = if self.tropo { site.tropo_m(el) } else { 0.0 };
             let iono = if self.iono { iono.l1_delay_m(site.t, &site.geo, az, el) } else { 0.0 };
             tropo - iono
@@ -494,7 +502,7 @@ impl AtmosphereRates {
         let h = RATE_STEP_S;
         let delays = |site: &ReceiverSite, dt: f64| {
             let sat = Ecef(sat_pos_m.0 + sat_vel_m_s.0 * dt);
-            let (az, el) = azimuth_elevation(&site.geo, &site.pos_m, &sat);
+            let (az, el) = site.frame.azimuth_elevation(&site.pos_m, &sat);
             let tropo = if self.tropo { site.tropo_m(el) } else { 0.0 };
             let iono = if self.iono { iono.l1_delay_m(site.t, &site.geo, az, el) } else { 0.0 };
             (tropo, iono)

@@ -702,3 +702,23 @@ fn tropo_model_round_trips_through_the_rover() {
         assert!((ca - cb).abs() < 1e-3, "reconstructed {ca} vs {cb}");
     }
 }
+
+/// The site frame's prepared rotation gives the free function's azimuth and elevation bit
+/// for bit, over sites and targets all round the globe.
+#[test]
+fn site_frame_azimuth_elevation_equals_the_free_function_bit_for_bit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let u = rand_distr::Uniform::new(-1.0f64, 1.0).unwrap();
+    for _ in 0..2000 {
+        let geo = Geodetic::from_deg(
+            89.0 * u.sample(&mut rng),
+            180.0 * u.sample(&mut rng),
+            3000.0 * u.sample(&mut rng),
+        );
+        let site = geo.to_ecef();
+        let target = Ecef::new(3e7 * u.sample(&mut rng), 3e7 * u.sample(&mut rng), 3e7 * u.sample(&mut rng));
+        let (az, el) = SiteFrame::new(&geo).azimuth_elevation(&site, &target);
+        let (az0, el0) = azimuth_elevation(&geo, &site, &target);
+        assert_eq!((az.to_bits(), el.to_bits()), (az0.to_bits(), el0.to_bits()));
+    }
+}
