@@ -649,9 +649,12 @@ impl PvaFilter {
     /// majority).
     fn watch_lock(&mut self, epoch: &GnssEpoch, counts: &super::MeasurementCounts) -> Option<Divergence> {
         self.lock.as_ref()?;
-        let opts = LsqOptions { require_consistent: false, ..self.cfg.lsq };
-        let fix = single_epoch_position_fix(epoch, &opts).ok()?;
         let pos = Ecef(self.x.fixed_rows::<3>(POS).into_owned());
+        // Gauss–Newton from the filter's own position (metres off at worst, where the
+        // Earth's centre is 6 400 km off): two iterations instead of five or six, to the same
+        // fix within the iteration's 0.1 mm step tolerance.
+        let opts = LsqOptions { require_consistent: false, initial_pos_m: Some(pos), ..self.cfg.lsq };
+        let fix = single_epoch_position_fix(epoch, &opts).ok()?;
         let cov = Matrix3::from_fn(|a, b| 0.5 * (self.p[(POS + a, POS + b)] + self.p[(POS + b, POS + a)]));
         let rel = self.lock.as_mut()?.observe(&fix, &pos, &cov, counts)?;
         let moved = self.x.fixed_rows::<3>(POS) + rel.offset_m;
