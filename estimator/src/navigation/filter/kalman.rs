@@ -373,9 +373,29 @@ fn joseph_lower(p: &mut DMatrix<f64>, k: &DMatrix<f64>, pht: &DMatrix<f64>, b: &
     let rows = k.ncols();
     let (ks, hs, bs) = (k.as_slice(), pht.as_slice(), b.as_slice());
     let ps = p.as_mut_slice();
+    // Four measurement columns per pass down P's column, each element's terms still added
+    // one after the other in the order c = 0, 1, …: the same sums, with the column loaded and
+    // stored once per four terms instead of once per term.
+    let quads = rows / 4;
     for j in 0..n {
         let col = &mut ps[j * n + j..(j + 1) * n];
-        for c in 0..rows {
+        let len = n - j;
+        for q in 0..quads {
+            let c = 4 * q;
+            let minus_ph = [0, 1, 2, 3].map(|d| -hs[j + (c + d) * n]);
+            let k_jc = [0, 1, 2, 3].map(|d| ks[j + (c + d) * n]);
+            let k_cols = [0, 1, 2, 3].map(|d| &ks[(c + d) * n + j..(c + d + 1) * n]);
+            let b_cols = [0, 1, 2, 3].map(|d| &bs[(c + d) * n + j..(c + d + 1) * n]);
+            for i in 0..len {
+                let mut y = col[i];
+                y += k_cols[0][i] * minus_ph[0] + b_cols[0][i] * k_jc[0];
+                y += k_cols[1][i] * minus_ph[1] + b_cols[1][i] * k_jc[1];
+                y += k_cols[2][i] * minus_ph[2] + b_cols[2][i] * k_jc[2];
+                y += k_cols[3][i] * minus_ph[3] + b_cols[3][i] * k_jc[3];
+                col[i] = y;
+            }
+        }
+        for c in 4 * quads..rows {
             let minus_ph = -hs[j + c * n];
             let k_jc = ks[j + c * n];
             let k_col = &ks[c * n + j..(c + 1) * n];
@@ -669,6 +689,45 @@ mod tests {
             prop_assert!(pb == pb.transpose());
             // The update never increases the variance of any state.
             for i in 0..n { prop_assert!(pb[(i, i)] <= p0[(i, i)] * (1.0 + 1e-9) + 1e-12); }
+        }
+
+        /// The Joseph step four measurement columns per pass equals the one-column-per-pass
+        /// loop it replaced bit for bit (every row count, remainders included).
+        #[test]
+        fn joseph_lower_equals_the_column_by_column_loop_bit_for_bit(
+            v in proptest::collection::vec(-1.0f64..1.0, 16..60),
+            n in 1usize..24,
+            rows in 1usize..16,
+        ) {
+            let at = |i: usize| v[i % v.len()];
+            let p0 = DMatrix::from_fn(n, n, |i, j| at(i + j) + at(i * j + 3));
+            let k = DMatrix::from_fn(n, rows, |i, j| at(3 * i + j + 1));
+            let pht = DMatrix::from_fn(n, rows, |i, j| at(i + 5 * j + 2));
+            let b = DMatrix::from_fn(n, rows, |i, j| 1e-3 * at(7 * i + j));
+            let mut want = p0.clone();
+            {
+                let (ks, hs, bs) = (k.as_slice(), pht.as_slice(), b.as_slice());
+                let ps = want.as_mut_slice();
+                for j in 0..n {
+                    let col = &mut ps[j * n + j..(j + 1) * n];
+                    for c in 0..rows {
+                        let minus_ph = -hs[j + c * n];
+                        let k_jc = ks[j + c * n];
+                        for (i, y) in col.iter_mut().enumerate() {
+                            *y += ks[c * n + j + i] * minus_ph + bs[c * n + j + i] * k_jc;
+                        }
+                    }
+                }
+                for j in 0..n {
+                    for i in j + 1..n {
+                        ps[j + i * n] = ps[i + j * n];
+                    }
+                }
+            }
+            let mut got = p0.clone();
+            joseph_lower(&mut got, &k, &pht, &b);
+            let bits = |s: &DMatrix<f64>| s.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            prop_assert_eq!(bits(&got), bits(&want));
         }
 
         #[test]
