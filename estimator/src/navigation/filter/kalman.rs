@@ -92,6 +92,9 @@ pub struct Workspace {
     whitened: Vec<f64>,
     /// Partial sums of [`solve_rows_in_place`].
     acc: Vec<f64>,
+    /// The nonzero terms of H and each row's end in them ([`sparse_rows_times`]).
+    terms: Vec<(usize, f64)>,
+    ends: Vec<usize>,
 }
 
 fn fit(m: &mut DMatrix<f64>, r: usize, c: usize) {
@@ -176,6 +179,41 @@ pub(crate) fn gemm(
     }
 }
 
+/// C ← R + H X for a sparse H (m × n) and a dense X (n × k), element by element from R's
+/// value, adding x h over H's nonzero terms in column order: the arithmetic of [`gemm`] with
+/// β = 1 on Cᵀ = Rᵀ + Xᵀ Hᵀ, bit for bit (`sparse_rows_times_equals_gemm_on_the_transpose`).
+/// `terms` receives H's nonzero (column, value) pairs, `ends` each row's end in them.
+fn sparse_rows_times(
+    c: &mut DMatrix<f64>,
+    r: &DMatrix<f64>,
+    h: &DMatrix<f64>,
+    x: &DMatrix<f64>,
+    (terms, ends): (&mut Vec<(usize, f64)>, &mut Vec<usize>),
+) {
+    let (m, n) = h.shape();
+    let k = x.ncols();
+    debug_assert!(c.shape() == (m, k) && r.shape() == (m, k) && x.nrows() == n);
+    terms.clear();
+    ends.clear();
+    for a in 0..m {
+        terms.extend((0..n).filter(|&col| h[(a, col)] != 0.0).map(|col| (col, h[(a, col)])));
+        ends.push(terms.len());
+    }
+    let xs = x.as_slice();
+    for b in 0..k {
+        let x_col = &xs[b * n..(b + 1) * n];
+        let mut start = 0;
+        for (a, &end) in ends.iter().enumerate() {
+            let mut v = r[(a, b)];
+            for &(col, hv) in &terms[start..end] {
+                v += x_col[col] * hv;
+            }
+            c[(a, b)] = v;
+            start = end;
+        }
+    }
+}
+
 /// Longest inner dimension for which [`gemm`] lists the nonzero terms on the stack.
 const MAX_INNER: usize = 64;
 
@@ -246,11 +284,11 @@ pub fn update(
     // P Hᵀ (n × m) and S = H P Hᵀ + R over all rows.
     fit(&mut ws.pht, n, m);
     gemm(&mut ws.pht, 1.0, p, &meas.h, true, 0.0);
-    // S = R + H (P Hᵀ), formed as its transpose Rᵀ + (P Hᵀ)ᵀ Hᵀ (the same terms in the same
-    // order) so that the sparse H is on the right.
-    let mut s_all = meas.r.transpose();
-    gemm(&mut s_all, 1.0, &ws.pht.transpose(), &meas.h, true, 1.0);
-    s_all.transpose_mut();
+    // S = R + H (P Hᵀ): each element R_ab + Σ_k H_ak (P Hᵀ)_kb over H's nonzero terms in
+    // column order, the terms and order of `gemm` on the transposed product (Rᵀ + (P Hᵀ)ᵀ Hᵀ,
+    // which put the sparse H on the right), without forming the transposes.
+    let mut s_all = DMatrix::zeros(m, m);
+    sparse_rows_times(&mut s_all, &meas.r, &meas.h, &ws.pht, (&mut ws.terms, &mut ws.ends));
     let sigma_all: Vec<f64> = (0..m).map(|i| s_all[(i, i)].max(0.0).sqrt()).collect();
     let s_diag: Vec<f64> = (0..m).map(|i| s_all[(i, i)]).collect();
     let screening =
@@ -335,9 +373,29 @@ fn joseph_lower(p: &mut DMatrix<f64>, k: &DMatrix<f64>, pht: &DMatrix<f64>, b: &
     let rows = k.ncols();
     let (ks, hs, bs) = (k.as_slice(), pht.as_slice(), b.as_slice());
     let ps = p.as_mut_slice();
+    // Four measurement columns per pass down P's column, each element's terms still added
+    // one after the other in the order c = 0, 1, …: the same sums, with the column loaded and
+    // stored once per four terms instead of once per term.
+    let quads = rows / 4;
     for j in 0..n {
         let col = &mut ps[j * n + j..(j + 1) * n];
-        for c in 0..rows {
+        let len = n - j;
+        for q in 0..quads {
+            let c = 4 * q;
+            let minus_ph = [0, 1, 2, 3].map(|d| -hs[j + (c + d) * n]);
+            let k_jc = [0, 1, 2, 3].map(|d| ks[j + (c + d) * n]);
+            let k_cols = [0, 1, 2, 3].map(|d| &ks[(c + d) * n + j..(c + d + 1) * n]);
+            let b_cols = [0, 1, 2, 3].map(|d| &bs[(c + d) * n + j..(c + d + 1) * n]);
+            for i in 0..len {
+                let mut y = col[i];
+                y += k_cols[0][i] * minus_ph[0] + b_cols[0][i] * k_jc[0];
+                y += k_cols[1][i] * minus_ph[1] + b_cols[1][i] * k_jc[1];
+                y += k_cols[2][i] * minus_ph[2] + b_cols[2][i] * k_jc[2];
+                y += k_cols[3][i] * minus_ph[3] + b_cols[3][i] * k_jc[3];
+                col[i] = y;
+            }
+        }
+        for c in 4 * quads..rows {
             let minus_ph = -hs[j + c * n];
             let k_jc = ks[j + c * n];
             let k_col = &ks[c * n + j..(c + 1) * n];
@@ -633,6 +691,45 @@ mod tests {
             for i in 0..n { prop_assert!(pb[(i, i)] <= p0[(i, i)] * (1.0 + 1e-9) + 1e-12); }
         }
 
+        /// The Joseph step four measurement columns per pass equals the one-column-per-pass
+        /// loop it replaced bit for bit (every row count, remainders included).
+        #[test]
+        fn joseph_lower_equals_the_column_by_column_loop_bit_for_bit(
+            v in proptest::collection::vec(-1.0f64..1.0, 16..60),
+            n in 1usize..24,
+            rows in 1usize..16,
+        ) {
+            let at = |i: usize| v[i % v.len()];
+            let p0 = DMatrix::from_fn(n, n, |i, j| at(i + j) + at(i * j + 3));
+            let k = DMatrix::from_fn(n, rows, |i, j| at(3 * i + j + 1));
+            let pht = DMatrix::from_fn(n, rows, |i, j| at(i + 5 * j + 2));
+            let b = DMatrix::from_fn(n, rows, |i, j| 1e-3 * at(7 * i + j));
+            let mut want = p0.clone();
+            {
+                let (ks, hs, bs) = (k.as_slice(), pht.as_slice(), b.as_slice());
+                let ps = want.as_mut_slice();
+                for j in 0..n {
+                    let col = &mut ps[j * n + j..(j + 1) * n];
+                    for c in 0..rows {
+                        let minus_ph = -hs[j + c * n];
+                        let k_jc = ks[j + c * n];
+                        for (i, y) in col.iter_mut().enumerate() {
+                            *y += ks[c * n + j + i] * minus_ph + bs[c * n + j + i] * k_jc;
+                        }
+                    }
+                }
+                for j in 0..n {
+                    for i in j + 1..n {
+                        ps[j + i * n] = ps[i + j * n];
+                    }
+                }
+            }
+            let mut got = p0.clone();
+            joseph_lower(&mut got, &k, &pht, &b);
+            let bits = |s: &DMatrix<f64>| s.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            prop_assert_eq!(bits(&got), bits(&want));
+        }
+
         #[test]
         fn prediction_stays_spd(v in proptest::collection::vec(-1.0f64..1.0, 16..40), n in 2usize..15) {
             let mut p = spd(n, &v, 0.1);
@@ -762,6 +859,30 @@ mod tests {
                 let bound = 4.0 * k as f64 * f64::EPSILON * (1.0 + c0.abs().max()) * 1.5 * (1.0 + beta.abs());
                 prop_assert!((&got - &want).abs().max() <= bound, "{} > {bound}", (&got - &want).abs().max());
             }
+        }
+    }
+
+    proptest! {
+        /// S = R + H (P Hᵀ) from H's nonzero terms equals `gemm` on the transposed product
+        /// (the update's former formulation) bit for bit, H with exact zeros.
+        #[test]
+        fn sparse_rows_times_equals_gemm_on_the_transpose(
+            v in proptest::collection::vec(-1.0f64..1.0, 8..40),
+            m in 1usize..24, n in 1usize..30, k in 1usize..24,
+        ) {
+            let h = DMatrix::from_fn(m, n, |i, j| {
+                let x = v[(5 * i + j + 1) % v.len()] * 1.5;
+                if x.abs() < 0.5 { 0.0 } else { x }
+            });
+            let x = DMatrix::from_fn(n, k, |i, j| v[(i + 3 * j) % v.len()]);
+            let r = DMatrix::from_fn(m, k, |i, j| v[(i * j + 2) % v.len()]);
+            let mut want = r.transpose();
+            gemm(&mut want, 1.0, &x.transpose(), &h, true, 1.0);
+            let want = want.transpose();
+            let mut got = DMatrix::zeros(m, k);
+            sparse_rows_times(&mut got, &r, &h, &x, (&mut Vec::new(), &mut Vec::new()));
+            let bits = |s: &DMatrix<f64>| s.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            prop_assert_eq!(bits(&got), bits(&want));
         }
     }
 
