@@ -108,14 +108,13 @@ impl InsFilter {
         self.biases.predict(dt_s, &mut self.phi, &mut self.q);
         // If the IMU supplied nothing (dt 0 accumulated) the INS block stays Φ = I, Q = 0:
         // the gap guard decides whether that is acceptable.
+        // Borrowed from the accumulator (reset at the end), not copied out.
         let (phi_i, q_i) = self.acc.finish(&self.cfg.imu, &self.w);
-        let (phi_i, q_i) = (*phi_i, *q_i);
-        self.acc.reset();
         // Kept for the GNSS step: the manoeuvre mode inflates this interval's inertial noise.
-        self.q.fixed_view_mut::<N_INS, N_INS>(0, 0).copy_from(&q_i);
+        self.q.fixed_view_mut::<N_INS, N_INS>(0, 0).copy_from(q_i);
         let mut p_ii: Mat15 = self.p.fixed_view::<N_INS, N_INS>(0, 0).into_owned();
         // Φ_I P_II Φ_Iᵀ + Q_I over Φ_I's nonzeros, bit for bit the dense product.
-        discretization::propagate(&phi_i, &mut p_ii, &q_i);
+        discretization::propagate(phi_i, &mut p_ii, q_i);
         self.p.fixed_view_mut::<N_INS, N_INS>(0, 0).copy_from(&p_ii);
         for j in N_INS..n {
             let d_j = self.phi[(j, j)];
@@ -128,6 +127,7 @@ impl InsFilter {
             }
             self.p[(j, j)] += self.q[(j, j)];
         }
+        self.acc.reset();
         kalman::symmetrize(&mut self.p);
         Ok(())
     }
@@ -156,7 +156,9 @@ impl InsFilter {
         // rotates nor accelerates): rest also needs the filter's own, Doppler-aided speed below
         // `zupt_max_speed_m_s` (a car creeping to a stop at constant deceleration fools the
         // IMU detector too).
-        let at_rest = self.detector.is_stationary() && v.norm() < self.cfg.zupt_max_speed_m_s;
+        // The speed test first: it is one norm, the detector's a pass over its window, and
+        // both are pure, so the order changes nothing but the cost while moving.
+        let at_rest = v.norm() < self.cfg.zupt_max_speed_m_s && self.detector.is_stationary();
         let (dz, h, sigma) = if self.cfg.zupt_sigma_m_s > 0.0 && at_rest {
             let mut h = DMatrix::zeros(3, n);
             for k in 0..3 {
