@@ -289,15 +289,21 @@ mod tests {
             assert!(f.right_of(&a) == a * m);
             assert!(f.left_of(&a) == m * a);
         }
-        let w = SMatrix::<f64, 15, 15>::from_fn(|i, j| if i == j { 1e-4 * (1 + i) as f64 } else { 0.0 });
-        let dense_series = |f: &SMatrix<f64, 15, 15>, dt: f64| {
+        let diagonal =
+            SMatrix::<f64, 15, 15>::from_fn(|i, j| if i == j { 1e-4 * (1 + i) as f64 } else { 0.0 });
+        // A W that is not symmetric: the series transposes A_1 = WΔt, and only it (A_k for
+        // k ≥ 2 is exactly symmetric); without that transpose this W fails the comparison.
+        let skewed =
+            diagonal + SMatrix::<f64, 15, 15>::from_fn(|i, j| if i < j { 1e-6 * val(i, j) } else { 0.0 });
+        assert!(skewed != skewed.transpose());
+        let dense_series = |f: &SMatrix<f64, 15, 15>, w: &SMatrix<f64, 15, 15>, dt: f64, order: usize| {
             let fdt = f * dt;
             let (mut phi, mut term, mut a) = (SMatrix::identity(), SMatrix::identity(), w * dt);
             let mut q = a;
-            for k in 1..=5 {
+            for k in 1..=order {
                 term = term * fdt / k as f64;
                 phi += term;
-                if k < 5 {
+                if k < order {
                     let fa = fdt * a;
                     a = (fa + fa.transpose()) / (k + 1) as f64;
                     q += a;
@@ -305,8 +311,10 @@ mod tests {
             }
             (phi, q)
         };
-        for dt in [0.005, 0.1, 1.0] {
-            assert!(taylor(&sparse, &w, dt, 5) == dense_series(&sparse, dt), "dt {dt}");
+        for w in [&diagonal, &skewed] {
+            for (dt, order) in [(0.005, 5), (0.1, 5), (1.0, 5), (1.0, 7)] {
+                assert!(taylor(&sparse, w, dt, order) == dense_series(&sparse, w, dt, order), "dt {dt}");
+            }
         }
     }
 
