@@ -63,45 +63,38 @@ pub fn taylor<const N: usize>(
     let mut q = a;
     // F A = (Aᵀ Fᵀ)ᵀ needs Aᵀ; every A_k with k ≥ 2 is exactly symmetric (its entries are
     // sums x_ji + x_ij, and floating-point addition commutes), so only A_1 = WΔt, for a W
-    // that may not be, is transposed.
-    if a != a.transpose() {
-        a.transpose_mut();
-    }
+    // that may not be, is transposed (always: testing W's symmetry costs more than that).
+    let a1_t = a.transpose();
     for k in 1..=order {
-        // term ← term (FΔt) / k and Φ += term, in one pass per column.
-        right.right_of_scaled_into(term, next, k, &mut phi);
+        right.right_of_into(term, next);
+        divide_exactly(next, k);
         std::mem::swap(&mut term, &mut next);
+        phi += &*term;
         if k < order {
-            // x = A Fᵀ = (F A)ᵀ, so F A + (F A)ᵀ = xᵀ + x, element by element the same sum;
-            // the lower triangle is formed and mirrored (the same values), divided by k + 1
-            // and added to Q as `a /= k + 1; q += a` would.
-            right_t.right_of_into(&a, &mut x);
+            // x = (F A)ᵀ, so F A + (F A)ᵀ = xᵀ + x, element by element the same sum.
+            right_t.right_of_into(if k == 1 { &a1_t } else { &a }, &mut x);
             for j in 0..N {
-                for i in j..N {
-                    let v = divided_exactly(x[(j, i)] + x[(i, j)], k + 1);
-                    a[(i, j)] = v;
-                    a[(j, i)] = v;
-                    q[(i, j)] += v;
-                    if i != j {
-                        q[(j, i)] += v;
-                    }
+                for i in 0..N {
+                    a[(i, j)] = x[(j, i)] + x[(i, j)];
                 }
             }
+            divide_exactly(&mut a, k + 1);
+            q += &a;
         }
     }
     (phi, q)
 }
 
-/// x / d, bit for bit as `x / d as f64`, with the division (the series' costliest
+/// m ← m / d, bit for bit as `m / d as f64`, with the division (the series' costliest
 /// element-wise operation) skipped for d = 1 and made a multiplication for d = 2, 4: x / 2ʲ
 /// and x · 2⁻ʲ are both the correctly rounded value of the same real number.
 #[inline]
-fn divided_exactly(x: f64, d: usize) -> f64 {
+fn divide_exactly<const N: usize>(m: &mut SMatrix<f64, N, N>, d: usize) {
     match d {
-        1 => x,
-        2 => x * 0.5,
-        4 => x * 0.25,
-        _ => x / d as f64,
+        1 => {}
+        2 => *m *= 0.5,
+        4 => *m *= 0.25,
+        _ => *m /= d as f64,
     }
 }
 
@@ -181,34 +174,6 @@ impl<'a, const N: usize> SparseFactor<'a, N> {
                 }
             }
             c_j.copy_from_slice(&sum);
-        }
-    }
-
-    /// C ← A M / d and S += C, each c_ij = (Σ_k a_ik m_kj in ascending k) / d
-    /// ([`divided_exactly`]): the series' term and its sum in one pass over C.
-    fn right_of_scaled_into(
-        &self,
-        a: &SMatrix<f64, N, N>,
-        c: &mut SMatrix<f64, N, N>,
-        d: usize,
-        s: &mut SMatrix<f64, N, N>,
-    ) {
-        let (a_s, m_s) = (a.as_slice(), self.m.as_slice());
-        let cols = c.as_mut_slice().chunks_exact_mut(N).zip(s.as_mut_slice().chunks_exact_mut(N));
-        for (j, (c_j, s_j)) in cols.enumerate() {
-            let mut sum = [0.0; N];
-            for &k in &self.by_col[j][..usize::from(self.col_len[j])] {
-                let k = usize::from(k);
-                let v = m_s[k + j * N];
-                for (y, &x) in sum.iter_mut().zip(&a_s[k * N..(k + 1) * N]) {
-                    *y += x * v;
-                }
-            }
-            for ((c_ij, s_ij), y) in c_j.iter_mut().zip(s_j.iter_mut()).zip(sum) {
-                let v = divided_exactly(y, d);
-                *c_ij = v;
-                *s_ij += v;
-            }
         }
     }
 
