@@ -63,6 +63,12 @@ pub struct InsConfig {
     /// Gyrocompass at rest when its yaw σ ([`align::gyrocompass_sigma_rad`](super::align::gyrocompass_sigma_rad) for the IMU model)
     /// is at most this, rad; 0 disables.
     pub gyrocompass_max_sigma_rad: f64,
+    /// Start at rest with the heading free when the gyro cannot gyrocompass: at the first
+    /// clean, consensual fix of a levelled, stationary car the filter runs with roll and
+    /// pitch from the levelling and the yaw left out of the estimate until the car exceeds
+    /// `heading_min_speed_m_s`, when the course over ground sets it (the `super` module
+    /// docs, "heading-free start"); false: wait for that speed to start at all.
+    pub stationary_start: bool,
     /// Start (and restart) only on a least-squares fix whose pseudorange residual RMS is at
     /// most this, m (after its fault exclusion).
     pub init_max_rms_m: f64,
@@ -127,6 +133,7 @@ impl Default for InsConfig {
             heading_min_speed_m_s: 3.0,
             heading_slip_sigma_rad: 1f64.to_radians(),
             gyrocompass_max_sigma_rad: 2f64.to_radians(),
+            stationary_start: true,
             zupt_sigma_m_s: 0.0,
             zupt_max_speed_m_s: 0.05,
             nhc_sigma_m_s: 0.1,

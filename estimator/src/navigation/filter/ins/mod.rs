@@ -188,6 +188,8 @@ pub struct InsFilter {
     guard: RejectionGuard,
     consensus: StartConsensus,
     lock: Option<LockMonitor>,
+    /// Set while the filter runs with its heading free (a start at rest, [`start`]).
+    heading_free: Option<start::HeadingFree>,
 }
 
 impl InsFilter {
@@ -229,6 +231,7 @@ impl InsFilter {
                 10.0,
             ),
             lock: cfg.lock_monitor.map(LockMonitor::new).transpose()?,
+            heading_free: None,
             cfg,
         })
     }
@@ -241,6 +244,12 @@ impl InsFilter {
     /// Whether the EKF is running (alignment complete).
     pub fn is_running(&self) -> bool {
         self.running
+    }
+
+    /// Whether it runs with its heading still free (started at rest, not yet moving faster
+    /// than `heading_min_speed_m_s`).
+    pub fn heading_is_free(&self) -> bool {
+        self.running && self.heading_free.is_some()
     }
 
     /// Nominal navigation state of the IMU reference point (meaningful when running).

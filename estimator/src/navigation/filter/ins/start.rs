@@ -36,6 +36,53 @@ pub(super) struct AttitudeStart {
     pub(super) yaw_sigma_rad: f64,
     /// Tilt from accelerometer levelling: its error is tied to the accelerometer bias.
     pub(super) levelled: bool,
+    /// Start with the heading free ([`HeadingFree`]); `yaw_sigma_rad` is then ignored.
+    pub(super) heading_free: bool,
+}
+
+/// Variance of the yaw error state while the heading is free, rad²: a placeholder (1 mrad),
+/// kept uncorrelated with every other state, so that the linear update never estimates a
+/// yaw that may be anything; the yaw error's effects are carried instead as described on
+/// [`HeadingFree`].
+const FREE_YAW_VAR_RAD2: f64 = 1e-6;
+
+/// A filter started at rest without a heading (Groves, *Principles of GNSS, Inertial, and
+/// Multisensor Integrated Navigation Systems*, 2nd ed., §14.4.3 (alignment with GNSS aiding:
+/// a land vehicle's heading from its course over ground, §16.2.2; Farrell, *Aided
+/// Navigation*, §10.3): position, velocity and tilt are observed at rest (the DD code,
+/// Doppler and gravity) whatever the yaw; the yaw error ψ̃ ∈ (−π, π] is not small, so it is
+/// not a state of the linearized filter while free (its variance is pinned to
+/// [`FREE_YAW_VAR_RAD2`] and decoupled every epoch). Its effects, none small enough to drop:
+///
+/// - **Earth rate.** The mechanization removes Ĉᵀω_ie from the gyro; with the yaw off by ψ̃ it
+///   leaves (C − Ĉ)ᵀω_ie, a body-fixed rate of up to 2 Ω cos L horizontally at rest (Groves
+///   eq. 5.105's signal, the one a MEMS gyro cannot measure). At rest the filter sees it as
+///   gyro bias: the bias state stands for b_g + (C − Ĉ)ᵀω_ie while free, with (Ω cos L)² more
+///   prior variance per horizontal axis (the mean of |R(ψ̃) − I|² Ω² cos² L / 2 over a
+///   uniform ψ̃), and the heading fix removes (Ĉ_new − Ĉ_old)ᵀω_ie from the estimate.
+/// - **Lever arm.** The antenna is predicted at p + Ĉl: the position state stands for the
+///   point p + (Ĉ − C)l while free, and the heading fix moves the IMU point by
+///   −(Ĉ_new − Ĉ_old)l so that the antenna does not jump (likewise its lever-arm velocity).
+/// - **Pulling away.** The sensed horizontal velocity increment Δv_h is resolved about the
+///   wrong vertical angle: the velocity error grows by (R(ψ̃) − I)Δv_h, of mean square 2|Δv_h|²
+///   for a uniform ψ̃. It enters as velocity process noise |Δv_h|² per horizontal axis over
+///   each GNSS interval (with the position terms of a white acceleration over it).
+/// - **Non-holonomic constraint**: off (the body axes' heading is unknown).
+///
+/// The heading is fixed when the filter's horizontal speed exceeds `heading_min_speed_m_s`:
+/// ψ from the velocity's direction (no slip), σ² = σ_⊥²/v² + σ_slip² (σ_⊥ the filter's
+/// cross-track velocity σ); the attitude is rotated about the local vertical by the change,
+/// the tilt error's covariance rotated with it (the levelling fixes roll and pitch in body
+/// axes, so their error turns with the heading), and the yaw error gets that σ.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub(super) struct HeadingFree {
+    /// ∫ Ĉ (f̃ − b̂_a) dt since the last GNSS epoch, ECEF, m/s (its horizontal part is Δv_h).
+    pub(super) dv_m_s: Vector3<f64>,
+}
+
+/// The local down direction in ECEF at `g`.
+fn down_ecef(g: &Geodetic) -> Vector3<f64> {
+    g.rot_ned_from_ecef().row(2).transpose()
 }
 
 /// The stationarity detector of the configured levelling window.
@@ -54,7 +101,8 @@ impl InsFilter {
         start: AttitudeStart,
         reinit: Option<Divergence>,
     ) -> Result<Solution, FilterError> {
-        let AttitudeStart { att, tilt_sigma_rad, yaw_sigma_rad, levelled } = start;
+        let AttitudeStart { att, tilt_sigma_rad, yaw_sigma_rad, levelled, heading_free } = start;
+        let yaw_sigma_rad = if heading_free { FREE_YAW_VAR_RAD2.sqrt() } else { yaw_sigma_rad };
         let l = self.cfg.lever_arm_b_m.0;
         let w_eb = self.last_omega_ib_b - att.inverse() * earth_rate_ecef_rad_s().0;
         self.nav = NavState {
@@ -96,6 +144,18 @@ impl InsFilter {
             self.p[(BA + k, BA + k)] = var_ba;
             self.p[(BG + k, BG + k)] = self.cfg.imu.gyro.bias_sigma.powi(2).max(1e-16);
         }
+        if heading_free {
+            // The Earth rate's residual (C − Ĉ)ᵀω_ie acts as gyro bias while the heading is
+            // free ([`HeadingFree`]): (Ω cos L)² more per horizontal body axis.
+            let omega_h = crate::types::frames::wgs84::OMEGA_E_RAD_S * g.lat_rad.cos();
+            let d_b = att.inverse() * down_ecef(&g);
+            let extra = (Matrix3::identity() - d_b * d_b.transpose()) * omega_h.powi(2);
+            for a in 0..3 {
+                for b in 0..3 {
+                    self.p[(BG + a, BG + b)] += extra[(a, b)];
+                }
+            }
+        }
         for a in 0..3 {
             for b in 0..3 {
                 self.p[(ATT + a, ATT + b)] = 0.5 * (att_cov[(a, b)] + att_cov[(b, a)]);
@@ -107,6 +167,7 @@ impl InsFilter {
         self.bg = Vector3::zeros();
         self.acc.reset();
         self.running = true;
+        self.heading_free = heading_free.then(HeadingFree::default);
         self.provisional = None;
         self.leveller.clear();
         self.guard.reset();
@@ -195,9 +256,29 @@ impl InsFilter {
             {
                 let yaw = align::gyrocompass_yaw_rad(&self.detector.mean_omega(), roll, pitch);
                 let att = align::attitude_ecef_from_body(&g, roll, pitch, yaw);
-                let start =
-                    AttitudeStart { att, tilt_sigma_rad: tilt, yaw_sigma_rad: yaw_sigma, levelled: true };
+                let start = AttitudeStart {
+                    att,
+                    tilt_sigma_rad: tilt,
+                    yaw_sigma_rad: yaw_sigma,
+                    levelled: true,
+                    heading_free: false,
+                };
                 return self.start_running(epoch, &fix, vel, start, reinit);
+            }
+            // (1′) The heading-free start at rest ([`HeadingFree`]): the same gates.
+            if self.cfg.stationary_start
+                && yaw_sigma > self.cfg.gyrocompass_max_sigma_rad
+                && fix.rms_residual_m <= self.cfg.init_max_rms_m
+                && self.consensus.agrees(&fix)
+            {
+                let start = AttitudeStart {
+                    att,
+                    tilt_sigma_rad: tilt,
+                    yaw_sigma_rad: 0.0,
+                    levelled: true,
+                    heading_free: true,
+                };
+                return self.start_running(epoch, &fix, Ecef::zeros(), start, reinit);
             }
         }
         // The in-motion levelling's GNSS interval ends here.
@@ -234,7 +315,13 @@ impl InsFilter {
                 + gyro.bias_random_walk_k.powi(2) * dt_level.powi(3) / 3.0
                 + gyro.white_n.powi(2) * dt_level)
                 .sqrt();
-            AttitudeStart { att, tilt_sigma_rad: tilt, yaw_sigma_rad: yaw_sigma, levelled: pv.levelled }
+            AttitudeStart {
+                att,
+                tilt_sigma_rad: tilt,
+                yaw_sigma_rad: yaw_sigma,
+                levelled: pv.levelled,
+                heading_free: false,
+            }
         });
         let motion = if self.cfg.motion_level { self.motion_start(&g, &vel_ned, &fix) } else { None };
         // Prefer the stationary levelling unless the in-motion one is better (a stop long
@@ -332,6 +419,7 @@ impl InsFilter {
             tilt_sigma_rad: s_pitch.max(s_roll),
             yaw_sigma_rad: mf.yaw_sigma_rad.hypot(slip),
             levelled: true,
+            heading_free: false,
         })
     }
 
@@ -369,7 +457,10 @@ impl InsFilter {
         let g = fix.pos_m.to_geodetic();
         let (roll, pitch, yaw_old) = align::euler_ned(&g, &self.nav.att_ecef_from_body);
         let vel_ned = g.ned_from_ecef_vector(&vel);
-        let (yaw, yaw_sigma) = match align::heading_from_velocity(&vel_ned, self.cfg.heading_min_speed_m_s) {
+        let heading = align::heading_from_velocity(&vel_ned, self.cfg.heading_min_speed_m_s);
+        // A filter whose heading was never fixed has no old yaw to keep.
+        let heading_free = heading.is_none() && self.heading_free.is_some();
+        let (yaw, yaw_sigma) = match heading {
             Some(y) => (y, 3f64.to_radians()),
             None => (yaw_old, 20f64.to_radians()),
         };
@@ -380,7 +471,93 @@ impl InsFilter {
             tilt_sigma_rad: 2f64.to_radians(),
             yaw_sigma_rad: yaw_sigma,
             levelled: false,
+            heading_free,
         };
         self.start_running(epoch, &fix, vel, start, Some(reason))
+    }
+    /// While the heading is free, at a GNSS epoch after the covariance propagation: the
+    /// pull-away velocity noise of the interval and the yaw decoupled ([`HeadingFree`]).
+    pub(super) fn heading_free_predict(&mut self, dt_s: f64) {
+        let Some(hf) = self.heading_free.as_mut() else { return };
+        let dv = std::mem::take(&mut hf.dv_m_s);
+        let u = down_ecef(&self.nav.pos_m.to_geodetic());
+        let horizontal = Matrix3::identity() - u * u.transpose();
+        let q = (horizontal * dv).norm_squared();
+        // White over the interval: the velocity, the position (dt²/3) and their cross term.
+        for (a, b, k) in
+            [(VEL, VEL, 1.0), (POS, POS, dt_s * dt_s / 3.0), (POS, VEL, dt_s / 2.0), (VEL, POS, dt_s / 2.0)]
+        {
+            for i in 0..3 {
+                for j in 0..3 {
+                    self.p[(a + i, b + j)] += q * k * horizontal[(i, j)];
+                }
+            }
+        }
+        self.set_yaw_variance(&u, FREE_YAW_VAR_RAD2);
+    }
+
+    /// Replace the yaw (about the unit vertical `u`, ECEF) part of the attitude error by an
+    /// independent one of variance `var`: ε ← Πε + u y, Π = I − uuᵀ, y ⟂ everything.
+    fn set_yaw_variance(&mut self, u: &Vector3<f64>, var: f64) {
+        let pi = Matrix3::identity() - u * u.transpose();
+        self.rotate_attitude_error(&pi);
+        let uu = u * u.transpose() * var;
+        for a in 0..3 {
+            for b in 0..3 {
+                self.p[(ATT + a, ATT + b)] += uu[(a, b)];
+            }
+        }
+    }
+
+    /// P ← T P Tᵀ with T the identity but `m` in the attitude block.
+    fn rotate_attitude_error(&mut self, m: &Matrix3<f64>) {
+        let n = self.p.nrows();
+        let rows = m * self.p.rows(ATT, 3);
+        self.p.rows_mut(ATT, 3).copy_from(&rows);
+        let cols = self.p.columns(ATT, 3) * m.transpose();
+        self.p.columns_mut(ATT, 3).copy_from(&cols);
+        debug_assert_eq!(self.p.ncols(), n);
+    }
+
+    /// Fix a free heading from the course over ground once the filter's horizontal speed
+    /// exceeds `heading_min_speed_m_s` ([`HeadingFree`]). Returns whether it did.
+    pub(super) fn fix_free_heading(&mut self) -> bool {
+        if self.heading_free.is_none() {
+            return false;
+        }
+        let g = self.nav.pos_m.to_geodetic();
+        let v_ned = g.ned_from_ecef_vector(&self.nav.vel_m_s);
+        let Some(yaw) = align::heading_from_velocity(&v_ned, self.cfg.heading_min_speed_m_s) else {
+            return false;
+        };
+        let u = down_ecef(&g);
+        let speed_h = v_ned.x.hypot(v_ned.y);
+        // Cross-track unit vector (horizontal, ⟂ the velocity) in ECEF: u × v̂.
+        let along = (Matrix3::identity() - u * u.transpose()) * self.nav.vel_m_s.0 / speed_h;
+        let cross = u.cross(&along);
+        let p_v = self.p.fixed_view::<3, 3>(VEL, VEL).into_owned();
+        let var_cross = (cross.transpose() * p_v * cross)[(0, 0)].max(0.0);
+        let yaw_var = var_cross / (speed_h * speed_h) + self.cfg.heading_slip_sigma_rad.powi(2);
+        let (_, _, yaw_old) = align::euler_ned(&g, &self.nav.att_ecef_from_body);
+        let turn = UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(u), yaw - yaw_old);
+        let c_old = self.nav.att_ecef_from_body.to_rotation_matrix().into_inner();
+        let att = turn * self.nav.att_ecef_from_body;
+        let c_new = att.to_rotation_matrix().into_inner();
+        let w_ie = earth_rate_ecef_rad_s().0;
+        let dc = c_new - c_old;
+        // The bias state stood for b_g + (C − Ĉ_old)ᵀω_ie; the lever arm was resolved with
+        // Ĉ_old: keep the antenna's position and velocity where the filter had them.
+        let l = self.cfg.lever_arm_b_m.0;
+        let w_eb_old = self.last_omega_ib_b - c_old.transpose() * w_ie;
+        let w_eb_new = self.last_omega_ib_b + dc.transpose() * w_ie - c_new.transpose() * w_ie;
+        self.bg -= dc.transpose() * w_ie;
+        self.last_omega_ib_b += dc.transpose() * w_ie;
+        self.nav.pos_m.0 -= dc * l;
+        self.nav.vel_m_s.0 += c_old * w_eb_old.cross(&l) - c_new * w_eb_new.cross(&l);
+        self.nav.att_ecef_from_body = att;
+        self.rotate_attitude_error(&turn.to_rotation_matrix().into_inner());
+        self.set_yaw_variance(&u, yaw_var);
+        self.heading_free = None;
+        true
     }
 }

@@ -48,6 +48,9 @@ impl InsFilter {
                 pos_m: self.nav.pos_m.0,
             };
             self.acc.push(&lin, &self.cfg.imu, &self.w, sample.dt_s);
+            if let Some(hf) = self.heading_free.as_mut() {
+                hf.dv_m_s += lin.c_eb * lin.f_ib_b_m_s2 * sample.dt_s;
+            }
             match self.mech.step(&self.nav, sample, &Body(self.ba), &Body(self.bg)) {
                 Ok(next) => self.nav = next,
                 Err(_) => self.imu_fault = Some(Divergence::NonFiniteState { index: POS }),
@@ -163,7 +166,10 @@ impl InsFilter {
                 h[(k, VEL + k)] = 1.0;
             }
             (DVector::from_iterator(3, (-v).iter().copied()), h, self.cfg.zupt_sigma_m_s)
-        } else if self.cfg.nhc_sigma_m_s > 0.0 && v.norm() > self.cfg.nhc_min_speed_m_s {
+        } else if self.cfg.nhc_sigma_m_s > 0.0
+            && v.norm() > self.cfg.nhc_min_speed_m_s
+            && self.heading_free.is_none()
+        {
             let ct = c.transpose();
             let v_b = ct * v;
             let h_att = ct * skew(&v);
@@ -339,6 +345,7 @@ impl RoverFilter for InsFilter {
         self.biases.refresh(epoch, self.cfg.drop_after_s, &mut self.p);
         let step = self
             .predict_covariance(dt)
+            .map(|_| self.heading_free_predict(dt))
             .and_then(|_| self.update(epoch, lag, true))
             .and_then(|upd| self.vehicle_constraints().map(|_| upd));
         let result = match step {
@@ -348,6 +355,7 @@ impl RoverFilter for InsFilter {
         };
         match result {
             Ok(upd) => {
+                self.fix_free_heading();
                 if let Some(d) = self.guard.observe(&upd.counts) {
                     return self.restart(epoch, d);
                 }
@@ -382,6 +390,7 @@ impl RoverFilter for InsFilter {
     fn reset(&mut self) {
         self.running = false;
         self.provisional = None;
+        self.heading_free = None;
         self.detector.clear();
         self.leveller.clear();
         self.mech.reset();
