@@ -254,9 +254,12 @@ fn aligns_and_converges_with_error_free_imu() {
     let lever = Vector3::new(0.8, -0.3, -1.2);
     let run = simulate(170.0, &lever, 0.01, 0.001, 1);
     let gyrocompass = cfg_precise(lever);
-    let from_motion = InsConfig { gyrocompass_max_sigma_rad: 0.0, ..cfg_precise(lever) };
+    let from_motion =
+        InsConfig { gyrocompass_max_sigma_rad: 0.0, stationary_start: false, ..cfg_precise(lever) };
+    // Heading-free at rest: starts as the gyrocompass does, the heading comes at 3 m/s.
+    let heading_free = InsConfig { gyrocompass_max_sigma_rad: 0.0, ..cfg_precise(lever) };
     // Heading from motion needs ≥ 3 m/s: the car reaches it 1.5 s after pulling away at t = 30 s.
-    for (cfg, starts) in [(gyrocompass, 2..=3), (from_motion, 31..=33)] {
+    for (cfg, starts) in [(gyrocompass, 2..=3), (from_motion, 31..=33), (heading_free, 2..=3)] {
         let mut f = InsFilter::new(cfg).unwrap();
         let sols = run_filter(&mut f, &run);
         let mut started = None;
@@ -282,6 +285,136 @@ fn aligns_and_converges_with_error_free_imu() {
         let last = run.truth.last().unwrap();
         let eps = attitude_error_ecef_rad(&last.nav.att_ecef_from_body, &f.nav_state().att_ecef_from_body);
         assert!(eps.norm() < ATT_TOL_RAD, "attitude error {} deg", eps.norm().to_degrees());
+    }
+}
+
+/// The heading-free start at rest (`start::HeadingFree`) on an error-free IMU with a
+/// navigation-grade model but no gyrocompass: no solution before the start (the consensus
+/// needs three fixes), then a solution at rest with the yaw free (the nominal starts at yaw 0,
+/// the car points 1.4 rad away); at 3 m/s the course over ground fixes it. The fix must
+/// remove from the gyro-bias estimate the Earth-rate residual it absorbed at rest,
+/// |R(1.4 rad) − I| Ω cos L ≈ 7.8e-5 rad/s (truth: no bias), and move the IMU point so the
+/// antenna does not jump by (Ĉ_new − Ĉ_old)l (0.9 m here).
+#[test]
+fn heading_free_start_reports_nothing_before_it_and_fixes_the_heading_in_motion() {
+    let lever = Vector3::new(0.8, -0.3, -1.2);
+    let run = simulate(45.0, &lever, 0.01, 0.001, 5);
+    let cfg = InsConfig { gyrocompass_max_sigma_rad: 0.0, ..cfg_precise(lever) };
+    let mut f = InsFilter::new(cfg).unwrap();
+    let mut k = 0;
+    let (mut started, mut fixed) = (None, None);
+    for (e, ep) in run.gnss.iter().enumerate() {
+        while k < run.imu.len() && run.imu[k].t <= ep.t {
+            f.process_imu_sample(&run.imu[k]).unwrap();
+            k += 1;
+        }
+        let r = f.process_gnss(ep);
+        if started.is_none() {
+            match &r {
+                Err(FilterError::Aligning { .. }) => {
+                    assert!(!f.is_running() && f.ins_estimate().is_none(), "epoch {e}");
+                    continue;
+                }
+                Ok(s) => {
+                    assert_eq!(s.status, SolutionStatus::Initialized, "epoch {e}");
+                    assert!(f.heading_is_free(), "epoch {e}: started without a heading");
+                    started = Some(e);
+                }
+                Err(other) => panic!("epoch {e}: {other}"),
+            }
+        }
+        let s = r.expect("running");
+        let tr = &run.truth[e].nav;
+        let pa = tr.antenna_position_m(&Body(lever));
+        let err = (s.pos_m.0 - pa.0).norm();
+        assert!(err < 0.05, "epoch {e}: antenna {err} m off (heading free: {})", f.heading_is_free());
+        if fixed.is_none() && !f.heading_is_free() {
+            fixed = Some(e);
+            let est = f.ins_estimate().unwrap();
+            let g = tr.pos_m.to_geodetic();
+            let (_, _, yaw_true) = align::euler_ned(&g, &tr.att_ecef_from_body);
+            let dy = (est.euler_rad.z - yaw_true + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI;
+            assert!(dy.abs() < 3.0 * est.att_sigma_ned_rad.z && dy.abs() < 2f64.to_radians(), "yaw {dy} rad");
+            let bg = est.gyro_bias_rad_s.0.norm();
+            assert!(bg < 1e-5, "gyro bias {bg:e} rad/s left after the fix (truth 0)");
+        }
+    }
+    let (k0, k1) = (started.expect("started"), fixed.expect("heading fixed"));
+    assert!((2..=3).contains(&k0), "started at epoch {k0}");
+    // The car passes 3 m/s 1.5 s after pulling away at 30 s.
+    assert!((31..=33).contains(&k1), "heading fixed at epoch {k1}");
+    let last = run.truth.last().unwrap();
+    let eps = attitude_error_ecef_rad(&last.nav.att_ecef_from_body, &f.nav_state().att_ecef_from_body);
+    assert!(eps.norm() < 0.1f64.to_radians(), "attitude error {} deg", eps.norm().to_degrees());
+}
+
+/// The heading-free start with the ADIS16360 model and matching IMU errors, noisy GNSS:
+/// the antenna's position and velocity stay consistent at rest and through the pull-away (the
+/// yaw is outside the linear filter while free, so the 6-state NEES is the check), and after the
+/// U-turn the yaw is within its 3σ.
+#[test]
+fn heading_free_start_is_consistent_at_rest_and_through_the_pull_away() {
+    use crate::analysis::consistency::{nees, MonteCarloAverage};
+    let lever = Vector3::new(0.8, -0.3, -1.2);
+    let imu = ImuErrorModel::adis16360();
+    let runs = 10;
+    let mut avg = MonteCarloAverage::new(80);
+    for r in 0..runs {
+        let run = simulate_with(80.0, &lever, 0.5, 0.05, 300 + r, Some(imu));
+        let cfg = InsConfig {
+            imu,
+            lever_arm_b_m: Body(lever),
+            multipath: MultipathModel { sigma0_m: 1e-3, ..MultipathModel::default() },
+            step: GnssStepOptions { np: NpTest::disabled(), ..InsConfig::default().step },
+            ..InsConfig::default()
+        };
+        let mut f = InsFilter::new(cfg).unwrap();
+        let mut k = 0;
+        for (e, ep) in run.gnss.iter().enumerate() {
+            while k < run.imu.len() && run.imu[k].t <= ep.t {
+                f.process_imu_sample(&run.imu[k]).unwrap();
+                k += 1;
+            }
+            let res = f.process_gnss(ep);
+            if e == 5 {
+                assert!(f.heading_is_free(), "run {r}: not running heading-free at rest");
+            }
+            let Some(s) = running(&res) else { continue };
+            // The antenna, as reported: while the heading is free the IMU point stands for
+            // p + (Ĉ − C)l (`start::HeadingFree`). The spans scored have no rotation, so
+            // the antenna moves with the IMU point.
+            let tr = &run.truth[e].nav;
+            let mut err = DVector::zeros(6);
+            err.fixed_rows_mut::<3>(0).copy_from(&(tr.antenna_position_m(&Body(lever)).0 - s.pos_m.0));
+            err.fixed_rows_mut::<3>(3).copy_from(&(tr.vel_m_s.0 - s.vel_m_s.0));
+            let p = DMatrix::from_fn(6, 6, |i, j| s.cov_pos_vel[(i, j)]);
+            avg.add(e, nees(&err, &p).unwrap());
+        }
+        let est = f.ins_estimate().unwrap();
+        let last = run.truth.last().unwrap();
+        let g = last.nav.pos_m.to_geodetic();
+        let (_, _, yaw_true) = align::euler_ned(&g, &last.nav.att_ecef_from_body);
+        let dy = (est.euler_rad.z - yaw_true + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        assert!(
+            dy.abs() < 3.0 * est.att_sigma_ned_rad.z,
+            "run {r}: yaw {dy} rad, σ {}",
+            est.att_sigma_ned_rad.z
+        );
+    }
+    // 10 runs: the 95 % band of the run-average of a χ²₆ is about [3.5, 8.9]; the EKF's
+    // ~20 % optimism on model-matched data (`nees_is_consistent_on_model_matched_data`)
+    // allowed for, a mean beyond 1.5× the dof at rest or over the pull-away means the
+    // free yaw's effects are not covered.
+    for (span, range) in [("rest", 5..29), ("pull-away", 29..40), ("after the U-turn", 70..80)] {
+        let v: Vec<f64> = avg.averages().into_iter().skip(range.start).take(range.len()).flatten().collect();
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        eprintln!(
+            "heading-free start, NEES (6 dof) {span}: mean {mean:.2}, max {:.2}",
+            v.iter().cloned().fold(0.0, f64::max)
+        );
+        assert!(mean < 1.5 * 6.0, "{span}: mean NEES {mean:.2}");
     }
 }
 
@@ -422,6 +555,7 @@ fn a_late_start_from_an_old_levelling_has_an_honest_tilt_sigma() {
             lever_arm_b_m: Body(lever),
             motion_level: false,
             gyrocompass_max_sigma_rad: 0.0,
+            stationary_start: false,
             ..InsConfig::default()
         };
         let mut f = InsFilter::new(cfg).unwrap();
@@ -585,7 +719,9 @@ fn matched_nees(runs: usize, duration_s: f64) -> (f64, f64, f64) {
             }
             let r = f.process_gnss(ep);
             running(&r);
-            if !f.is_running() {
+            // While the heading is free the yaw is not a state of the linear filter (its
+            // error may be anything): the 9-state NEES starts once it is fixed.
+            if !f.is_running() || f.heading_is_free() {
                 first_running = first_running.max(e + 1);
                 continue;
             }
@@ -609,7 +745,9 @@ fn matched_nees(runs: usize, duration_s: f64) -> (f64, f64, f64) {
 #[test]
 fn nees_is_consistent_on_model_matched_data() {
     // 20 runs × 100 s. The per-epoch 95 % band of the 20-run average of a χ²₉ variable is
-    // [7.3, 10.9]. Measured (this seed set): time-mean ≈ 11.0, about half the epochs inside:
+    // [7.3, 10.9]. Measured (this seed set, the heading-free start at rest, scored from the
+    // heading fix on): time-mean 8.23, 92 % of epochs inside, max 10.3; with the start in
+    // motion (before the heading-free start) time-mean ≈ 11.0, about half the epochs inside:
     // the EKF is ~20 % optimistic on IMU-driven velocity/attitude errors even with a
     // perfectly matched model (first-order error dynamics, attitude reset Jacobian
     // omitted); each IMU error source alone gives block NEES inside its 3-dof band. The
