@@ -181,3 +181,34 @@ fn both_filters_start_within_30_s_of_their_outlier_free_start_under_mu6_outliers
     }
     assert!(late.is_empty(), "started more than 30 s late: {late:?}");
 }
+
+/// Issue 14 item 4's first bound read literally: both filters start within 30 s of the run
+/// start under the §IX-A outliers, γ = 3, at μ = 6, 8 and 10 m (trials 0–9 each). The INS
+/// starts at rest with its heading free (`ins::start::HeadingFree`): before it, it waited for
+/// the car to pull away after the route's 60 s dwell (63 s outlier-free), since the
+/// ADIS16360 cannot gyrocompass. The LS fixes' most consistent exclusion over one and two
+/// satellites keeps the consensus from waiting on fixes with one outlier left in (without
+/// it, μ = 8 m trials 7 and 8 started at 45 and 35 s). Measured: at most 30 s (μ = 8 and 10 m,
+/// trial 7), both filters at the same epoch (docs/findings.md, session 13).
+#[test]
+fn both_filters_start_within_30_s_of_the_run_start_under_mu_6_8_10_outliers() {
+    let loaded = load_scenario(None).expect("default scenario");
+    let sc = &loaded.scenario;
+    let p = prepared_for(sc, sc.warmup_s() + 300.0).expect("prepare");
+    let mut late = Vec::new();
+    for mu in [6.0, 8.0, 10.0] {
+        for trial in 0..10u64 {
+            let first = first_solutions_s(&p, trial, Some(mu), Start::Default);
+            println!(
+                "μ = {mu} m, trial {trial}: first solutions PVA {:.0} s, INS {:.0} s",
+                first[0], first[1]
+            );
+            for (name, t) in ["PVA", "INS"].iter().zip(&first) {
+                if *t > 30.0 {
+                    late.push(format!("μ = {mu} m trial {trial} {name} at {t:.0} s"));
+                }
+            }
+        }
+    }
+    assert!(late.is_empty(), "started more than 30 s after the run start: {late:?}");
+}

@@ -19,7 +19,7 @@
 //! Limitations: no receiver autonomous integrity check beyond the residual RMS; needs four
 //! satellites with pseudoranges (and four with Doppler for the velocity).
 
-use crate::analysis::consistency::chi2_quantile;
+use crate::analysis::consistency::{chi2_cdf, chi2_quantile};
 use crate::navigation::double_difference::GnssEpoch;
 use crate::navigation::filter::kalman;
 use crate::types::frames::Ecef;
@@ -43,6 +43,10 @@ pub struct LsqOptions {
     /// Fail with [`LsqError::Inconsistent`] when the residuals still fail the test after
     /// exclusion (used for filter initialization, which must not start on a faulty fix).
     pub require_consistent: bool,
+    /// Search both one and two exclusions and keep the passing subset whose residuals are
+    /// the most probable (the largest χ² p-value, so that subsets of different degrees of
+    /// freedom compare); false: the first stage (one, then two exclusions) that passes.
+    pub most_consistent_exclusion: bool,
 }
 
 impl Default for LsqOptions {
@@ -54,6 +58,7 @@ impl Default for LsqOptions {
             initial_pos_m: None,
             exclusion_probability: Some(0.999),
             require_consistent: false,
+            most_consistent_exclusion: true,
         }
     }
 }
@@ -210,6 +215,8 @@ pub fn single_epoch_position_fix(epoch: &GnssEpoch, opts: &LsqOptions) -> Result
     }
     let sats: Vec<SatId> = usable(epoch, opts, &[]).iter().map(|m| m.sat).collect();
     let guess = LsqOptions { initial_pos_m: Some(fix.pos_m), ..*opts };
+    // Most consistent: ranked by the p-value 1 − F_χ²(wss; dof), across both stages.
+    let mut most: Option<(f64, PointFix)> = None;
     for k in 1..=2usize {
         // Keep at least six satellites (two degrees of freedom): with one, a wrong pair can
         // pass the test with a fix tens of metres off.
@@ -233,9 +240,17 @@ pub fn single_epoch_position_fix(epoch: &GnssEpoch, opts: &LsqOptions) -> Result
                 best = Some((wss, f));
             }
         }
-        if let Some((_, f)) = best {
+        let Some((wss, f)) = best else { continue };
+        if !opts.most_consistent_exclusion {
             return Ok(f);
         }
+        let p_value = 1.0 - chi2_cdf(wss, f.sats_used as f64 - 4.0);
+        if most.as_ref().is_none_or(|(p, _)| p_value > *p) {
+            most = Some((p_value, f));
+        }
+    }
+    if let Some((_, f)) = most {
+        return Ok(f);
     }
     if opts.require_consistent {
         Err(LsqError::Inconsistent { t: epoch.t, wss: wss0, threshold: thr0 })
@@ -412,7 +427,68 @@ fn velocity_fix(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::navigation::double_difference::CompensatedMeasurement;
+    use crate::types::frames::Geodetic;
     use proptest::prelude::*;
+
+    /// Nine satellites around a site, noise-free pseudoranges but for `outliers_m` added to
+    /// the first ones (σ 0.5 m stated, 1 m extra in the fix).
+    fn epoch_with_outliers(outliers_m: &[f64]) -> (GnssEpoch, Ecef) {
+        let site = Geodetic::from_deg(33.97, -117.33, 250.0);
+        let p0 = site.to_ecef();
+        let c_en = site.rot_ned_from_ecef().transpose();
+        let azel = [
+            (0.0, 80.0),
+            (40.0, 35.0),
+            (100.0, 50.0),
+            (160.0, 25.0),
+            (210.0, 60.0),
+            (260.0, 30.0),
+            (310.0, 45.0),
+            (350.0, 20.0),
+            (130.0, 15.0),
+        ];
+        let meas = azel
+            .iter()
+            .enumerate()
+            .map(|(i, &(az, el)): (usize, &(f64, f64))| {
+                let (a, e) = (f64::to_radians(az), f64::to_radians(el));
+                let u = Vector3::new(a.cos() * e.cos(), a.sin() * e.cos(), -e.sin());
+                let sp = Ecef(p0.0 + c_en * u * 2.02e7);
+                CompensatedMeasurement {
+                    sat: SatId::gps(i as u8 + 1).unwrap(),
+                    pseudorange_m: (p0.0 - sp.0).norm() + 50.0 + outliers_m.get(i).copied().unwrap_or(0.0),
+                    range_rate_m_s: None,
+                    sat_pos_m: sp,
+                    sat_vel_m_s: Ecef::zeros(),
+                    el_rad: e,
+                    cn0_dbhz: None,
+                    sigma_pr_m: 0.5,
+                    sigma_rr_m_s: 0.05,
+                    correction_age_s: None,
+                }
+            })
+            .collect();
+        (GnssEpoch { t: GpsTime::from_week_tow(2100, 0.0), meas }, p0)
+    }
+
+    /// Two outliers, 12 m and 3 m: leaving out the 12 m one passes the χ² test with the 3 m one
+    /// still in (the first stage that passes, metres off); the most consistent subset over
+    /// one and two exclusions leaves out both and is exact.
+    #[test]
+    fn the_most_consistent_exclusion_drops_both_outliers() {
+        let (epoch, truth) = epoch_with_outliers(&[12.0, 3.0]);
+        let first = LsqOptions { most_consistent_exclusion: false, ..LsqOptions::default() };
+        let f1 = single_epoch_position_fix(&epoch, &first).unwrap();
+        let f2 = single_epoch_position_fix(&epoch, &LsqOptions::default()).unwrap();
+        let (e1, e2) = ((f1.pos_m.0 - truth.0).norm(), (f2.pos_m.0 - truth.0).norm());
+        assert_eq!(f1.excluded.len(), 1, "first passing stage: {:?}, {e1} m", f1.excluded);
+        assert!(e1 > 0.5, "one exclusion left the 3 m outlier in: {e1} m");
+        let mut ex = f2.excluded.clone();
+        ex.sort();
+        assert_eq!(ex, vec![SatId::gps(1).unwrap(), SatId::gps(2).unwrap()], "{e2} m");
+        assert!(e2 < 1e-3, "{e2} m");
+    }
 
     proptest! {
         /// The stack normal equations give nalgebra's `DMatrix` solution and covariance bit
