@@ -53,8 +53,9 @@ fn ins_under_mu6_outliers_stays_within_twice_its_outlier_free_error() {
 }
 
 /// How the filters of a trial start and guard themselves: as `dgnss outliers` builds them
-/// ([`Start::Default`]), or with the start consensus of before session 11 (three
-/// *consecutive* agreeing fixes), with or without the lock monitor.
+/// ([`Start::Default`]), or with the start of before session 11 (three *consecutive*
+/// agreeing fixes, no heading-free INS start, the first passing LS exclusion stage), with or
+/// without the lock monitor.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Start {
     Default,
@@ -73,6 +74,12 @@ fn filters_for(p: &Prepared, gamma: f64, start: Start) -> Vec<Box<dyn RoverFilte
     let mut ins = settings.ins(sc.imu.antenna_lever_arm_b_m, 1.0 / sc.time.imu_rate_hz);
     pva.init_consensus_window = pva.init_consensus_epochs;
     ins.init_consensus_window = ins.init_consensus_epochs;
+    // The start of before session 13 too: the INS waits for motion, the LS exclusion takes
+    // the first passing stage (with the heading-free start INS trial 7 at μ = 10 m, γ = 4
+    // starts at 15 s and does not lock: 0.230 m against 0.216 m outlier-free).
+    ins.stationary_start = false;
+    pva.lsq.most_consistent_exclusion = false;
+    ins.lsq.most_consistent_exclusion = false;
     if !lock_monitor {
         pva.lock_monitor = None;
         ins.lock_monitor = None;
