@@ -40,10 +40,10 @@ pub(super) struct AttitudeStart {
     pub(super) heading_free: bool,
 }
 
-/// Variance of the yaw error state while the heading is free, rad²: a placeholder (1 mrad),
-/// kept uncorrelated with every other state, so that the linear update never estimates a
-/// yaw that may be anything; the yaw error's effects are carried instead as described on
-/// [`HeadingFree`].
+/// Variance of the yaw error state while the heading is free, rad²: a nominal (1 mrad)²
+/// that stands for no estimate at all. It is kept uncorrelated with every other state, so the
+/// linear update never estimates a yaw that may be anything; the yaw error's effects are
+/// carried instead as described on [`HeadingFree`].
 const FREE_YAW_VAR_RAD2: f64 = 1e-6;
 
 /// A filter started at rest without a heading (Groves, *Principles of GNSS, Inertial, and
