@@ -436,37 +436,22 @@ mod tests {
     fn epoch_with_outliers(outliers_m: &[f64]) -> (GnssEpoch, Ecef) {
         let site = Geodetic::from_deg(33.97, -117.33, 250.0);
         let p0 = site.to_ecef();
-        let c_en = site.rot_ned_from_ecef().transpose();
-        let azel = [
-            (0.0, 80.0),
-            (40.0, 35.0),
-            (100.0, 50.0),
-            (160.0, 25.0),
-            (210.0, 60.0),
-            (260.0, 30.0),
-            (310.0, 45.0),
-            (350.0, 20.0),
-            (130.0, 15.0),
-        ];
-        let meas = azel
-            .iter()
+        let mut azel = crate::navigation::test_sky::AZEL_DEG.to_vec();
+        azel.push((130.0, 15.0));
+        let meas = crate::navigation::test_sky::satellites_around(&site, &azel)
+            .into_iter()
             .enumerate()
-            .map(|(i, &(az, el)): (usize, &(f64, f64))| {
-                let (a, e) = (f64::to_radians(az), f64::to_radians(el));
-                let u = Vector3::new(a.cos() * e.cos(), a.sin() * e.cos(), -e.sin());
-                let sp = Ecef(p0.0 + c_en * u * 2.02e7);
-                CompensatedMeasurement {
-                    sat: SatId::gps(i as u8 + 1).unwrap(),
-                    pseudorange_m: (p0.0 - sp.0).norm() + 50.0 + outliers_m.get(i).copied().unwrap_or(0.0),
-                    range_rate_m_s: None,
-                    sat_pos_m: sp,
-                    sat_vel_m_s: Ecef::zeros(),
-                    el_rad: e,
-                    cn0_dbhz: None,
-                    sigma_pr_m: 0.5,
-                    sigma_rr_m_s: 0.05,
-                    correction_age_s: None,
-                }
+            .map(|(i, (sat, sp, e))| CompensatedMeasurement {
+                sat,
+                pseudorange_m: (p0.0 - sp.0).norm() + 50.0 + outliers_m.get(i).copied().unwrap_or(0.0),
+                range_rate_m_s: None,
+                sat_pos_m: sp,
+                sat_vel_m_s: Ecef::zeros(),
+                el_rad: e,
+                cn0_dbhz: None,
+                sigma_pr_m: 0.5,
+                sigma_rr_m_s: 0.05,
+                correction_age_s: None,
             })
             .collect();
         (GnssEpoch { t: GpsTime::from_week_tow(2100, 0.0), meas }, p0)

@@ -6,3 +6,5 @@ pub mod double_difference;
 pub mod filter;
 pub mod lsq;
 pub mod outlier;
+#[cfg(test)]
+pub(crate) mod test_sky;

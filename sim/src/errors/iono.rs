@@ -653,14 +653,27 @@ mod tests {
         assert!((0.25..0.75).contains(&ratio), "{ratio}");
     }
 
-    #[test]
-    fn wave_cosine_is_the_library_cosine_to_a_few_ulps() {
-        // Phases over the whole reduced range (log-uniform magnitudes 1e-8..1e5, both signs),
-        // next to multiples of π/4 and π/2 (the quadrant edges), and the special values.
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(16);
-        let mut xs: Vec<f64> = (0..400_000)
+    /// The default field (Klobuchar's RTKLIB default coefficients) for a receiver at `rx`
+    /// from `t0`, drawn from `seed`'s stream `label`.
+    fn default_truth(rx: Geodetic, t0: GpsTime, seed: u64, label: &str) -> IonoTruth {
+        IonoTruth::new(
+            IonoTruthConfig::default(),
+            KlobucharParams::RTKLIB_DEFAULT,
+            rx,
+            t0,
+            &mut stream(seed, label),
+        )
+        .unwrap()
+    }
+
+    /// Phases for the wave cosine's tests: `n` of log-uniform magnitude 10^`exp` with random
+    /// signs (seeded), then each multiple kπ/4, |k| ≤ `edges`, and its two neighbouring
+    /// doubles (the quadrant edges, where the reduction must not slip).
+    fn test_phases(seed: u64, n: usize, exp: std::ops::Range<f64>, edges: i32) -> Vec<f64> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut xs: Vec<f64> = (0..n)
             .map(|_| {
-                let x = 10f64.powf(rng.random_range(-8.0..5.0));
+                let x = 10f64.powf(rng.random_range(exp.clone()));
                 if rng.random::<bool>() {
                     x
                 } else {
@@ -668,9 +681,21 @@ mod tests {
                 }
             })
             .collect();
+        for k in -edges..=edges {
+            let edge = f64::from(k) * std::f64::consts::FRAC_PI_4;
+            xs.extend([edge, edge.next_up(), edge.next_down()]);
+        }
+        xs
+    }
+
+    #[test]
+    fn wave_cosine_is_the_library_cosine_to_a_few_ulps() {
+        // Phases over the whole reduced range (log-uniform magnitudes 1e-8..1e5, both signs),
+        // next to multiples of π/4 and π/2 (the quadrant edges), and the special values.
+        let mut xs = test_phases(16, 400_000, -8.0..5.0, 4000);
         for k in -4000..=4000 {
             let edge = f64::from(k) * std::f64::consts::FRAC_PI_4;
-            xs.extend([edge, edge.next_up(), edge.next_down(), edge + 1e-9, edge - 1e-9]);
+            xs.extend([edge + 1e-9, edge - 1e-9]);
         }
         xs.extend([0.0, -0.0, COS_WAVE_MAX_ARG, -COS_WAVE_MAX_ARG, 63_661.977_236_758_13]);
         let mut worst = 0.0f64;
@@ -695,14 +720,7 @@ mod tests {
         let t0 = GpsTime::from_calendar(2026, 3, 20, 20, 0, 0.0);
         let mut worst = 0.0f64;
         for seed in 0..6 {
-            let truth = IonoTruth::new(
-                IonoTruthConfig::default(),
-                KlobucharParams::RTKLIB_DEFAULT,
-                rx,
-                t0,
-                &mut stream(seed, "iono/init"),
-            )
-            .unwrap();
+            let truth = default_truth(rx, t0, seed, "iono/init");
             for i in 0..2000 {
                 let t_s = 43.2 * f64::from(i);
                 let (dn, de) = (1500.0 * (0.37 * f64::from(i)).sin(), 1500.0 * (0.23 * f64::from(i)).cos());
@@ -768,21 +786,7 @@ mod tests {
     /// rounding half away from zero matters), ±0, the range's ends, NaN and beyond the range.
     #[test]
     fn branch_free_wave_cosine_equals_the_rounded_one_bit_for_bit() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
-        let mut xs: Vec<f64> = (0..300_000)
-            .map(|_| {
-                let x = 10f64.powf(rng.random_range(-10.0..5.0));
-                if rng.random::<bool>() {
-                    x
-                } else {
-                    -x
-                }
-            })
-            .collect();
-        for k in -3000..=3000 {
-            let edge = f64::from(k) * std::f64::consts::FRAC_PI_4;
-            xs.extend([edge, edge.next_up(), edge.next_down()]);
-        }
+        let mut xs = test_phases(12, 300_000, -10.0..5.0, 3000);
         let mut ties = 0;
         for k in (-63_000..63_000).step_by(7) {
             let half = f64::from(k) + 0.5;
@@ -815,14 +819,7 @@ mod tests {
         let t0 = GpsTime::from_calendar(2026, 3, 20, 20, 0, 0.0);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
         for seed in 0..8 {
-            let truth = IonoTruth::new(
-                IonoTruthConfig::default(),
-                KlobucharParams::RTKLIB_DEFAULT,
-                rx,
-                t0,
-                &mut stream(seed, "iono/init"),
-            )
-            .unwrap();
+            let truth = default_truth(rx, t0, seed, "iono/init");
             for i in 0..20_000 {
                 let t_s =
                     if i % 1000 == 999 { 3e8 * rng.random::<f64>() } else { rng.random_range(0.0..86_400.0) };
@@ -844,14 +841,7 @@ mod tests {
         let t0 = GpsTime::from_calendar(2026, 3, 20, 20, 0, 0.0);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
         for seed in 0..4 {
-            let truth = IonoTruth::new(
-                IonoTruthConfig::default(),
-                KlobucharParams::RTKLIB_DEFAULT,
-                rx,
-                t0,
-                &mut stream(seed, "iono"),
-            )
-            .unwrap();
+            let truth = default_truth(rx, t0, seed, "iono");
             for _ in 0..5000 {
                 let t = t0.add_seconds(rng.random_range(0.0..86_400.0));
                 let (az, el) = (rng.random_range(0.0..std::f64::consts::TAU), rng.random_range(0.05..1.57));
@@ -884,14 +874,7 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
         let mut worst = 0.0f64;
         for seed in 0..6 {
-            let truth = IonoTruth::new(
-                IonoTruthConfig::default(),
-                KlobucharParams::RTKLIB_DEFAULT,
-                rx,
-                t0,
-                &mut stream(seed, "iono/init"),
-            )
-            .unwrap();
+            let truth = default_truth(rx, t0, seed, "iono/init");
             for i in 0..20_000 {
                 let t_s = rng.random_range(0.0..86_400.0);
                 let (dn, de) = (rng.random_range(-2000.0..2000.0), rng.random_range(-2000.0..2000.0));

@@ -50,26 +50,15 @@ struct Run {
 }
 
 fn sats(site: &Geodetic) -> Vec<(SatId, Ecef, f64)> {
-    let c_en = site.rot_ned_from_ecef().transpose();
-    let p0 = site.to_ecef();
-    let azel = [
-        (0.0, 80.0),
-        (40.0, 35.0),
-        (100.0, 50.0),
-        (160.0, 25.0),
-        (210.0, 60.0),
-        (260.0, 30.0),
-        (310.0, 45.0),
-        (350.0, 20.0),
-    ];
-    azel.iter()
-        .enumerate()
-        .map(|(i, &(az, el)): (usize, &(f64, f64))| {
-            let (a, e) = (az.to_radians(), el.to_radians());
-            let u = Vector3::new(a.cos() * e.cos(), a.sin() * e.cos(), -e.sin());
-            (SatId::gps(i as u8 + 1).unwrap(), Ecef(p0.0 + c_en * u * 2.02e7), e)
-        })
-        .collect()
+    crate::navigation::test_sky::satellites_around(site, &crate::navigation::test_sky::AZEL_DEG)
+}
+
+/// Feed `f` the samples of `imu` from index `*k` up to and including time `t`.
+fn feed_imu_until(f: &mut InsFilter, imu: &[ImuSample], k: &mut usize, t: GpsTime) {
+    while *k < imu.len() && imu[*k].t <= t {
+        f.process_imu_sample(&imu[*k]).unwrap();
+        *k += 1;
+    }
 }
 
 /// IMU error generator matching the filter's model exactly (white noise N, first-order
@@ -236,10 +225,7 @@ fn run_filter(f: &mut InsFilter, run: &Run) -> Vec<Result<Solution, FilterError>
     let mut out = Vec::new();
     let mut k = 0;
     for ep in &run.gnss {
-        while k < run.imu.len() && run.imu[k].t <= ep.t {
-            f.process_imu_sample(&run.imu[k]).unwrap();
-            k += 1;
-        }
+        feed_imu_until(f, &run.imu, &mut k, ep.t);
         out.push(f.process_gnss(ep));
     }
     out
@@ -304,10 +290,7 @@ fn heading_free_start_reports_nothing_before_it_and_fixes_the_heading_in_motion(
     let mut k = 0;
     let (mut started, mut fixed) = (None, None);
     for (e, ep) in run.gnss.iter().enumerate() {
-        while k < run.imu.len() && run.imu[k].t <= ep.t {
-            f.process_imu_sample(&run.imu[k]).unwrap();
-            k += 1;
-        }
+        feed_imu_until(&mut f, &run.imu, &mut k, ep.t);
         let r = f.process_gnss(ep);
         if started.is_none() {
             match &r {
@@ -372,10 +355,7 @@ fn heading_free_start_is_consistent_at_rest_and_through_the_pull_away() {
         let mut f = InsFilter::new(cfg).unwrap();
         let mut k = 0;
         for (e, ep) in run.gnss.iter().enumerate() {
-            while k < run.imu.len() && run.imu[k].t <= ep.t {
-                f.process_imu_sample(&run.imu[k]).unwrap();
-                k += 1;
-            }
+            feed_imu_until(&mut f, &run.imu, &mut k, ep.t);
             let res = f.process_gnss(ep);
             if e == 5 {
                 assert!(f.heading_is_free(), "run {r}: not running heading-free at rest");
@@ -425,10 +405,7 @@ fn attitude_converges_after_the_u_turn_and_holds_through_the_stop() {
     let mut f = InsFilter::new(cfg_precise(lever)).unwrap();
     let mut k = 0;
     for (e, ep) in run.gnss.iter().enumerate() {
-        while k < run.imu.len() && run.imu[k].t <= ep.t {
-            f.process_imu_sample(&run.imu[k]).unwrap();
-            k += 1;
-        }
+        feed_imu_until(&mut f, &run.imu, &mut k, ep.t);
         let r = f.process_gnss(ep);
         let s = running(&r);
         if e >= 70 {
@@ -482,10 +459,7 @@ fn starts_in_motion_without_a_stop_and_converges() {
         let mut start = None;
         let mut worst_tilt: f64 = 0.0;
         for (e, ep) in run.gnss.iter().enumerate() {
-            while k < run.imu.len() && run.imu[k].t <= ep.t {
-                f.process_imu_sample(&run.imu[k]).unwrap();
-                k += 1;
-            }
+            feed_imu_until(&mut f, &run.imu, &mut k, ep.t);
             let r = f.process_gnss(ep);
             let Some(s) = running(&r) else { continue };
             if let (true, Some(_)) = (f.is_running(), start) {
@@ -562,10 +536,7 @@ fn a_late_start_from_an_old_levelling_has_an_honest_tilt_sigma() {
         let mut k = 0;
         let mut started = false;
         for (e, ep) in run.gnss.iter().enumerate() {
-            while k < run.imu.len() && run.imu[k].t <= ep.t {
-                f.process_imu_sample(&run.imu[k]).unwrap();
-                k += 1;
-            }
+            feed_imu_until(&mut f, &run.imu, &mut k, ep.t);
             // GNSS while parked (levelling), then none from the pull-away at 30 s until
             // 150 s, past the traffic-light stop (94–134 s) and its restart.
             let t_s = ep.t.seconds_since(run.gnss[0].t);
@@ -713,10 +684,7 @@ fn matched_nees(runs: usize, duration_s: f64) -> (f64, f64, f64) {
         let mut f = InsFilter::new(cfg).unwrap();
         let mut k = 0;
         for (e, ep) in run.gnss.iter().enumerate() {
-            while k < run.imu.len() && run.imu[k].t <= ep.t {
-                f.process_imu_sample(&run.imu[k]).unwrap();
-                k += 1;
-            }
+            feed_imu_until(&mut f, &run.imu, &mut k, ep.t);
             let r = f.process_gnss(ep);
             running(&r);
             // While the heading is free the yaw is not a state of the linear filter (its
@@ -776,10 +744,7 @@ fn run_with_model(
     let mut out = Vec::new();
     let mut k = 0;
     for (j, ep) in run.gnss.iter().enumerate() {
-        while k < run.imu.len() && run.imu[k].t <= ep.t {
-            f.process_imu_sample(&run.imu[k]).unwrap();
-            k += 1;
-        }
+        feed_imu_until(&mut f, &run.imu, &mut k, ep.t);
         let mut ep = ep.clone();
         for m in &mut ep.meas {
             m.correction_age_s = age_s;
