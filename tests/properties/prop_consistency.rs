@@ -93,6 +93,11 @@ struct Case {
 
 impl Case {
     fn prepared(&self, seed: u64) -> Prepared {
+        self.prepared_with(seed, |_| {})
+    }
+
+    /// [`Case::prepared`] with a further edit of the world (a diagnosis's error sources).
+    fn prepared_with(&self, seed: u64, edit: impl FnOnce(&mut sim::scenario::Scenario)) -> Prepared {
         let sc = load_scenario(None).expect("default scenario").scenario;
         let warmup_s = full_window_s();
         let sc = sc
@@ -107,6 +112,7 @@ impl Case {
                     Grade::Consumer => ImuSpec::adis16360(),
                     Grade::Navigation => ImuSpec::navigation_grade(),
                 };
+                edit(w);
             })
             .expect("case");
         prepare(&sc).expect("prepare")
@@ -819,6 +825,303 @@ fn consistency_rows() {
                 line += &format!(" {name} {};", axes(v));
             }
             println!("{line}");
+        }
+    }
+}
+
+/// The truth error sources of a [`pva_nees_per_axis`] world: `all` (the scenario's), the
+/// orbit, clock and atmosphere alone (`orbit_atmo`), or one more source on that background
+/// (`rover_mp`, `base_mp`, `noise`), or all but one (`no_base_mp`, `no_rover_mp`). The
+/// atmosphere stays on in every world: without it the base's ionosphere-aided Hatch filter
+/// subtracts a Klobuchar divergence the world does not have (decimetres of vertical error
+/// per source, measured). A diagnosis only: the filters keep their defaults, which never read
+/// these.
+fn error_sources(name: &str, w: &mut sim::scenario::Scenario) {
+    let zero = |m: &mut sim::errors::multipath::MultipathConfig| {
+        m.code_sigma0_m = 0.0;
+        m.code_floor_m = 0.0;
+        m.carrier_sigma0_m = 0.0;
+        m.carrier_floor_m = 0.0;
+    };
+    let only = |w: &mut sim::scenario::Scenario, multipath: bool, noise: bool, orbit_atmo: bool| {
+        let e = &mut w.errors.enabled;
+        (e.orbit, e.sat_clock, e.iono, e.tropo) = (orbit_atmo, orbit_atmo, orbit_atmo, orbit_atmo);
+        e.multipath = multipath;
+        e.noise = noise;
+        e.cycle_slips = e.cycle_slips && noise;
+    };
+    match name {
+        "all" => {}
+        "rover_mp" => {
+            only(w, true, false, true);
+            zero(&mut w.multipath.base);
+        }
+        "base_mp" => {
+            only(w, true, false, true);
+            zero(&mut w.multipath.rover);
+        }
+        "noise" => only(w, false, true, true),
+        // The thermal noise split: the rover's code (its FLL at the narrowest bandwidth, the
+        // base 30 dB stronger), the rover's Doppler (its DLL at the narrowest), the base's
+        // (both rover loops at the narrowest). The rover's reported C/N0, which sets the
+        // filters' R, is unchanged.
+        "rover_code_noise" | "rover_doppler_noise" | "base_noise" => {
+            only(w, false, true, true);
+            let (rover, base) = (&mut w.noise.rover, &mut w.noise.base);
+            if name != "base_noise" {
+                base.cn0_zenith_dbhz += 29.0;
+                base.cn0_horizon_dbhz += 29.0;
+            }
+            if name != "rover_code_noise" {
+                rover.dll_bandwidth_hz = 0.01;
+            }
+            if name != "rover_doppler_noise" {
+                rover.fll_bandwidth_hz = 0.1;
+            }
+        }
+        "orbit_atmo" => only(w, false, false, true),
+        "no_base_mp" => zero(&mut w.multipath.base),
+        "no_rover_mp" => zero(&mut w.multipath.rover),
+        other => panic!("DIAG_WORLD: unknown error source set {other}"),
+    }
+}
+
+/// Motion classes of [`pva_nees_per_axis`], from the truth's horizontal track (a diagnosis:
+/// the filter never sees them): standing (< 0.05 m/s), turning (lateral acceleration
+/// > 0.5 m/s²), speeding up or braking (along-track > 0.5 m/s²), cruising, then all epochs.
+const MOTION_CLASSES: [&str; 5] = ["standing", "turning", "along-acc", "cruising", "all"];
+
+/// Per motion class and axis (N, E, D): Σ e², Σ σ², Σ e²/σ², epochs; and Σ NEES_pos, epochs.
+#[derive(Debug, Clone, Default)]
+struct AxisSums {
+    axes: [[[f64; 3]; 3]; 5],
+    n: [usize; 5],
+    nees: [f64; 5],
+}
+
+impl AxisSums {
+    fn add(&mut self, recs: &[dgnss::run::EpochRecord], span: impl Fn(f64) -> bool) {
+        for w in recs.windows(3) {
+            let (a, e, b) = (&w[0], &w[1], &w[2]);
+            if !span(e.t_s)
+                || !(b.t_s - a.t_s - 2.0).abs().lt(&0.1)
+                || e.sigma_ned_m.iter().any(|s| !(*s > 0.0))
+            {
+                continue;
+            }
+            let v = [(b.truth_en_m[0] - a.truth_en_m[0]) / 2.0, (b.truth_en_m[1] - a.truth_en_m[1]) / 2.0];
+            let acc = [
+                b.truth_en_m[0] - 2.0 * e.truth_en_m[0] + a.truth_en_m[0],
+                b.truth_en_m[1] - 2.0 * e.truth_en_m[1] + a.truth_en_m[1],
+            ];
+            let speed = v[0].hypot(v[1]);
+            let class = if speed < 0.05 {
+                0
+            } else {
+                let along = (acc[0] * v[0] + acc[1] * v[1]) / speed;
+                let lateral = (acc[0] * v[1] - acc[1] * v[0]).abs() / speed;
+                if lateral > 0.5 {
+                    1
+                } else if along.abs() > 0.5 {
+                    2
+                } else {
+                    3
+                }
+            };
+            for c in [class, 4] {
+                for ax in 0..3 {
+                    let (err, sig) = (e.err_ned_m[ax], e.sigma_ned_m[ax]);
+                    self.axes[c][ax][0] += err * err;
+                    self.axes[c][ax][1] += sig * sig;
+                    self.axes[c][ax][2] += (err / sig).powi(2);
+                }
+                self.n[c] += 1;
+                self.nees[c] += e.nees_pos.unwrap_or(f64::NAN) / 3.0;
+            }
+        }
+    }
+
+    fn merge(&mut self, o: &AxisSums) {
+        for c in 0..5 {
+            for ax in 0..3 {
+                for k in 0..3 {
+                    self.axes[c][ax][k] += o.axes[c][ax][k];
+                }
+            }
+            self.n[c] += o.n[c];
+            self.nees[c] += o.nees[c];
+        }
+    }
+
+    /// Mean σ² of class c, axis ax.
+    fn var(&self, c: usize, ax: usize) -> f64 {
+        self.axes[c][ax][1] / self.n[c].max(1) as f64
+    }
+
+    fn mse(&self, c: usize, ax: usize) -> f64 {
+        self.axes[c][ax][0] / self.n[c].max(1) as f64
+    }
+}
+
+/// Issue 14 item 5 (session 17): where the PVA's position NEES is conservative, per axis
+/// (north, east, down; the default street runs east–west, so east is along-track) and motion
+/// class, and why. Seeds 100–105 as [`consistency_rows`], the PVA alone, the 300 s after the
+/// warm-up and ℓ (`DIAG_LATENCY`), `[filter]` keys from `DIAG_FILTER`.
+/// - Per world (`DIAG_WORLD`, comma-separated [`error_sources`]; default `all`): per class and
+///   axis the mean e², the mean σ², their ratio, the mean of e²/σ² and the 3-dof NEES. The
+///   filter's σ² hardly depends on the world, so the single-source worlds split the true
+///   mean e² by source (the sources are independent, their shares add up).
+/// - `DIAG_SHARES=1`: which of the filter's noise inputs its σ² per axis is made of. P of a
+///   Kalman filter is homogeneous of degree one in its noise inputs together (Q, R, prior),
+///   and at its own optimal gains the first-order change of P with one input is the same with
+///   the gains held or re-optimized (the gain's first-order term vanishes at the optimum), so
+///   the elasticity ∂ln σ²/∂ln q_i is input i's share of σ², and the shares sum to one (up to
+///   the test-driven switches: NP rejections, the two modes, the standstill test). Each input's
+///   variance is scaled by 1.2 (σ by √1.2) on the same worlds.
+#[test]
+#[ignore = "diagnostic, prints measured values"]
+fn pva_nees_per_axis() {
+    let latency_s: f64 = std::env::var("DIAG_LATENCY").ok().and_then(|v| v.parse().ok()).unwrap_or(0.0);
+    let raw: estimator::navigation::filter::settings::RawFilterSettings =
+        toml::from_str(&std::env::var("DIAG_FILTER").unwrap_or_default()).expect("DIAG_FILTER");
+    let worlds = std::env::var("DIAG_WORLD").unwrap_or_else(|_| "all".to_string());
+    let shares = std::env::var("DIAG_SHARES").is_ok_and(|v| v == "1");
+    // More seeds (100, 101, …) and a longer span than the consistency tests' 6 × 300 s, for
+    // a diagnosis whose K_eff of 3–4 per 6 runs leaves the per-axis split to chance.
+    let runs: u64 = std::env::var("DIAG_RUNS").ok().and_then(|v| v.parse().ok()).unwrap_or(RUNS);
+    let span_s: f64 = std::env::var("DIAG_SPAN").ok().and_then(|v| v.parse().ok()).unwrap_or(SPAN_S);
+    let routes: Vec<bool> = match std::env::var("DIAG_ROUTE").as_deref() {
+        Ok("route") => vec![true],
+        Ok("parked") => vec![false],
+        _ => vec![true, false],
+    };
+    // The inputs whose share of σ² is measured: (name, settings with its variance × 1.2).
+    let s = 1.2f64.sqrt();
+    type Scale = fn(&mut estimator::navigation::filter::settings::RawFilterSettings, f64);
+    let inputs: Vec<(&str, Scale)> = vec![
+        ("code R", |r, s| r.code_sigma_m *= s),
+        ("Doppler R", |r, s| r.doppler_sigma_m_s *= s),
+        ("multipath prior", |r, s| r.multipath_sigma_m *= s),
+        ("Singer quiet", |r, s| {
+            r.acc_sigma_horizontal_m_s2 *= s;
+            r.acc_sigma_vertical_m_s2 *= s;
+        }),
+        ("Singer manoeuvre", |r, s| r.manoeuvre_acc_sigma_m_s2 *= s),
+        ("standstill hold", |r, s| {
+            r.standstill_vel_sigma_m_s *= s;
+            r.standstill_acc_sigma_m_s2 *= s;
+        }),
+    ];
+    let mut variants = vec![("base", raw.clone())];
+    if shares {
+        for (name, scale) in &inputs {
+            let mut r = raw.clone();
+            scale(&mut r, s);
+            variants.push((name, r));
+        }
+    }
+    let settings: Vec<(&str, FilterSettings)> =
+        variants.into_iter().map(|(n, r)| (n, FilterSettings::try_from(r).expect("DIAG_FILTER"))).collect();
+    for route in routes {
+        let case =
+            Case { latency_s, mask_deg: 10.0, route, grade: Grade::Consumer, seed0: 100, age_states: false };
+        let t0 = full_window_s() + latency_s;
+        let span = move |t: f64| t >= t0 - 0.5 && t < t0 + span_s - 0.5;
+        for world in worlds.split(',').map(str::trim) {
+            let per_seed: Vec<Vec<(AxisSums, Vec<Vec<f64>>)>> = (0..runs)
+                .into_par_iter()
+                .map(|i| {
+                    let seed = case.seed0 + i;
+                    let p = case.prepared_with(seed, |w| {
+                        error_sources(world, w);
+                        w.time.duration_s = (t0 + span_s + 2.0).ceil();
+                    });
+                    settings
+                        .iter()
+                        .map(|(_, st)| {
+                            let mut spec = RunSpec::with_latency(CorrectionKind::LineFit, latency_s, seed)
+                                .expect("run spec");
+                            spec.noise = st.noise();
+                            let mut pva = st.pva();
+                            pva.step.dd.elevation_mask_rad = case.mask_deg.to_radians();
+                            let mut filters: Vec<Box<dyn RoverFilter + Send>> =
+                                vec![Box::new(PvaFilter::new(pva).expect("pva"))];
+                            let run = run_rover(&p.dataset, &spec, &mut filters).expect("run");
+                            let recs = &run.records[0];
+                            let mut sums = AxisSums::default();
+                            sums.add(recs, span);
+                            // Per axis e²/σ² per epoch of the span, for the axis's own K_eff.
+                            let z2: Vec<Vec<f64>> = (0..3)
+                                .map(|ax| {
+                                    let mut v = vec![f64::NAN; span_s as usize];
+                                    for r in recs.iter().filter(|r| span(r.t_s)) {
+                                        let k = (r.t_s - t0).round() as usize;
+                                        if k < v.len() && r.sigma_ned_m[ax] > 0.0 {
+                                            v[k] = (r.err_ned_m[ax] / r.sigma_ned_m[ax]).powi(2);
+                                        }
+                                    }
+                                    v
+                                })
+                                .collect();
+                            (sums, z2)
+                        })
+                        .collect()
+                })
+                .collect();
+            let label = format!("PVA ℓ={latency_s} {} world={world}", if route { "route" } else { "parked" });
+            let total = |v: usize| {
+                let mut t = AxisSums::default();
+                for s in &per_seed {
+                    t.merge(&s[v].0);
+                }
+                t
+            };
+            let base = total(0);
+            println!("{label}: per class, axis: mean e² / mean σ² = ratio (mean e²/σ²), m²; 3-dof NEES/dof");
+            for (c, name) in MOTION_CLASSES.iter().enumerate() {
+                let mut line = format!("  {name:>9} ({:4} epochs):", base.n[c]);
+                for (ax, axn) in ["N", "E", "D"].iter().enumerate() {
+                    line += &format!(
+                        " {axn} {:.4} / {:.4} = {:.2} ({:.2});",
+                        base.mse(c, ax),
+                        base.var(c, ax),
+                        base.mse(c, ax) / base.var(c, ax),
+                        base.axes[c][ax][2] / base.n[c].max(1) as f64
+                    );
+                }
+                line += &format!(" NEES {:.2}", base.nees[c] / base.n[c].max(1) as f64);
+                println!("{line}");
+            }
+            let mut line = "  per-axis mean e²/σ² with the axis's band:".to_string();
+            for (ax, axn) in ["N", "E", "D"].iter().enumerate() {
+                let runs: Vec<Vec<f64>> = per_seed.iter().map(|s| s[0].1[ax].clone()).collect();
+                line +=
+                    &format!(" {axn} {};", nees_stat(&runs, 1).map_or("-".to_string(), |s| s.to_string()));
+            }
+            println!("{line}");
+            if settings.len() > 1 {
+                println!("  shares of σ² (elasticity of the mean σ² to each input's variance):");
+                let mut sum = [[0.0; 3]; 5];
+                for (v, (name, _)) in settings.iter().enumerate().skip(1) {
+                    let t = total(v);
+                    let mut line = format!("    {name:>16}:");
+                    for (c, cname) in MOTION_CLASSES.iter().enumerate() {
+                        line += &format!(" {cname}");
+                        for ax in 0..3 {
+                            let el = (t.var(c, ax) / base.var(c, ax) - 1.0) / 0.2;
+                            sum[c][ax] += el;
+                            line += &format!(" {el:+.2}");
+                        }
+                        line += ";";
+                    }
+                    println!("{line}");
+                }
+                let mut line = format!("    {:>16}:", "sum");
+                for (c, cname) in MOTION_CLASSES.iter().enumerate() {
+                    line += &format!(" {cname} {:+.2} {:+.2} {:+.2};", sum[c][0], sum[c][1], sum[c][2]);
+                }
+                println!("{line}");
+            }
         }
     }
 }
