@@ -836,7 +836,23 @@ fn consistency_rows() {
 /// subtracts a Klobuchar divergence the world does not have (decimetres of vertical error
 /// per source, measured). A diagnosis only: the filters keep their defaults, which never read
 /// these.
+/// A name ending in `@ns` also turns the street to run north–south (heading 0°, the same start
+/// point): whether a per-axis pattern follows the street (along/cross-track) or the sky; one
+/// ending in `@t<h>` starts the drive h hours later (another sky).
 fn error_sources(name: &str, w: &mut sim::scenario::Scenario) {
+    if let Some((base, hours)) = name.rsplit_once("@t") {
+        let h: f64 = hours.parse().expect("DIAG_WORLD: @t<hours>");
+        w.time.start = w.time.start.add_seconds(3600.0 * h);
+        return error_sources(base, w);
+    }
+    if let Some(base) = name.strip_suffix("@ns") {
+        w.route = w.route.as_ref().map(|r| {
+            let mut raw = r.values().clone();
+            raw.heading_deg = 0.0;
+            sim::trajectory::street::RouteConfig::try_from(raw).expect("route")
+        });
+        return error_sources(base, w);
+    }
     let zero = |m: &mut sim::errors::multipath::MultipathConfig| {
         m.code_sigma0_m = 0.0;
         m.code_floor_m = 0.0;
@@ -1050,15 +1066,24 @@ fn pva_nees_per_axis() {
                             let recs = &run.records[0];
                             let mut sums = AxisSums::default();
                             sums.add(recs, span);
-                            // Per axis e²/σ² per epoch of the span, for the axis's own K_eff.
-                            let z2: Vec<Vec<f64>> = (0..3)
+                            // Per axis e²/σ² per epoch of the span, for the axis's own K_eff,
+                            // then the 3-dof and 6-dof NEES.
+                            let z2: Vec<Vec<f64>> = (0..5)
                                 .map(|ax| {
                                     let mut v = vec![f64::NAN; span_s as usize];
                                     for r in recs.iter().filter(|r| span(r.t_s)) {
                                         let k = (r.t_s - t0).round() as usize;
-                                        if k < v.len() && r.sigma_ned_m[ax] > 0.0 {
-                                            v[k] = (r.err_ned_m[ax] / r.sigma_ned_m[ax]).powi(2);
+                                        if k >= v.len() {
+                                            continue;
                                         }
+                                        v[k] = match ax {
+                                            3 => r.nees_pos.unwrap_or(f64::NAN),
+                                            4 => r.nees_pos_vel.unwrap_or(f64::NAN),
+                                            _ if r.sigma_ned_m[ax] > 0.0 => {
+                                                (r.err_ned_m[ax] / r.sigma_ned_m[ax]).powi(2)
+                                            }
+                                            _ => f64::NAN,
+                                        };
                                     }
                                     v
                                 })
@@ -1093,10 +1118,12 @@ fn pva_nees_per_axis() {
                 println!("{line}");
             }
             let mut line = "  per-axis mean e²/σ² with the axis's band:".to_string();
-            for (ax, axn) in ["N", "E", "D"].iter().enumerate() {
+            for (ax, (axn, dof)) in
+                [("N", 1), ("E", 1), ("D", 1), ("NEES pos", 3), ("NEES pos+vel", 6)].into_iter().enumerate()
+            {
                 let runs: Vec<Vec<f64>> = per_seed.iter().map(|s| s[0].1[ax].clone()).collect();
                 line +=
-                    &format!(" {axn} {};", nees_stat(&runs, 1).map_or("-".to_string(), |s| s.to_string()));
+                    &format!(" {axn} {};", nees_stat(&runs, dof).map_or("-".to_string(), |s| s.to_string()));
             }
             println!("{line}");
             if settings.len() > 1 {
