@@ -920,8 +920,8 @@ impl AxisSums {
         for w in recs.windows(3) {
             let (a, e, b) = (&w[0], &w[1], &w[2]);
             if !span(e.t_s)
-                || !(b.t_s - a.t_s - 2.0).abs().lt(&0.1)
-                || e.sigma_ned_m.iter().any(|s| !(*s > 0.0))
+                || (b.t_s - a.t_s - 2.0).abs() >= 0.1
+                || e.sigma_ned_m.iter().any(|s| s.is_nan() || *s <= 0.0)
             {
                 continue;
             }
@@ -979,7 +979,8 @@ impl AxisSums {
     }
 }
 
-/// Issue 14 item 5 (session 17): where the PVA's position NEES is conservative, per axis
+/// Issue 14 item 5 (session 17; measured values in docs/findings.md, session 17): where the
+/// PVA's position NEES is conservative, per axis
 /// (north, east, down; the default street runs east–west, so east is along-track) and motion
 /// class, and why. Seeds 100–105 as [`consistency_rows`], the PVA alone, the 300 s after the
 /// warm-up and ℓ (`DIAG_LATENCY`), `[filter]` keys from `DIAG_FILTER`.
@@ -1134,9 +1135,9 @@ fn pva_nees_per_axis() {
                     let mut line = format!("    {name:>16}:");
                     for (c, cname) in MOTION_CLASSES.iter().enumerate() {
                         line += &format!(" {cname}");
-                        for ax in 0..3 {
+                        for (ax, total) in sum[c].iter_mut().enumerate() {
                             let el = (t.var(c, ax) / base.var(c, ax) - 1.0) / 0.2;
-                            sum[c][ax] += el;
+                            *total += el;
                             line += &format!(" {el:+.2}");
                         }
                         line += ";";
