@@ -319,6 +319,7 @@ mod tests {
             ("acc_sigma_horizontal_m_s2", d.acc_sigma_horizontal_m_s2),
             ("acc_sigma_vertical_m_s2", d.acc_sigma_vertical_m_s2),
             ("manoeuvre_acc_sigma_m_s2", d.manoeuvre_acc_sigma_m_s2),
+            ("manoeuvre_bias_consider_mu", d.manoeuvre_bias_consider_mu),
             ("standstill_alpha", d.standstill_alpha),
             ("standstill_vel_sigma_m_s", d.standstill_vel_sigma_m_s),
             ("standstill_acc_sigma_m_s2", d.standstill_acc_sigma_m_s2),

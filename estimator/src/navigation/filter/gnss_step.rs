@@ -587,6 +587,11 @@ pub struct GnssStepOptions {
     /// The standstill test (module docs); None: no standing mode. It acts only for a filter
     /// with a standstill model ([`Inflation::hold_still`]).
     pub standstill: Option<StandstillTest>,
+    /// The bias block's Schmidt (consider) update ([`schmidt_update`]): at an epoch whose
+    /// manoeuvre probability μ after the two-mode weights exceeds this value, in [0, 1], the
+    /// bias estimates are not updated, only their covariance with the other states. 1 (the
+    /// default): never (μ ≤ 1). A filter without a manoeuvring mode (μ = 0) is never held.
+    pub bias_consider_above_mu: f64,
 }
 
 impl GnssStepOptions {
@@ -599,6 +604,7 @@ impl GnssStepOptions {
             np: NpTest::default(),
             max_inflation,
             standstill: None,
+            bias_consider_above_mu: 1.0,
         }
     }
 
@@ -610,6 +616,13 @@ impl GnssStepOptions {
                 field: "max_inflation",
                 value: self.max_inflation,
                 reason: "must be >= 0 and finite",
+            });
+        }
+        if !(0.0..=1.0).contains(&self.bias_consider_above_mu) {
+            return Err(FilterError::Config {
+                field: "bias_consider_above_mu",
+                value: self.bias_consider_above_mu,
+                reason: "must be in [0, 1]",
             });
         }
         Ok(())
@@ -663,6 +676,8 @@ pub(crate) struct StepBuffers {
     meas: Option<LinearMeasurement>,
     adapt: AdaptBuffers,
     still: StandstillBuffers,
+    /// The prior of an epoch with the bias block's consider update.
+    consider_prior: DMatrix<f64>,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -725,7 +740,17 @@ fn update_with_buffers(
         }
         None => adapt_to_manoeuvre_with(meas, p, opts, inflation, mode, adapt),
     };
+    // The consider update needs the prior the screening saw; kept only when it applies.
+    // μ may round above 1 by an ulp: 1 means never.
+    let above = opts.bias_consider_above_mu;
+    let consider = held.is_none() && above < 1.0 && mode.probability > above;
+    if consider {
+        buf.consider_prior.clone_from(p);
+    }
     let mut out = kalman::update(p, meas, &opts.np, ws)?;
+    if consider {
+        schmidt_update(p, &buf.consider_prior, meas, &mut out, biases.offset())?;
+    }
     if let Some((dx, _)) = &held {
         out.dx += dx;
     }
@@ -744,6 +769,41 @@ fn update_with_buffers(
         inflation: lambda,
         standing: held.is_some(),
     })
+}
+
+/// The Schmidt (consider) update of the bias block (Schmidt 1966; Brown & Hwang,
+/// *Introduction to Random Signals and Applied Kalman Filtering*, 4th ed., §9.2; Simon,
+/// *Optimal State Estimation*, §7.4), redone from the prior `p0` on the rows `out` accepted:
+/// the gain of the states before `bias_offset` is the optimal K = P Hᵀ S⁻¹, the bias block's
+/// gain is 0, and P ← P − K H P − P Hᵀ Kᵀ + K S Kᵀ, the Joseph form, which holds for any gain:
+/// the biases keep their covariance, their cross-covariance is updated, their estimates are
+/// not. Why: in a manoeuvre the motion model is known not to fit, and within one epoch the
+/// code rows cannot tell the position's lag from a pattern of bias differences, so an
+/// ordinary update leaves part of the lag in the bias estimates, which then decay with
+/// their own dynamics (docs/findings.md, sessions 15 and 17).
+fn schmidt_update(
+    p: &mut DMatrix<f64>,
+    p0: &DMatrix<f64>,
+    meas: &LinearMeasurement,
+    out: &mut UpdateOutcome,
+    bias_offset: usize,
+) -> Result<(), FilterError> {
+    let idx: Vec<usize> = (0..meas.labels.len()).filter(|&i| out.screening.accepted[i]).collect();
+    let (n, k) = (p0.nrows(), idx.len());
+    if k == 0 || out.s.shape() != (k, k) || out.innovations.len() != k {
+        return Ok(());
+    }
+    let h = DMatrix::from_fn(k, n, |a, c| meas.h[(idx[a], c)]);
+    let pht = p0 * h.transpose();
+    let chol = out.s.clone().cholesky().ok_or(kalman::KalmanError::InnovationNotPositiveDefinite(k))?;
+    let mut gain = chol.solve(&pht.transpose()).transpose();
+    gain.rows_mut(bias_offset.min(n), n - bias_offset.min(n)).fill(0.0);
+    let ks = &gain * &out.s;
+    let mut updated = p0 - &gain * pht.transpose() - &pht * gain.transpose() + ks * gain.transpose();
+    kalman::symmetrize(&mut updated);
+    *p = updated;
+    out.dx = &gain * &out.innovations;
+    Ok(())
 }
 
 /// [`update`] with the filters' usual adaptation: with `adapt`, the manoeuvring mode inflates
@@ -2354,6 +2414,51 @@ mod tests {
 
     fn opts(max_inflation: f64) -> GnssStepOptions {
         GnssStepOptions::with_max_inflation(max_inflation)
+    }
+
+    /// The consider update: the kinematic states take the optimal update's correction, the
+    /// bias block keeps its estimates and covariance, and P is the Joseph form of that gain,
+    /// larger than the optimal update's (a suboptimal gain) by a positive semidefinite term.
+    #[test]
+    fn schmidt_update_holds_the_bias_block_and_is_the_joseph_form_of_its_gain() {
+        let (n, core, m) = (6, 3, 4);
+        let a = DMatrix::from_fn(n, n, |i, j| {
+            ((i * 7 + j * 3) % 5) as f64 * 0.1 + if i == j { 1.0 } else { 0.0 }
+        });
+        let p0 = &a * a.transpose();
+        let h = DMatrix::from_fn(m, n, |i, j| match (i, j) {
+            (_, j) if j < core => ((i + 2 * j) % 3) as f64 - 1.0 + 0.3 * j as f64,
+            (i, j) if j - core == i % 3 => 1.0,
+            (i, j) if j - core == (i + 1) % 3 => -1.0,
+            _ => 0.0,
+        });
+        let r = DMatrix::from_fn(m, m, |i, j| if i == j { 0.5 } else { 0.1 });
+        let dz = DVector::from_fn(m, |i, _| 0.3 * i as f64 - 0.4);
+        let labels = vec![RowLabel { kind: DdKind::Pseudorange, sat: sat(1), pivot: sat(2) }; m];
+        let meas = LinearMeasurement { dz, h: h.clone(), r: r.clone(), labels };
+        let np = NpTest::disabled();
+        let mut full = p0.clone();
+        let out_full = kalman::update(&mut full, &meas, &np, &mut Workspace::default()).expect("update");
+        let mut p = p0.clone();
+        let mut out = kalman::update(&mut p, &meas, &np, &mut Workspace::default()).expect("update");
+        schmidt_update(&mut p, &p0, &meas, &mut out, core).expect("consider");
+        for i in 0..core {
+            assert!((out.dx[i] - out_full.dx[i]).abs() < 1e-12, "kinematic δx {i}");
+        }
+        assert!(out.dx.rows(core, n - core).iter().all(|&v| v == 0.0), "bias δx {:?}", out.dx);
+        for i in core..n {
+            for j in core..n {
+                assert!((p[(i, j)] - p0[(i, j)]).abs() < 1e-12, "bias covariance ({i}, {j})");
+            }
+        }
+        let s = &h * &p0 * h.transpose() + &r;
+        let mut k = &p0 * h.transpose() * s.try_inverse().expect("S");
+        k.rows_mut(core, n - core).fill(0.0);
+        let i_kh = DMatrix::identity(n, n) - &k * &h;
+        let joseph = &i_kh * &p0 * i_kh.transpose() + &k * &r * k.transpose();
+        assert!((&p - &joseph).amax() < 1e-12, "Joseph form {}", (&p - &joseph).amax());
+        let excess = (&p - &full).symmetric_eigenvalues();
+        assert!(excess.iter().all(|&e| e > -1e-12), "P − P_opt {excess:?}");
     }
 
     /// A velocity prior 1 m/s off with σ 0.1 m/s (every Doppler row ≥ 10σ off) is a manoeuvre:

@@ -26,6 +26,9 @@
 //!   (`gnss_step` module docs): quiet σ_a = 0.1 m/s² horizontal, 0.02 m/s² vertical (a car
 //!   standing or cruising), manoeuvring `manoeuvre_acc_sigma_m_s2` = 2 m/s² (braking at up
 //!   to 5–8 m/s², U-turns at up to ~7 m/s² lateral, within 3σ);
+//! - `manoeuvre_bias_consider_mu` = 1 (PVA): no Schmidt (consider) update of the bias states
+//!   in manoeuvres; below 1 it costs the noisy claims seeds 1–2 cm of mean H for 1 cm on the
+//!   error-free drive (docs/findings.md, session 17);
 //! - standstill (PVA): a GLRT of zero velocity on the epoch's DD Dopplers of size
 //!   `standstill_alpha` = 0.01 (`gnss_step::StandstillTest`); at the first standing epoch
 //!   the velocity is held at 0 with σ 3 mm/s per axis, at every one the acceleration with
@@ -119,6 +122,10 @@ pub struct RawFilterSettings {
     /// The PVA's manoeuvring mode: horizontal σ_a, m/s² (in [`acc_sigma_horizontal_m_s2`, 50]; the
     /// vertical level grows in the same ratio; equal to it: one mode only).
     pub manoeuvre_acc_sigma_m_s2: f64,
+    /// The PVA's bias states take a Schmidt (consider) update at the epochs whose manoeuvre
+    /// probability μ exceeds this value, in [0, 1] (1: never;
+    /// [`GnssStepOptions::bias_consider_above_mu`]).
+    pub manoeuvre_bias_consider_mu: f64,
     /// The PVA's standstill test: the probability α of missing a standing epoch, in [0, 1)
     /// (0: no standing mode).
     pub standstill_alpha: f64,
@@ -164,6 +171,7 @@ impl Default for RawFilterSettings {
             acc_sigma_horizontal_m_s2: 0.1,
             acc_sigma_vertical_m_s2: 0.02,
             manoeuvre_acc_sigma_m_s2: 2.0,
+            manoeuvre_bias_consider_mu: 1.0,
             standstill_alpha: DEFAULT_STANDSTILL_ALPHA,
             standstill_vel_sigma_m_s: STANDSTILL_VEL_SIGMA_M_S,
             standstill_acc_sigma_m_s2: STANDSTILL_ACC_SIGMA_M_S2,
@@ -209,8 +217,16 @@ impl Default for FilterSettings {
 /// or 0.5 m/s² is not standing.
 type Range = (&'static str, f64, f64, bool, f64, &'static str);
 
-fn ranges(raw: &RawFilterSettings) -> [Range; 17] {
+fn ranges(raw: &RawFilterSettings) -> [Range; 18] {
     [
+        (
+            "manoeuvre_bias_consider_mu",
+            raw.manoeuvre_bias_consider_mu,
+            0.0,
+            true,
+            1.0,
+            "must be a finite number in [0, 1]",
+        ),
         (
             "correction_error_sigma0_m",
             raw.correction_error_sigma0_m,
@@ -425,6 +441,7 @@ impl FilterSettings {
                 standstill: (r.standstill_alpha > 0.0)
                     .then(|| StandstillTest::new(r.standstill_alpha).ok())
                     .flatten(),
+                bias_consider_above_mu: r.manoeuvre_bias_consider_mu,
                 ..self.step(if r.acc_sigma_horizontal_m_s2 > 0.0 {
                     (r.manoeuvre_acc_sigma_m_s2 / r.acc_sigma_horizontal_m_s2).powi(2)
                 } else {
