@@ -27,8 +27,8 @@
 //!   standing or cruising), manoeuvring `manoeuvre_acc_sigma_m_s2` = 2 m/s² (braking at up
 //!   to 5–8 m/s², U-turns at up to ~7 m/s² lateral, within 3σ);
 //! - `manoeuvre_bias_consider_mu` = 1 (PVA): no Schmidt (consider) update of the bias states
-//!   in manoeuvres; below 1 it costs the noisy claims seeds 1–2 cm of mean H for 1 cm on the
-//!   error-free drive (docs/findings.md, session 17);
+//!   in manoeuvres; below 1 it costs the noisy claims seeds 0.5–2.5 cm of seed-mean H and
+//!   leaves the error-free drive's worst seed at 4.0–5.3 cm (docs/findings.md, session 17);
 //! - standstill (PVA): a GLRT of zero velocity on the epoch's DD Dopplers of size
 //!   `standstill_alpha` = 0.01 (`gnss_step::StandstillTest`); at the first standing epoch
 //!   the velocity is held at 0 with σ 3 mm/s per axis, at every one the acceleration with
