@@ -471,7 +471,13 @@ pub fn motion_fix(
 /// IMU-only stationarity detector over a sliding window of samples.
 #[derive(Debug, Clone)]
 pub struct StationarityDetector {
-    window: VecDeque<(Vector3<f64>, Vector3<f64>)>,
+    /// The window as a ring buffer: in arrival order until it is full, then the oldest
+    /// sample at `head`. Why not a `VecDeque`: its `pop_front` + `push_back` moved each
+    /// 48-byte sample twice at every IMU sample (78 instructions a push, the ins_epoch
+    /// bench); overwriting the oldest slot moves it once. The sums see the same values in the
+    /// same order.
+    window: Vec<(Vector3<f64>, Vector3<f64>)>,
+    head: usize,
     capacity: usize,
     gyro_threshold_rad_s: f64,
     accel_std_threshold_m_s2: f64,
@@ -485,7 +491,8 @@ impl StationarityDetector {
     /// std of |f| < `accel_std_threshold_m_s2`.
     pub fn new(samples: usize, gyro_threshold_rad_s: f64, accel_std_threshold_m_s2: f64) -> Self {
         Self {
-            window: VecDeque::with_capacity(samples.max(2)),
+            window: Vec::with_capacity(samples.max(2)),
+            head: 0,
             capacity: samples.max(2),
             gyro_threshold_rad_s,
             accel_std_threshold_m_s2,
@@ -497,19 +504,33 @@ impl StationarityDetector {
     /// Add one sample (average rates of the interval, body axes).
     pub fn push(&mut self, f_b_m_s2: Vector3<f64>, omega_b_rad_s: Vector3<f64>) {
         if self.window.len() == self.capacity {
-            if let Some((f, w)) = self.window.pop_front() {
-                self.sum_f -= f;
-                self.sum_w -= w;
+            // The oldest sample leaves the sums before the new one enters, as before.
+            let slot = &mut self.window[self.head];
+            self.sum_f -= slot.0;
+            self.sum_w -= slot.1;
+            self.sum_f += f_b_m_s2;
+            self.sum_w += omega_b_rad_s;
+            *slot = (f_b_m_s2, omega_b_rad_s);
+            self.head += 1;
+            if self.head == self.capacity {
+                self.head = 0;
             }
+        } else {
+            self.sum_f += f_b_m_s2;
+            self.sum_w += omega_b_rad_s;
+            self.window.push((f_b_m_s2, omega_b_rad_s));
         }
-        self.sum_f += f_b_m_s2;
-        self.sum_w += omega_b_rad_s;
-        self.window.push_back((f_b_m_s2, omega_b_rad_s));
+    }
+
+    /// The window's samples, oldest first.
+    fn samples(&self) -> impl Iterator<Item = &(Vector3<f64>, Vector3<f64>)> {
+        self.window[self.head..].iter().chain(self.window[..self.head].iter())
     }
 
     /// Forget the window.
     pub fn clear(&mut self) {
         self.window.clear();
+        self.head = 0;
         self.sum_f = Vector3::zeros();
         self.sum_w = Vector3::zeros();
     }
@@ -535,13 +556,13 @@ impl StationarityDetector {
             return false;
         }
         let n = self.window.len() as f64;
-        let w_mean: Vector3<f64> = self.window.iter().map(|(_, w)| *w).sum::<Vector3<f64>>() / n;
+        let w_mean: Vector3<f64> = self.samples().map(|(_, w)| *w).sum::<Vector3<f64>>() / n;
         if w_mean.norm() > self.gyro_threshold_rad_s {
             return false;
         }
         // No allocation per IMU sample; the same sums in the same order as before.
-        let m = self.window.iter().map(|(f, _)| f.norm()).sum::<f64>() / n;
-        let var = self.window.iter().map(|(f, _)| (f.norm() - m).powi(2)).sum::<f64>() / (n - 1.0);
+        let m = self.samples().map(|(f, _)| f.norm()).sum::<f64>() / n;
+        let var = self.samples().map(|(f, _)| (f.norm() - m).powi(2)).sum::<f64>() / (n - 1.0);
         var.sqrt() < self.accel_std_threshold_m_s2
     }
 }

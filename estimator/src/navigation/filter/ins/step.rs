@@ -162,10 +162,14 @@ impl InsFilter {
         // rotates nor accelerates): rest also needs the filter's own, Doppler-aided speed below
         // `zupt_max_speed_m_s` (a car creeping to a stop at constant deceleration fools the
         // IMU detector too).
-        // The speed test first: it is one norm, the detector's a pass over its window, and
-        // both are pure, so the order changes nothing but the cost while moving.
-        let at_rest = v.norm() < self.cfg.zupt_max_speed_m_s && self.detector.is_stationary();
-        let (dz, h, sigma) = if self.cfg.zupt_sigma_m_s > 0.0 && at_rest {
+        // The cheap tests first: whether the ZUPT is on at all (it is off by default), then
+        // the speed (one norm), and only then the detector's pass over its window (12 k
+        // instructions an epoch, the ins_epoch bench): all pure, so the order changes nothing
+        // but the cost.
+        let zupt = self.cfg.zupt_sigma_m_s > 0.0
+            && v.norm() < self.cfg.zupt_max_speed_m_s
+            && self.detector.is_stationary();
+        let (dz, h, sigma) = if zupt {
             let mut h = DMatrix::zeros(3, n);
             for k in 0..3 {
                 h[(k, VEL + k)] = 1.0;
