@@ -55,8 +55,13 @@ pub fn taylor<const N: usize>(
     let right_t = SparseFactor::new(&fdt_t);
     let mut phi = SMatrix::<f64, N, N>::identity();
     // Products are written into these buffers, not returned by value (each is 1.8 kB for
-    // the INS: moving them was a tenth of the series' time).
-    let (mut t0, mut t1) = (SMatrix::<f64, N, N>::identity(), SMatrix::<f64, N, N>::zeros());
+    // the INS: moving them was a tenth of the series' time). The first term is FΔt itself:
+    // the product I·FΔt it replaces gave the same entries (each a single nonzero product
+    // x·1 plus exact zeros), except that an exact zero of FΔt may be −0 here where the
+    // product gave +0, and no later value can tell: Φ adds it to I (0 + −0 = +0), and every
+    // product's sums start at +0, which an added ±0 leaves +0. One sparse product fewer per
+    // block (2.8 k instructions for the INS, the ins_epoch bench).
+    let (mut t0, mut t1) = (fdt, SMatrix::<f64, N, N>::zeros());
     let (mut term, mut next) = (&mut t0, &mut t1);
     let mut x = SMatrix::<f64, N, N>::zeros();
     let mut a = w * dt_s;
@@ -66,9 +71,11 @@ pub fn taylor<const N: usize>(
     // that may not be, is transposed (always: testing W's symmetry costs more than that).
     let a1_t = a.transpose();
     for k in 1..=order {
-        right.right_of_into(term, next);
-        divide_exactly(next, k);
-        std::mem::swap(&mut term, &mut next);
+        if k > 1 {
+            right.right_of_into(term, next);
+            divide_exactly(next, k);
+            std::mem::swap(&mut term, &mut next);
+        }
         phi += &*term;
         if k < order {
             // x = (F A)ᵀ, so F A + (F A)ᵀ = xᵀ + x, element by element the same sum.

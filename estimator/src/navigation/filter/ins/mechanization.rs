@@ -166,6 +166,7 @@ impl Strapdown {
 
     /// Advance `state` over `sample`, compensating the accelerometer and gyro biases (m/s²,
     /// rad/s, body axes). The result's time is `sample.t`.
+    #[inline]
     pub fn step(
         &mut self,
         state: &NavState,
@@ -219,7 +220,9 @@ fn earth_turn(t_s: f64) -> UnitQuaternion<f64> {
 /// away, differs from it by |Γ|·|Δp| ≤ 3e-6 s⁻² × |Δp| and moves the predicted point by T²/8
 /// of that (3e-6 s² at 200 Hz), so the mid-interval gravity by ≈ 3e-17 m/s² per metre of
 /// Δp — far below the ADIS16360's 0.05 m/s² of noise per sample — for one gravity evaluation
-/// per step instead of two.
+/// per step instead of two. Inlined into [`Strapdown::step`]: as a call it passed the state,
+/// the sample and the result (≈ 200 bytes) through memory at every IMU sample.
+#[inline]
 fn step_impl(
     state: &NavState,
     prev: Option<&Previous>,

@@ -543,6 +543,7 @@ impl TransitionAccumulator {
     }
 
     /// Add one IMU interval linearized at `lin`.
+    #[inline]
     pub fn push(&mut self, lin: &Linearization, imu: &ImuErrorModel, w: &Mat15, dt_s: f64) {
         self.sub.c_dt += lin.c_eb * dt_s;
         self.sub.fe_dt += lin.c_eb * (lin.f_ib_b_m_s2 * dt_s);
@@ -588,8 +589,21 @@ impl TransitionAccumulator {
         if b.samples > 0 && t > 0.0 {
             let f = system_matrix_ecef(&(b.c_dt / t), &(b.fe_dt / t), &(b.pos_dt / t), imu);
             let (phi_b, q_b) = discretization::taylor(&f, w, t, series_order(t));
-            // Φ_b Q Φ_bᵀ + Q_b and Φ_b Φ over Φ_b's nonzeros, bit for bit the dense products.
-            discretization::chain(&phi_b, &q_b, &mut self.q, &mut self.phi);
+            if self.discretizations == 0 {
+                // The interval's first block: Q = 0 and Φ = I since `reset`, and the chained
+                // values Φ_b·0·Φ_bᵀ + Q_b and Φ_b·I are Q_b and Φ_b themselves (every sum of
+                // the products is a single term x·1 or exact zeros starting at +0, and Q_b's
+                // and Φ_b's zeros are +0 by the same argument), so they are copied instead of
+                // computed: three sparse products and four transposes fewer per interval
+                // (≈ 14 k instructions, the ins_epoch bench). For a non-finite Φ_b the
+                // products would give NaN where the copy keeps ±inf: non-finite either way,
+                // which the health check rejects.
+                self.q = q_b;
+                self.phi = phi_b;
+            } else {
+                // Φ_b Q Φ_bᵀ + Q_b and Φ_b Φ over Φ_b's nonzeros, bit for bit the dense products.
+                discretization::chain(&phi_b, &q_b, &mut self.q, &mut self.phi);
+            }
             self.discretizations += 1;
         }
         self.block_deviation = 0.0;
