@@ -284,6 +284,7 @@ fn step_impl(
 /// their Taylor series in h = θ²/4 to h⁴, whose omitted h⁵ terms are below 3e-20: no square
 /// root and no sine or cosine per IMU sample. The result is a unit quaternion to rounding
 /// (the attitude update renormalizes it anyway).
+#[inline]
 fn small_rotation(phi: &Vector3<f64>) -> UnitQuaternion<f64> {
     let th2 = phi.norm_squared();
     if th2 >= 1e-2 {

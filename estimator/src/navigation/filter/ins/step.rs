@@ -135,6 +135,45 @@ impl InsFilter {
         Ok(())
     }
 
+    /// J_p P_II J_pᵀ, the antenna position's covariance, for J_p = [I, 0, −[(Ĉl)×], 0, 0], the
+    /// position rows of [`Self::antenna_jacobian`], over J_p's nonzeros only. Each element is
+    /// summed as nalgebra's product of the dense 3 × 15 rows summed it (3 rows are below its
+    /// `matrixmultiply` threshold, so `gemv`: ascending state index, a multiply then an add),
+    /// minus the terms with an exact-zero factor of J_p, which add nothing (up to the sign of
+    /// an exact-zero sum): bit for bit the former `j.rows(0, 3) * P * j.rows(0, 3)ᵀ`, without
+    /// the 6 × 15 Jacobian's allocation and 93 % of the products (the lock monitor's input at
+    /// every epoch).
+    fn antenna_position_covariance(&self) -> Matrix3<f64> {
+        let c = self.nav.att_ecef_from_body.to_rotation_matrix().into_inner();
+        let s = -skew(&(c * self.cfg.lever_arm_b_m.0));
+        let p = &self.p;
+        // X = J_p P: row a is P's row POS + a, then s_ak times P's row ATT + k.
+        let mut x = [[0.0; N_INS]; 3];
+        for (a, row) in x.iter_mut().enumerate() {
+            for (i, x_ai) in row.iter_mut().enumerate() {
+                let mut acc = p[(POS + a, i)];
+                for k in 0..3 {
+                    let v = s[(a, k)];
+                    if v != 0.0 {
+                        acc += v * p[(ATT + k, i)];
+                    }
+                }
+                *x_ai = acc;
+            }
+        }
+        // X J_pᵀ, the same pattern on the right.
+        Matrix3::from_fn(|a, b| {
+            let mut acc = x[a][POS + b];
+            for k in 0..3 {
+                let v = s[(b, k)];
+                if v != 0.0 {
+                    acc += x[a][ATT + k] * v;
+                }
+            }
+            acc
+        })
+    }
+
     /// The antenna at the nominal state, extrapolated by `lag_s`, and its Jacobian.
     fn antenna_prior(&self, lag_s: f64) -> AntennaPrior {
         let (pa, va) = self.antenna();
@@ -309,8 +348,7 @@ impl InsFilter {
         // Shared with the other filters of a replay that ask for the same fix of this epoch.
         let fix = shared_position_fix(epoch, &self.cfg.lsq).ok()?;
         let pa = self.nav.antenna_position_m(&self.cfg.lever_arm_b_m);
-        let j = self.antenna_jacobian();
-        let c = j.rows(0, 3) * self.p.view((0, 0), (N_INS, N_INS)) * j.rows(0, 3).transpose();
+        let c = self.antenna_position_covariance();
         let cov = Matrix3::from_fn(|a, b| 0.5 * (c[(a, b)] + c[(b, a)]));
         let rel = self.lock.as_mut()?.observe(&fix, &pa, &cov, counts)?;
         self.nav.pos_m.0 += rel.offset_m;
