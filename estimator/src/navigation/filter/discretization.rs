@@ -155,12 +155,12 @@ impl<'a, const N: usize> SparseFactor<'a, N> {
     fn new(m: &'a SMatrix<f64, N, N>) -> Self {
         const { assert!(N <= 256, "SparseFactor: row indices are stored as u8") };
         let (mut by_col, mut col_len) = ([[0; N]; N], [0; N]);
-        for j in 0..N {
+        for (j, col) in m.data.0.iter().enumerate() {
             let mut len = 0;
-            for k in 0..N {
+            for (k, &v) in col.iter().enumerate() {
                 // Listed without a branch: the pattern is irregular.
                 by_col[j][len] = k as u8;
-                len += usize::from(m[(k, j)] != 0.0);
+                len += usize::from(v != 0.0);
             }
             col_len[j] = len as u8;
         }
@@ -169,18 +169,22 @@ impl<'a, const N: usize> SparseFactor<'a, N> {
 
     /// C ← A M, each c_ij = Σ_k a_ik m_kj in ascending k.
     fn right_of_into(&self, a: &SMatrix<f64, N, N>, c: &mut SMatrix<f64, N, N>) {
-        let (a_s, m_s) = (a.as_slice(), self.m.as_slice());
-        for (j, c_j) in c.as_mut_slice().chunks_exact_mut(N).enumerate() {
+        // The columns as fixed-size arrays (nalgebra's column-major storage): the inner loop's
+        // length is the constant N, which the compiler unrolls and vectorizes whole; over a
+        // slice of run-time bounds it kept a loop with its counter and a scalar tail (2.5 k
+        // instructions a product for the INS, ins_epoch bench). Each element's sum is the same.
+        let (a_cols, m_cols) = (&a.data.0, &self.m.data.0);
+        for (j, c_j) in c.data.0.iter_mut().enumerate() {
             // The column is summed in a local array (kept in registers), not through memory.
             let mut sum = [0.0; N];
             for &k in &self.by_col[j][..usize::from(self.col_len[j])] {
                 let k = usize::from(k);
-                let v = m_s[k + j * N];
-                for (y, &x) in sum.iter_mut().zip(&a_s[k * N..(k + 1) * N]) {
+                let v = m_cols[j][k];
+                for (y, &x) in sum.iter_mut().zip(&a_cols[k]) {
                     *y += x * v;
                 }
             }
-            c_j.copy_from_slice(&sum);
+            *c_j = sum;
         }
     }
 
