@@ -141,7 +141,7 @@ impl InsFilter {
     /// `matrixmultiply` threshold, so `gemv`: ascending state index, a multiply then an add),
     /// minus the terms with an exact-zero factor of J_p, which add nothing (up to the sign of
     /// an exact-zero sum): bit for bit the former `j.rows(0, 3) * P * j.rows(0, 3)ᵀ`, without
-    /// the 6 × 15 Jacobian's allocation and 93 % of the products (the lock monitor's input at
+    /// the 6 × 15 Jacobian's allocation and 80 % of the multiply-adds (the lock monitor's input at
     /// every epoch).
     fn antenna_position_covariance(&self) -> Matrix3<f64> {
         let c = self.nav.att_ecef_from_body.to_rotation_matrix().into_inner();
