@@ -55,8 +55,13 @@ pub fn taylor<const N: usize>(
     let right_t = SparseFactor::new(&fdt_t);
     let mut phi = SMatrix::<f64, N, N>::identity();
     // Products are written into these buffers, not returned by value (each is 1.8 kB for
-    // the INS: moving them was a tenth of the series' time).
-    let (mut t0, mut t1) = (SMatrix::<f64, N, N>::identity(), SMatrix::<f64, N, N>::zeros());
+    // the INS: moving them was a tenth of the series' time). The first term is FΔt itself:
+    // the product I·FΔt it replaces gave the same entries (each a single nonzero product
+    // x·1 plus exact zeros), except that an exact zero of FΔt may be −0 here where the
+    // product gave +0, and no later value can tell: Φ adds it to I (0 + −0 = +0), and every
+    // product's sums start at +0, which an added ±0 leaves +0. One sparse product fewer per
+    // block (2.8 k instructions for the INS, the ins_epoch bench).
+    let (mut t0, mut t1) = (fdt, SMatrix::<f64, N, N>::zeros());
     let (mut term, mut next) = (&mut t0, &mut t1);
     let mut x = SMatrix::<f64, N, N>::zeros();
     let mut a = w * dt_s;
@@ -66,9 +71,11 @@ pub fn taylor<const N: usize>(
     // that may not be, is transposed (always: testing W's symmetry costs more than that).
     let a1_t = a.transpose();
     for k in 1..=order {
-        right.right_of_into(term, next);
-        divide_exactly(next, k);
-        std::mem::swap(&mut term, &mut next);
+        if k > 1 {
+            right.right_of_into(term, next);
+            divide_exactly(next, k);
+            std::mem::swap(&mut term, &mut next);
+        }
         phi += &*term;
         if k < order {
             // x = (F A)ᵀ, so F A + (F A)ᵀ = xᵀ + x, element by element the same sum.
@@ -148,12 +155,12 @@ impl<'a, const N: usize> SparseFactor<'a, N> {
     fn new(m: &'a SMatrix<f64, N, N>) -> Self {
         const { assert!(N <= 256, "SparseFactor: row indices are stored as u8") };
         let (mut by_col, mut col_len) = ([[0; N]; N], [0; N]);
-        for j in 0..N {
+        for (j, col) in m.data.0.iter().enumerate() {
             let mut len = 0;
-            for k in 0..N {
+            for (k, &v) in col.iter().enumerate() {
                 // Listed without a branch: the pattern is irregular.
                 by_col[j][len] = k as u8;
-                len += usize::from(m[(k, j)] != 0.0);
+                len += usize::from(v != 0.0);
             }
             col_len[j] = len as u8;
         }
@@ -162,18 +169,22 @@ impl<'a, const N: usize> SparseFactor<'a, N> {
 
     /// C ← A M, each c_ij = Σ_k a_ik m_kj in ascending k.
     fn right_of_into(&self, a: &SMatrix<f64, N, N>, c: &mut SMatrix<f64, N, N>) {
-        let (a_s, m_s) = (a.as_slice(), self.m.as_slice());
-        for (j, c_j) in c.as_mut_slice().chunks_exact_mut(N).enumerate() {
+        // The columns as fixed-size arrays (nalgebra's column-major storage): the inner loop's
+        // length is the constant N, which the compiler unrolls and vectorizes whole; over a
+        // slice of run-time bounds it kept a loop with its counter and a scalar tail (2.5 k
+        // instructions a product for the INS, ins_epoch bench). Each element's sum is the same.
+        let (a_cols, m_cols) = (&a.data.0, &self.m.data.0);
+        for (j, c_j) in c.data.0.iter_mut().enumerate() {
             // The column is summed in a local array (kept in registers), not through memory.
             let mut sum = [0.0; N];
             for &k in &self.by_col[j][..usize::from(self.col_len[j])] {
                 let k = usize::from(k);
-                let v = m_s[k + j * N];
-                for (y, &x) in sum.iter_mut().zip(&a_s[k * N..(k + 1) * N]) {
+                let v = m_cols[j][k];
+                for (y, &x) in sum.iter_mut().zip(&a_cols[k]) {
                     *y += x * v;
                 }
             }
-            c_j.copy_from_slice(&sum);
+            *c_j = sum;
         }
     }
 
