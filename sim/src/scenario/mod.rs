@@ -332,11 +332,13 @@ impl Scenario {
     /// later: the route must last the scenario. (What needs the estimator's sections too,
     /// such as the analysed span after a fixed latency, is checked by the application.)
     pub fn cross_check(&self) -> Result<(), FieldError> {
-        if self.route.is_some() {
-            // Planning the route is cheap (no sampling): its length depends on the traffic
-            // draws, so the actual trajectory decides.
-            let traj = self.rover_trajectory().map_err(|e| route_field_error(e).prefixed("route"))?;
-            let covered_s = traj.duration_s();
+        if let Some(cfg) = &self.route {
+            // The route's length depends on the traffic draws, so the actual plan decides:
+            // the route `rover_trajectory` builds, from the same stream, without the parts
+            // that do not change its length.
+            let covered_s =
+                StreetTrajectory::planned_duration_s(self.time.start, cfg, &mut self.traffic_stream())
+                    .map_err(|e| route_field_error(e).prefixed("route"))?;
             if self.time.duration_s > covered_s + 1e-9 {
                 let min_s = self.route.as_ref().map_or(0.0, |r| r.values().min_duration_s);
                 return Err(FieldError::new(
@@ -399,11 +401,15 @@ impl Scenario {
     pub fn rover_trajectory(&self) -> Result<Box<dyn Trajectory>, RouteError> {
         match &self.route {
             Some(cfg) => {
-                let mut rng = crate::rng::stream(self.seed, "route/traffic");
-                Ok(Box::new(StreetTrajectory::new(self.time.start, cfg, &mut rng)?))
+                Ok(Box::new(StreetTrajectory::new(self.time.start, cfg, &mut self.traffic_stream())?))
             }
             None => Ok(Box::new(self.rover.trajectory(&self.time))),
         }
+    }
+
+    /// The route's traffic stream (the route is a pure function of its config and this).
+    fn traffic_stream(&self) -> rand_chacha::ChaCha8Rng {
+        crate::rng::stream(self.seed, "route/traffic")
     }
 }
 

@@ -134,6 +134,52 @@ impl StreetTrajectory {
     /// own stream, keyed by the next 32 bytes of `rng` after the plan: the traffic draws are
     /// those of the same route without it.
     pub fn new(start: GpsTime, cfg: &RouteConfig, rng: &mut impl Rng) -> Result<Self, RouteError> {
+        let mut traj = Self::planned(start, cfg, rng)?;
+        traj.fluctuations = vec![None; traj.prims.len()];
+        if traj.cfg.accel_noise_m_s2 > 0.0 {
+            let mut driver = rand_chacha::ChaCha8Rng::from_seed(rng.random());
+            let spectrum =
+                DriverSpectrum::draw(traj.cfg.accel_noise_m_s2, traj.cfg.accel_noise_period_s, &mut driver);
+            traj.fluctuations = traj
+                .prims
+                .iter()
+                .map(|p| {
+                    let cruise = p.dv_m_s == 0.0 && p.v0_m_s > 0.0;
+                    let mid_s_m = p.s0_m + 0.5 * p.v0_m_s * p.dur_s;
+                    (cruise && !traj.in_u_turn(mid_s_m))
+                        .then(|| spectrum.segment(p.dur_s, p.v0_m_s, traj.cfg.speed_limit_m_s, &mut driver))
+                        .flatten()
+                })
+                .collect();
+            traj.breakpoints_s = traj.compute_breakpoints();
+        }
+        traj.hold_states = traj
+            .prims
+            .iter()
+            .map(|p| {
+                let holds = p.v0_m_s == 0.0 && p.dv_m_s == 0.0;
+                holds.then(|| traj.state_from_longitudinal(p.eval(0.0), start))
+            })
+            .collect();
+        Ok(traj)
+    }
+
+    /// How long the route [`StreetTrajectory::new`] builds from the same (config, rng state)
+    /// drives, s, from its plan alone: the driver's speed fluctuation keeps the plan's times
+    /// and places, so the fluctuation (drawing its segments was ~12 M instructions, 0.3 % of
+    /// a default `dgnss run`) is not made. The same errors as `new`, which fails only in the
+    /// plan.
+    pub fn planned_duration_s(
+        start: GpsTime,
+        cfg: &RouteConfig,
+        rng: &mut impl Rng,
+    ) -> Result<f64, RouteError> {
+        Ok(Self::planned(start, cfg, rng)?.duration_s)
+    }
+
+    /// The route's plan (sections, primitives, stops), without the driver's fluctuation and
+    /// the held states.
+    fn planned(start: GpsTime, cfg: &RouteConfig, rng: &mut impl Rng) -> Result<Self, RouteError> {
         let c = cfg.values().clone();
         let origin = cfg.start();
         let c_e_n0 = origin.rot_ned_from_ecef().transpose();
@@ -190,32 +236,6 @@ impl StreetTrajectory {
             cfg: c,
         };
         traj.plan(rng)?;
-        traj.fluctuations = vec![None; traj.prims.len()];
-        if traj.cfg.accel_noise_m_s2 > 0.0 {
-            let mut driver = rand_chacha::ChaCha8Rng::from_seed(rng.random());
-            let spectrum =
-                DriverSpectrum::draw(traj.cfg.accel_noise_m_s2, traj.cfg.accel_noise_period_s, &mut driver);
-            traj.fluctuations = traj
-                .prims
-                .iter()
-                .map(|p| {
-                    let cruise = p.dv_m_s == 0.0 && p.v0_m_s > 0.0;
-                    let mid_s_m = p.s0_m + 0.5 * p.v0_m_s * p.dur_s;
-                    (cruise && !traj.in_u_turn(mid_s_m))
-                        .then(|| spectrum.segment(p.dur_s, p.v0_m_s, traj.cfg.speed_limit_m_s, &mut driver))
-                        .flatten()
-                })
-                .collect();
-            traj.breakpoints_s = traj.compute_breakpoints();
-        }
-        traj.hold_states = traj
-            .prims
-            .iter()
-            .map(|p| {
-                let holds = p.v0_m_s == 0.0 && p.dv_m_s == 0.0;
-                holds.then(|| traj.state_from_longitudinal(p.eval(0.0), start))
-            })
-            .collect();
         Ok(traj)
     }
 
@@ -576,6 +596,28 @@ mod tests {
         let cfg = RouteConfig::try_from(raw).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         StreetTrajectory::new(GpsTime::from_week_tow(2000, 0.0), &cfg, &mut rng).unwrap()
+    }
+
+    /// The plan's length is the built route's, bit for bit, with and without the driver's
+    /// fluctuation.
+    #[test]
+    fn planned_duration_is_the_routes() {
+        let start = GpsTime::from_week_tow(2000, 0.0);
+        for seed in [1, 3, 11, 20190613] {
+            for accel_noise_m_s2 in [0.0, 0.3] {
+                let raw = RouteConfigRaw { accel_noise_m_s2, ..RouteConfigRaw::default() };
+                let cfg = RouteConfig::try_from(raw).unwrap();
+                let built = StreetTrajectory::new(start, &cfg, &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+                let planned =
+                    StreetTrajectory::planned_duration_s(start, &cfg, &mut ChaCha8Rng::seed_from_u64(seed))
+                        .unwrap();
+                assert_eq!(
+                    planned.to_bits(),
+                    built.duration_s().to_bits(),
+                    "seed {seed}, noise {accel_noise_m_s2}"
+                );
+            }
+        }
     }
 
     #[test]
