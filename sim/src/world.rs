@@ -448,7 +448,8 @@ fn true_state_full(
 pub struct World {
     cfg: WorldConfig,
     store: EphemerisStore,
-    trajectory: Box<dyn Trajectory>,
+    /// Shared: the rover's IMU record may be made along it while the world runs.
+    trajectory: std::sync::Arc<dyn Trajectory>,
     orbit: OrbitClockTruth,
     iono: IonoTruth,
     tropo: TropoTruth,
@@ -520,7 +521,7 @@ impl World {
             tropo_rng: stream(seed, "tropo"),
             cfg,
             store,
-            trajectory,
+            trajectory: trajectory.into(),
             orbit,
             iono,
             tropo,
@@ -549,6 +550,12 @@ impl World {
     /// from it): what an IMU on the car senses, so its record matches the world's motion.
     pub fn rover_trajectory(&self) -> &dyn Trajectory {
         &*self.trajectory
+    }
+
+    /// [`World::rover_trajectory`] as a shared handle, for a consumer that outlives this
+    /// borrow of the world (the IMU record made on another thread while the world runs).
+    pub fn shared_rover_trajectory(&self) -> std::sync::Arc<dyn Trajectory> {
+        std::sync::Arc::clone(&self.trajectory)
     }
 
     /// The broadcast Klobuchar parameters receivers decode.

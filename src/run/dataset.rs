@@ -203,9 +203,20 @@ fn prepare_world(
 ) -> Result<Prepared, RunError> {
     // A sky without a fix anywhere would only end in "no epochs to summarize": name the mask.
     sc.check_visibility(world.ephemerides()).map_err(RunError::Visibility)?;
-    let imu = rover_imu(sc, world.rover_trajectory())?;
-    let dataset = Dataset::simulate_publishing(world, sc.corrections().clone(), only)?;
-    Ok(Prepared { scenario: sc.clone(), dataset, imu })
+    // The IMU record (its own stream, along the world's trajectory) and the world with its
+    // base station share nothing but the trajectory, and each is about half the simulation:
+    // the record is made on a thread of its own while the world runs (as `process` runs its
+    // stages), the same data, since each draws only from its own streams.
+    let traj = world.shared_rover_trajectory();
+    let corrections = sc.corrections().clone();
+    let (imu, dataset) = std::thread::scope(|scope| {
+        let imu = scope.spawn(|| rover_imu(sc, &*traj));
+        let dataset = Dataset::simulate_publishing(world, corrections, only);
+        (imu.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)), dataset)
+    });
+    // The IMU's error first, as when the record was made before the world ran.
+    let imu = imu?;
+    Ok(Prepared { scenario: sc.clone(), dataset: dataset?, imu })
 }
 
 /// The rover's measured IMU record along `traj` (the IMU-point trajectory), from the
