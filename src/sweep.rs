@@ -314,6 +314,13 @@ pub struct RunOptions {
 /// Run the jobs of `shard` that have no result yet, in parallel, writing each result as it
 /// completes. Returns how many jobs were run now (the rest were already done or belong to
 /// other shards).
+///
+/// The run files are written (each atomically, with its fsync) by a thread of their own as
+/// the jobs hand them over: an fsync waits 1–15 ms for the disk, and a job thread that waited
+/// for its own left a core idle meanwhile (1602 fsyncs in `sweep-latency --step 1`, ≈ 3 s of
+/// its 2-core wall time). The files and their bytes are those of a job-by-job write; a write
+/// error stops the sweep (the jobs still running finish, and their results are not written),
+/// and takes precedence over a job's error, as when it ended the sweep at once.
 pub fn run_jobs<J, R, F>(
     dir: &Path,
     manifest: &Manifest,
@@ -333,15 +340,34 @@ where
         .filter(|&i| read_run::<R>(&run_file(dir, i)).is_err())
         .collect();
     let bar = progress_bar(todo.len() as u64, opts.quiet, &manifest.command);
-    todo.par_iter().try_for_each(|&i| -> Result<(), SweepError> {
-        let r = job_fn(i, &jobs[i]).map_err(|message| SweepError::Job { job: i, message })?;
-        let v = serde_json::to_value(&r).map_err(|e| SweepError::Job { job: i, message: e.to_string() })?;
-        check_figures(&v).map_err(|e| SweepError::Job { job: i, message: format!("result: {e}") })?;
-        let bytes = serde_json::to_vec(&r).map_err(|e| SweepError::Job { job: i, message: e.to_string() })?;
-        write_atomic(&run_file(dir, i), &bytes)?;
-        bar.inc(1);
-        Ok(())
-    })?;
+    let (to_writer, written) = std::sync::mpsc::channel::<(usize, Vec<u8>)>();
+    let (computed, wrote) = std::thread::scope(|scope| {
+        let bar = &bar;
+        let writer = scope.spawn(move || -> Result<(), SweepError> {
+            for (i, bytes) in written {
+                write_atomic(&run_file(dir, i), &bytes)?;
+                bar.inc(1);
+            }
+            Ok(())
+        });
+        let computed =
+            todo.par_iter().try_for_each_with(to_writer, |to_writer, &i| -> Result<(), SweepError> {
+                let r = job_fn(i, &jobs[i]).map_err(|message| SweepError::Job { job: i, message })?;
+                let v = serde_json::to_value(&r)
+                    .map_err(|e| SweepError::Job { job: i, message: e.to_string() })?;
+                check_figures(&v).map_err(|e| SweepError::Job { job: i, message: format!("result: {e}") })?;
+                let bytes =
+                    serde_json::to_vec(&r).map_err(|e| SweepError::Job { job: i, message: e.to_string() })?;
+                // The writer hangs up only after a write error, which it returns below.
+                to_writer
+                    .send((i, bytes))
+                    .map_err(|_| SweepError::Job { job: i, message: "run file not written".into() })
+            });
+        // Every sender is dropped with the parallel loop: the writer drains what it was given.
+        (computed, writer.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
+    });
+    wrote?;
+    computed?;
     bar.finish_and_clear();
     Ok(todo.len())
 }
