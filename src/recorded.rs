@@ -657,13 +657,13 @@ pub fn score_fixes(
     truth: &crate::truth::Truth,
     start: GpsTime,
 ) -> Vec<crate::run::EpochRecord> {
-    let mut origin = None;
+    let mut scorer = None;
     fixes
         .iter()
         .filter_map(|f| {
             let tr = truth.at(f.t)?;
-            let o = *origin.get_or_insert_with(|| tr.pos_m.to_geodetic());
-            Some(crate::run::score(f, &tr, &o, f.t.seconds_since(start)))
+            let scorer = scorer.get_or_insert_with(|| crate::run::Scorer::new(&tr.pos_m.to_geodetic()));
+            Some(scorer.at(&tr).score(f, f.t.seconds_since(start)))
         })
         .collect()
 }

@@ -40,7 +40,7 @@ mod spec;
 
 pub use dataset::{prepare, prepare_in, prepare_publishing, BasePublisher, Dataset, Prepared, Published};
 pub use filters::{filters, run_filters, run_filters_with_fixes, FilterOptions};
-pub use records::{score, AntennaTruth, EpochRecord, Fix, RunRecords};
+pub use records::{score, AntennaTruth, EpochRecord, Fix, RunRecords, ScoredTruth, Scorer};
 pub use replay::{
     replay, run_rover, run_rover_with, ReplayOptions, ReplaySetup, Replayed, RoverBack, RoverFront,
     RoverInput,

@@ -3,7 +3,7 @@
 //! filter processes it, and each solution is scored against the truth where there is one.
 
 use super::dataset::klobuchar_model;
-use super::{score, AntennaTruth, Dataset, EpochRecord, Fix, RunError, RunRecords, RunSpec};
+use super::{AntennaTruth, Dataset, EpochRecord, Fix, RunError, RunRecords, RunSpec, Scorer};
 use estimator::models::atmosphere::KlobucharParams;
 use estimator::models::ephemeris::{BroadcastEphemeris, EphemerisStore};
 use estimator::navigation::corrections::{
@@ -11,7 +11,7 @@ use estimator::navigation::corrections::{
 };
 use estimator::navigation::double_difference::GnssEpoch;
 use estimator::navigation::filter::{FilterError, RoverFilter};
-use estimator::types::frames::{Ecef, Geodetic};
+use estimator::types::frames::Ecef;
 use estimator::types::observation::ObservationEpoch;
 use estimator::types::time::GpsTime;
 use sim::channel::Channel;
@@ -186,7 +186,8 @@ impl<'s> RoverFront<'s> {
 pub struct RoverBack {
     start: GpsTime,
     options: ReplayOptions,
-    origin: Option<Geodetic>,
+    /// Scores against the first epoch's truth.
+    scorer: Option<Scorer>,
     records: Vec<Vec<EpochRecord>>,
     fixes: Vec<Vec<Fix>>,
     skipped: Vec<usize>,
@@ -198,7 +199,7 @@ impl RoverBack {
         Self {
             start,
             options,
-            origin: None,
+            scorer: None,
             records: vec![Vec::new(); n_filters],
             fixes: vec![Vec::new(); n_filters],
             skipped: vec![0; n_filters],
@@ -214,10 +215,11 @@ impl RoverBack {
         truth: Option<AntennaTruth>,
         gnss: &GnssEpoch,
     ) -> Result<(), RunError> {
-        if self.origin.is_none() {
-            self.origin = truth.map(|tr| tr.pos_m.to_geodetic());
+        if self.scorer.is_none() {
+            self.scorer = truth.map(|tr| Scorer::new(&tr.pos_m.to_geodetic()));
         }
         let t_s = t.seconds_since(self.start);
+        let scored_truth = truth.zip(self.scorer.as_ref()).map(|(tr, scorer)| scorer.at(&tr));
         for (f, filter) in filters.iter_mut().enumerate() {
             match filter.process_gnss(gnss) {
                 Ok(sol) => {
@@ -233,8 +235,8 @@ impl RoverBack {
                         nis: sol.nis.map(|n| (n, sol.innovations.len())),
                         reinit: sol.reinit.is_some(),
                     };
-                    if let (Some(truth), Some(origin)) = (truth, self.origin.as_ref()) {
-                        self.records[f].push(score(&fix, &truth, origin, t_s));
+                    if let Some(truth) = &scored_truth {
+                        self.records[f].push(truth.score(&fix, t_s));
                     }
                     if self.options.keep_fixes {
                         self.fixes[f].push(fix);
