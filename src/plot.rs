@@ -112,6 +112,9 @@ pub struct Series {
     pub bars: Vec<f64>,
 }
 
+/// An axis range (start, end).
+type Range = (f64, f64);
+
 /// A line chart with axis labels (units in the label text) and a legend.
 #[derive(Debug, Clone, Default)]
 pub struct LineChart {
@@ -159,14 +162,12 @@ impl LineChart {
     pub fn render(&self, path: &Path) -> Result<(), PlotError> {
         init_fonts();
         let (xs, ys) = self.axes(&path.display().to_string())?;
-        let r =
-            produce_atomic(path, |tmp| render_png(tmp, path, SIZE, |root| self.draw(root, path, xs, ys)))?;
-        r
+        produce_atomic(path, |tmp| render_png(tmp, path, SIZE, |root| self.draw(root, path, xs, ys)))?
     }
 
     /// The x and y axis ranges of the figure `name`: the data's, padded, and made equal in
     /// scale for an equal-aspect chart.
-    fn axes(&self, name: &str) -> Result<((f64, f64), (f64, f64)), PlotError> {
+    fn axes(&self, name: &str) -> Result<(Range, Range), PlotError> {
         let xs = self.series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
         let (mut x0, mut x1) = range_of(name, xs)?;
         let ys = self.series.iter().flat_map(|s| {
@@ -199,8 +200,8 @@ impl LineChart {
         &self,
         root: DrawingArea<BitMapBackend<'_>, Shift>,
         path: &Path,
-        (x0, x1): (f64, f64),
-        (y0, y1): (f64, f64),
+        (x0, x1): Range,
+        (y0, y1): Range,
     ) -> Result<(), PlotError> {
         root.fill(&WHITE).map_err(draw_err(path))?;
         let mut chart = ChartBuilder::on(&root)
@@ -297,10 +298,9 @@ impl Histogram {
     pub fn render(&self, path: &Path) -> Result<(), PlotError> {
         init_fonts();
         let bins = self.bins(&path.display().to_string())?;
-        let r = produce_atomic(path, |tmp| {
+        produce_atomic(path, |tmp| {
             render_png(tmp, path, (SIZE.0, bins.height), |root| self.draw(root, path, &bins))
-        })?;
-        r
+        })?
     }
 
     /// The bins of the figure `name`: each panel's share of its finite values per bin, %.

@@ -221,16 +221,16 @@ mod tests {
             estimator::analysis::consistency::nees(&e, &p).ok().map(f64::to_bits)
         };
         let mut failures = 0;
-        for k in 0..20_000 {
+        for k in 0..20_000i32 {
             let a = Matrix6::from_fn(|_, _| next());
             // Mostly positive definite (A Aᵀ + δI, scaled over decades), some indefinite.
-            let scale = 10f64.powi((k % 9) as i32 - 4);
+            let scale = 10f64.powi(k % 9 - 4);
             let p6 = if k % 5 == 4 {
                 (a + a.transpose()) * scale
             } else {
                 (a * a.transpose()) * scale + Matrix6::identity() * 1e-9
             };
-            let e6 = Vector6::from_fn(|_, _| next() * 10f64.powi((k % 7) as i32 - 3));
+            let e6 = Vector6::from_fn(|_, _| next() * 10f64.powi(k % 7 - 3));
             let got6 = nees_fixed(&e6, &p6).map(f64::to_bits);
             assert_eq!(got6, dynamic(e6.as_slice(), p6.as_slice()), "6 dof, case {k}");
             let p3 = p6.fixed_view::<3, 3>(0, 0).into_owned();
