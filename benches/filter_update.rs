@@ -5,7 +5,10 @@
 //! - `pva_update/<kernel>/n`: S = H P Hᵀ + R, Cholesky, K = P Hᵀ S⁻¹ (solve), δx, Joseph
 //!   form — the PVA measurement update vs number of satellites.
 //! - `pva_epoch/nalgebra_dyn/n`: one full `PvaFilter::process_gnss` (DD formation,
-//!   prediction, update with screening, health check) on a synthetic epoch of m satellites.
+//!   prediction, update with screening, health check) on a synthetic epoch of m satellites,
+//!   the rover standing (the standstill test holds it: the standing path).
+//! - `pva_epoch/nalgebra_dyn_moving/n` (m = 5, 8, 12): the same with the rover driving a
+//!   circle at 15 m/s (the moving path: the two-mode weights, no hold).
 //!
 //! GNSS/INS sizes n = 15 + m, m ∈ {5, 8, 10, 12} (the INS error state, same DD rows):
 //! - `ins_predict/<kernel>/n`, `ins_update/<kernel>/n`: the same two kernels.
@@ -527,7 +530,28 @@ fn bench_accumulate(c: &mut Criterion) {
 
 /// A synthetic epoch of `m` satellites spread in azimuth/elevation around a static rover.
 fn epoch(m: usize, t: GpsTime, rx: &Geodetic) -> GnssEpoch {
+    moving_epoch(m, t, rx, (Ecef::new(0.0, 0.0, 0.0), Ecef::new(0.0, 0.0, 0.0)))
+}
+
+/// Radius, m, and speed, m/s, of the moving rover's circle ([`circling`]): 0.75 m/s² of
+/// centripetal acceleration, a lap in about two minutes, far from standing.
+const CIRCLE_RADIUS_M: f64 = 300.0;
+const CIRCLE_SPEED_M_S: f64 = 15.0;
+
+/// ECEF offset from `centre` and velocity of a rover driving the circle at `t_s`.
+fn circling(centre: &Geodetic, t_s: f64) -> (Ecef, Ecef) {
+    let w = CIRCLE_SPEED_M_S / CIRCLE_RADIUS_M;
+    let (s, c) = (w * t_s).sin_cos();
+    let off = centre.ecef_from_ned_vector(&Ned::new(CIRCLE_RADIUS_M * c, CIRCLE_RADIUS_M * s, 0.0));
+    let vel = centre.ecef_from_ned_vector(&Ned::new(-CIRCLE_SPEED_M_S * s, CIRCLE_SPEED_M_S * c, 0.0));
+    (off, vel)
+}
+
+/// The epoch of [`epoch`]'s satellites (placed around `rx`) seen by a rover at `rx` + the
+/// ECEF offset `rover.0` moving with velocity `rover.1`.
+fn moving_epoch(m: usize, t: GpsTime, rx: &Geodetic, rover: (Ecef, Ecef)) -> GnssEpoch {
     let rx_e = rx.to_ecef();
+    let (off, v_rx) = rover;
     let meas = (0..m)
         .map(|i| {
             let az = (i as f64) * std::f64::consts::TAU / m as f64;
@@ -537,11 +561,12 @@ fn epoch(m: usize, t: GpsTime, rx: &Geodetic) -> GnssEpoch {
             let u = rx.ecef_from_ned_vector(&Ned::new(az.cos() * el.cos(), az.sin() * el.cos(), -el.sin()));
             let sp = Ecef(rx_e.0 + u.0 * 21_000e3);
             let sv = Ecef::new(1000.0, -2000.0 + i as f64 * 300.0, 800.0);
-            let los = (rx_e.0 - sp.0).normalize();
+            let pos = rx_e.0 + off.0;
+            let los = (pos - sp.0).normalize();
             CompensatedMeasurement {
                 sat: SatId::gps(i as u8 + 1).unwrap(),
-                pseudorange_m: (rx_e.0 - sp.0).norm() + 100.0,
-                range_rate_m_s: Some(-los.dot(&sv.0)),
+                pseudorange_m: (pos - sp.0).norm() + 100.0,
+                range_rate_m_s: Some(los.dot(&(v_rx.0 - sv.0))),
                 sat_pos_m: sp,
                 sat_vel_m_s: sv,
                 el_rad: el,
@@ -574,6 +599,38 @@ fn bench_epoch(c: &mut Criterion) {
                 || {
                     k += 1;
                     epoch(m, t0.add_seconds(k as f64), &rx)
+                },
+                |e| black_box(f.process_gnss(&e).expect("PVA epoch")),
+                criterion::BatchSize::SmallInput,
+            )
+        });
+    }
+    // The epochs above stand still: the standstill test holds them (`hold_still`'s
+    // constraint update) and the two-mode weights never run. A car driving a circle takes
+    // the moving path instead: the three Doppler S and the leave-one-out likelihoods.
+    for m in [5, 8, 12] {
+        let mut f = PvaFilter::new(PvaConfig::default()).unwrap();
+        let t0 = GpsTime::from_week_tow(2100, 1000.0);
+        let at = |k: usize| moving_epoch(m, t0.add_seconds(k as f64), &rx, circling(&rx, k as f64));
+        let mut k = 0;
+        while !f.is_initialized() && k < 20 {
+            let _ = f.process_gnss(&at(k));
+            k += 1;
+        }
+        assert!(f.is_initialized(), "PVA filter not initialized on the moving {m}-satellite epochs");
+        // Past the start's transient, and check the epochs are what they claim to be.
+        for _ in 0..30 {
+            let s = f.process_gnss(&at(k)).expect("PVA epoch");
+            k += 1;
+            assert!(s.counts.used() > 0, "moving epoch not used");
+        }
+        let speed = f.vel_m_s().0.norm();
+        assert!((speed - CIRCLE_SPEED_M_S).abs() < 1.0, "moving PVA at {speed} m/s");
+        g.bench_with_input(BenchmarkId::new("nalgebra_dyn_moving", 9 + m), &m, |b, _| {
+            b.iter_batched(
+                || {
+                    k += 1;
+                    at(k)
                 },
                 |e| black_box(f.process_gnss(&e).expect("PVA epoch")),
                 criterion::BatchSize::SmallInput,
