@@ -1061,6 +1061,8 @@ struct DopplerRows {
     ends: Vec<usize>,
     /// The columns with a nonzero term in some row, ascending.
     cols: Vec<usize>,
+    /// Each term's column's index in `cols`.
+    term_pos: Vec<usize>,
     used: Vec<bool>,
     rd: DMatrix<f64>,
     dz: DVector<f64>,
@@ -1089,6 +1091,9 @@ impl DopplerRows {
         self.terms.iter().for_each(|&(c, _)| self.used[c] = true);
         self.cols.clear();
         self.cols.extend((0..n).filter(|&c| self.used[c]));
+        let cols = &self.cols;
+        self.term_pos.clear();
+        self.term_pos.extend(self.terms.iter().map(|&(c, _)| cols.binary_search(&c).unwrap_or_default()));
         if self.rd.shape() != (k, k) {
             self.rd = DMatrix::zeros(k, k);
         }
@@ -1139,16 +1144,17 @@ impl DopplerRows {
                 pht[ci + a * c] = v;
             }
         }
-        let pos = |col: usize| self.cols.binary_search(&col).unwrap_or_default();
         if s.shape() != (k, k) {
             *s = DMatrix::zeros(k, k);
         }
         for b in 0..k {
-            let terms = self.row(b);
+            let start = if b == 0 { 0 } else { self.ends[b - 1] };
+            let terms = &self.terms[start..self.ends[b]];
+            let pos = &self.term_pos[start..self.ends[b]];
             for a in 0..k {
                 let mut v = 0.0;
-                for &(col, h) in terms {
-                    v += pht[pos(col) + a * c] * h;
+                for (&(_, h), &ci) in terms.iter().zip(pos) {
+                    v += pht[ci + a * c] * h;
                 }
                 s[(a, b)] = v + self.rd[(a, b)];
             }

@@ -24,6 +24,40 @@ use crate::navigation::outlier::{NpTest, Screening};
 use crate::types::sat::SatId;
 use nalgebra::{DMatrix, DVector};
 
+/// A kernel compiled twice, for baseline x86-64 (SSE2: two f64 lanes) and with AVX2 enabled
+/// (four lanes), the second chosen at run time where the CPU has it
+/// (`is_x86_feature_detected!`, one cached load): the project's binaries stay portable to any
+/// x86-64 (no global `target-cpu`). AVX2 alone does not enable FMA, and Rust never contracts
+/// a multiply and an add into one, so both versions do the same IEEE operations on every
+/// element and give the same bits; only the number of elements per instruction differs
+/// (BENCHMARKS.md, session 17: the filters' kernels ran at about six instructions per
+/// multiply-add on SSE2). The body must be safe code; the kernels' bit-for-bit tests run
+/// the AVX2 version on an AVX2 machine against nalgebra's baseline build.
+macro_rules! dispatched_kernel {
+    ($(#[$attr:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
+        $(#[$attr])*
+        $vis fn $name($($arg: $ty),*) $(-> $ret)? {
+            #[inline(always)]
+            fn body($($arg: $ty),*) $(-> $ret)? $body
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx2")]
+                fn wide($($arg: $ty),*) $(-> $ret)? {
+                    body($($arg),*)
+                }
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: `wide` is safe code compiled with AVX2 enabled; the CPU was
+                    // just found to have AVX2, which is all that calling it requires.
+                    #[allow(unsafe_code)]
+                    let out = unsafe { wide($($arg),*) };
+                    return out;
+                }
+            }
+            body($($arg),*)
+        }
+    };
+}
+
 /// What a measurement row is (for reporting and for the outlier statistics).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct RowLabel {
@@ -119,6 +153,13 @@ pub struct Workspace {
     /// The nonzero terms of H and each row's end in them ([`sparse_rows_times`]).
     terms: Vec<(usize, f64)>,
     ends: Vec<usize>,
+    /// [`update_constraint`]'s selected columns, P Hᵀ and S.
+    con_cols: Vec<usize>,
+    con_pht: DMatrix<f64>,
+    con_s: DMatrix<f64>,
+    /// (P Hᵀ)ᵀ and one row of S ([`sparse_rows_times`]).
+    xt: Vec<f64>,
+    row: Vec<f64>,
     /// S_ii of all rows, the accepted rows' indices and their columns of P Hᵀ.
     s_diag: Vec<f64>,
     idx: Vec<usize>,
@@ -133,6 +174,7 @@ fn fit(m: &mut DMatrix<f64>, r: usize, c: usize) {
     }
 }
 
+dispatched_kernel! {
 /// C ← α A B + β C, or α A Bᵀ + β C with `b_transposed`, on column-major matrices, for
 /// products with a sparse B (measurement Jacobians, DD covariances, transition matrices).
 /// Each element is accumulated in the order k = 0, 1, … with a separate multiply and add,
@@ -208,17 +250,24 @@ pub(crate) fn gemm(
         }
     }
 }
+}
 
 /// C ← R + H X for a sparse H (m × n) and a dense X (n × k), element by element from R's
 /// value, adding x h over H's nonzero terms in column order: the arithmetic of [`gemm`] with
 /// β = 1 on Cᵀ = Rᵀ + Xᵀ Hᵀ, bit for bit (`sparse_rows_times_equals_gemm_on_the_transpose`).
-/// `terms` receives H's nonzero (column, value) pairs, `ends` each row's end in them.
+/// `terms` receives H's nonzero (column, value) pairs, `ends` each row's end in them; `xt`
+/// receives Xᵀ and `row` one row of C: each row of C is summed over all its k elements at
+/// once, down the contiguous rows of Xᵀ (one vector operation per lane group and term instead
+/// of a gather per element), each element's terms still added in the same order.
 fn sparse_rows_times(
     c: &mut DMatrix<f64>,
     r: &DMatrix<f64>,
     h: &DMatrix<f64>,
     x: &DMatrix<f64>,
-    (terms, ends): (&mut Vec<(usize, f64)>, &mut Vec<usize>),
+    terms: &mut Vec<(usize, f64)>,
+    ends: &mut Vec<usize>,
+    xt: &mut Vec<f64>,
+    row: &mut Vec<f64>,
 ) {
     let (m, n) = h.shape();
     let k = x.ncols();
@@ -229,19 +278,52 @@ fn sparse_rows_times(
         terms.extend((0..n).filter(|&col| h[(a, col)] != 0.0).map(|col| (col, h[(a, col)])));
         ends.push(terms.len());
     }
-    let xs = x.as_slice();
-    for b in 0..k {
-        let x_col = &xs[b * n..(b + 1) * n];
-        let mut start = 0;
-        for (a, &end) in ends.iter().enumerate() {
-            let mut v = r[(a, b)];
-            for &(col, hv) in &terms[start..end] {
-                v += x_col[col] * hv;
-            }
-            c[(a, b)] = v;
-            start = end;
+    transpose_into(x.as_slice(), n, k, xt);
+    row.clear();
+    row.resize(k, 0.0);
+    rows_times_kernel(c.as_mut_slice(), r.as_slice(), m, k, terms, ends, xt, row);
+}
+
+/// Xᵀ (k × n, column-major) of the n × k column-major `x`, into `xt`.
+fn transpose_into(x: &[f64], n: usize, k: usize, xt: &mut Vec<f64>) {
+    xt.clear();
+    xt.resize(n * k, 0.0);
+    for (b, col) in x.chunks_exact(n).enumerate().take(k) {
+        for (i, &v) in col.iter().enumerate() {
+            xt[b + i * k] = v;
         }
     }
+}
+
+dispatched_kernel! {
+/// The sums of [`sparse_rows_times`], row by row of C (m × k, column-major, as R).
+#[allow(clippy::too_many_arguments)]
+fn rows_times_kernel(
+    c: &mut [f64],
+    r: &[f64],
+    m: usize,
+    k: usize,
+    terms: &[(usize, f64)],
+    ends: &[usize],
+    xt: &[f64],
+    row: &mut [f64],
+) {
+    let mut start = 0;
+    for (a, &end) in ends.iter().enumerate().take(m) {
+        for (b, v) in row.iter_mut().enumerate() {
+            *v = r[a + b * m];
+        }
+        for &(col, hv) in &terms[start..end] {
+            for (v, &x) in row.iter_mut().zip(&xt[col * k..(col + 1) * k]) {
+                *v += x * hv;
+            }
+        }
+        for (b, &v) in row.iter().enumerate() {
+            c[a + b * m] = v;
+        }
+        start = end;
+    }
+}
 }
 
 /// Longest inner dimension for which [`gemm`] lists the nonzero terms on the stack.
@@ -318,7 +400,16 @@ pub fn update(
     // column order, the terms and order of `gemm` on the transposed product (Rᵀ + (P Hᵀ)ᵀ Hᵀ,
     // which put the sparse H on the right), without forming the transposes.
     let mut s_all = DMatrix::zeros(m, m);
-    sparse_rows_times(&mut s_all, &meas.r, &meas.h, &ws.pht, (&mut ws.terms, &mut ws.ends));
+    sparse_rows_times(
+        &mut s_all,
+        &meas.r,
+        &meas.h,
+        &ws.pht,
+        &mut ws.terms,
+        &mut ws.ends,
+        &mut ws.xt,
+        &mut ws.row,
+    );
     let sigma_all: Vec<f64> = (0..m).map(|i| s_all[(i, i)].max(0.0).sqrt()).collect();
     ws.s_diag.clear();
     ws.s_diag.extend((0..m).map(|i| s_all[(i, i)]));
@@ -436,6 +527,7 @@ fn whitened_gain_update(
     (dx, nis)
 }
 
+dispatched_kernel! {
 /// P ← P − W Wᵀ on and below the diagonal, column by column of P, four columns of W per
 /// pass (as [`joseph_lower`]), then the lower triangle mirrored to the upper.
 fn minus_outer_lower(p: &mut DMatrix<f64>, w: &DMatrix<f64>) {
@@ -467,7 +559,9 @@ fn minus_outer_lower(p: &mut DMatrix<f64>, w: &DMatrix<f64>) {
         }
     }
 }
+}
 
+dispatched_kernel! {
 /// P ← P − K (P Hᵀ)ᵀ + B Kᵀ (the expanded Joseph step, B = K S − P Hᵀ) on and below the
 /// diagonal, column by column of P (each term an axpy down the column's lower part), then
 /// the lower triangle mirrored to the upper: the result is symmetric by construction, at
@@ -515,6 +609,7 @@ fn joseph_lower(p: &mut DMatrix<f64>, k: &DMatrix<f64>, pht: &DMatrix<f64>, b: &
         }
     }
 }
+}
 
 /// Cholesky factorization L Lᵀ of the n × n column-major SPD matrix `a`, in place: the lower
 /// triangle becomes L, the strict upper triangle is left as it was. False where nalgebra's
@@ -527,6 +622,7 @@ pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
     cholesky_columns(a, n, 0).is_ok()
 }
 
+dispatched_kernel! {
 /// [`cholesky_in_place`] from column `from` on, the columns before it already holding the
 /// factor's (column j of the left-looking algorithm reads only columns < j and rows ≥ j,
 /// so a factor whose leading columns are known continues with the same operations). On a
@@ -576,7 +672,9 @@ pub(crate) fn cholesky_columns(a: &mut [f64], n: usize, from: usize) -> Result<(
     }
     Ok(())
 }
+}
 
+dispatched_kernel! {
 /// b ← L⁻¹ b for the lower-triangular factor `l` (n × n column-major, n = b's length):
 /// nalgebra's `solve_lower_triangular` column solve, operation for operation.
 pub(crate) fn solve_lower_in_place(l: &[f64], b: &mut [f64]) {
@@ -589,6 +687,7 @@ pub(crate) fn solve_lower_in_place(l: &[f64], b: &mut [f64]) {
             *y += neg * x;
         }
     }
+}
 }
 
 /// b ← L⁻ᵀ b: nalgebra's `ad_solve_lower_triangular` column solve (each unknown from the
@@ -616,6 +715,7 @@ pub(crate) fn solve_rows_in_place(l: &[f64], x: &mut [f64], n: usize, acc: &mut 
     backward_rows_in_place(l, x, n, k, acc);
 }
 
+dispatched_kernel! {
 /// X ← X L⁻ᵀ (each row xᵀ ← L⁻¹ xᵀ, [`solve_lower_in_place`]'s operations), all rows at once
 /// column by column of X: the first half of [`solve_rows_in_place`].
 fn forward_rows_in_place(l: &[f64], x: &mut [f64], n: usize) {
@@ -639,7 +739,9 @@ fn forward_rows_in_place(l: &[f64], x: &mut [f64], n: usize) {
         }
     }
 }
+}
 
+dispatched_kernel! {
 /// X ← X L⁻¹ (each row xᵀ ← L⁻ᵀ xᵀ, [`solve_lower_transposed_in_place`]'s operations): the
 /// second half of [`solve_rows_in_place`]; `acc` holds the partial sums.
 fn backward_rows_in_place(l: &[f64], x: &mut [f64], n: usize, k: usize, acc: &mut Vec<f64>) {
@@ -677,6 +779,7 @@ fn backward_rows_in_place(l: &[f64], x: &mut [f64], n: usize, k: usize, acc: &mu
             *v = (*v - r) / l[i + i * k];
         }
     }
+}
 }
 
 /// The dot product of two equal-length slices as nalgebra 0.34 sums a dynamic one
@@ -721,9 +824,55 @@ pub fn update_constraint(
             r.shape()
         )));
     }
-    let pht = &*p * h.transpose();
-    let s = h * &pht + r;
-    gain_and_joseph(p, dz, &s, &pht, ws)
+    let mut cols = std::mem::take(&mut ws.con_cols);
+    if !selected_columns(h, &mut cols) {
+        ws.con_cols = cols;
+        let pht = &*p * h.transpose();
+        let s = h * &pht + r;
+        return gain_and_joseph(p, dz, &s, &pht, ws);
+    }
+    // Each row of H picks one state with a unit coefficient (a zero-velocity or held
+    // acceleration row): P Hᵀ is those columns of P and H P Hᵀ those rows of them, exactly, as
+    // every other term of nalgebra's sums is an exact zero, so S = R + P_sel is nalgebra's
+    // value bit for bit, without its products' allocations and packing.
+    let (mut pht, mut s) = (std::mem::take(&mut ws.con_pht), std::mem::take(&mut ws.con_s));
+    fit(&mut pht, n, m);
+    fit(&mut s, m, m);
+    let ps = p.as_slice();
+    for (b, &cb) in cols.iter().enumerate() {
+        pht.column_mut(b).copy_from_slice(&ps[cb * n..(cb + 1) * n]);
+        for (a, &ca) in cols.iter().enumerate() {
+            s[(a, b)] = ps[ca + cb * n] + r[(a, b)];
+        }
+    }
+    let out = gain_and_joseph(p, dz, &s, &pht, ws);
+    (ws.con_pht, ws.con_s, ws.con_cols) = (pht, s, cols);
+    out
+}
+
+/// Whether every row of `h` has exactly one nonzero entry and it is 1 (the other entries
+/// exactly 0, all finite); `cols` receives each row's column.
+fn selected_columns(h: &DMatrix<f64>, cols: &mut Vec<usize>) -> bool {
+    let (m, n) = h.shape();
+    cols.clear();
+    for a in 0..m {
+        let mut found = None;
+        for c in 0..n {
+            let v = h[(a, c)];
+            if v == 0.0 {
+                continue;
+            }
+            if v != 1.0 || found.is_some() {
+                return false;
+            }
+            found = Some(c);
+        }
+        match found {
+            Some(c) => cols.push(c),
+            None => return false,
+        }
+    }
+    true
 }
 
 /// Sequential form of the update without screening: decorrelate the rows with the Cholesky
@@ -925,6 +1074,49 @@ mod tests {
         }
     }
 
+    proptest! {
+        /// A constraint whose rows each select one state (the PVA's held stand, the INS's
+        /// zero-velocity update) takes the columns of P instead of nalgebra's products: the
+        /// same δx, NIS and P bit for bit, in both covariance forms, on one workspace reused
+        /// across sizes.
+        #[test]
+        fn selection_constraint_equals_the_nalgebra_products_bit_for_bit(
+            v in proptest::collection::vec(-1.0f64..1.0, 16..40),
+            n in 6usize..24,
+            rows in 1usize..7,
+            whitened in proptest::bool::ANY,
+        ) {
+            let form = if whitened { CovarianceForm::WhitenedGain } else { CovarianceForm::ExpandedJoseph };
+            let mut ws = Workspace::with_form(form);
+            let mut ws_ref = Workspace::with_form(form);
+            for size in [n, n + 1, n] {
+                let p0 = spd(size, &v, 0.5);
+                let rows = rows.min(size);
+                let mut h = DMatrix::zeros(rows, size);
+                for a in 0..rows {
+                    h[(a, (3 * a + 1) % size)] = 1.0;
+                }
+                let r = DMatrix::from_fn(rows, rows, |a, b| if a == b { 1e-4 * (1.0 + v[a % v.len()].abs()) } else { 0.0 });
+                let dz = DVector::from_fn(rows, |a, _| v[(5 * a + 2) % v.len()]);
+                let mut p = p0.clone();
+                let got = update_constraint(&mut p, &dz, &h, &r, &mut ws);
+                let mut p_ref = p0.clone();
+                let pht = &p_ref * h.transpose();
+                let s = &h * &pht + &r;
+                let want = gain_and_joseph(&mut p_ref, &dz, &s, &pht, &mut ws_ref);
+                let bits = |m: &[f64]| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                match (got, want) {
+                    (Ok((dx, nis)), Ok((dx_ref, nis_ref))) => {
+                        prop_assert_eq!(bits(dx.as_slice()), bits(dx_ref.as_slice()));
+                        prop_assert_eq!(nis.to_bits(), nis_ref.to_bits());
+                        prop_assert_eq!(bits(p.as_slice()), bits(p_ref.as_slice()));
+                    }
+                    (got, want) => prop_assert_eq!(got.is_err(), want.is_err()),
+                }
+            }
+        }
+    }
+
     /// The workspace's check gives the allocating check's answer, on positive definite,
     /// indefinite, singular and non-finite matrices of changing sizes, after an update has
     /// used the same buffer, and keeps working after a refusal.
@@ -1063,7 +1255,7 @@ mod tests {
             gemm(&mut want, 1.0, &x.transpose(), &h, true, 1.0);
             let want = want.transpose();
             let mut got = DMatrix::zeros(m, k);
-            sparse_rows_times(&mut got, &r, &h, &x, (&mut Vec::new(), &mut Vec::new()));
+            sparse_rows_times(&mut got, &r, &h, &x, &mut Vec::new(), &mut Vec::new(), &mut Vec::new(), &mut Vec::new());
             let bits = |s: &DMatrix<f64>| s.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             prop_assert_eq!(bits(&got), bits(&want));
         }
