@@ -528,15 +528,50 @@ fn whitened_gain_update(
 }
 
 dispatched_kernel! {
-/// P ← P − W Wᵀ on and below the diagonal, column by column of P, four columns of W per
-/// pass (as [`joseph_lower`]), then the lower triangle mirrored to the upper.
+/// P ← P − W Wᵀ on and below the diagonal, four columns of W per pass (as [`joseph_lower`]),
+/// two columns of P per pass (j and j + 1: the rows below j + 1 share their loads of W),
+/// then the lower triangle mirrored to the upper. Every element's terms are those of one
+/// column at a time, in the same order (`minus_outer_lower_equals_the_column_by_column_loop_bit_for_bit`).
 fn minus_outer_lower(p: &mut DMatrix<f64>, w: &DMatrix<f64>) {
     let n = p.nrows();
     let rows = w.ncols();
     let ws = w.as_slice();
     let ps = p.as_mut_slice();
     let quads = rows / 4;
-    for j in 0..n {
+    let mut j = 0;
+    while j + 2 <= n {
+        let (left, right) = ps.split_at_mut((j + 1) * n);
+        let (head0, col0) = left[j * n + j..].split_at_mut(1);
+        let col1 = &mut right[j + 1..n];
+        let y00 = &mut head0[0];
+        for q in 0..quads {
+            let c = 4 * q;
+            let f0 = [0, 1, 2, 3].map(|d| -ws[j + (c + d) * n]);
+            let f1 = [0, 1, 2, 3].map(|d| -ws[j + 1 + (c + d) * n]);
+            let w_cols = [0, 1, 2, 3].map(|d| &ws[(c + d) * n + j..(c + d + 1) * n]);
+            *y00 += w_cols[0][0] * f0[0] + w_cols[1][0] * f0[1] + w_cols[2][0] * f0[2] + w_cols[3][0] * f0[3];
+            let below = w_cols[0][1..]
+                .iter()
+                .zip(&w_cols[1][1..])
+                .zip(&w_cols[2][1..])
+                .zip(&w_cols[3][1..]);
+            for ((y0, y1), (((&a, &b), &c2), &d)) in col0.iter_mut().zip(col1.iter_mut()).zip(below) {
+                *y0 += a * f0[0] + b * f0[1] + c2 * f0[2] + d * f0[3];
+                *y1 += a * f1[0] + b * f1[1] + c2 * f1[2] + d * f1[3];
+            }
+        }
+        for c in 4 * quads..rows {
+            let (f0, f1) = (-ws[j + c * n], -ws[j + 1 + c * n]);
+            let w_col = &ws[c * n + j..(c + 1) * n];
+            *y00 += w_col[0] * f0;
+            for ((y0, y1), &v) in col0.iter_mut().zip(col1.iter_mut()).zip(&w_col[1..]) {
+                *y0 += v * f0;
+                *y1 += v * f1;
+            }
+        }
+        j += 2;
+    }
+    if j < n {
         let col = &mut ps[j * n + j..(j + 1) * n];
         for q in 0..quads {
             let c = 4 * q;
@@ -1071,6 +1106,57 @@ mod tests {
             predict_covariance(&mut p, &phi, &q, &mut Workspace::default()).unwrap();
             prop_assert!((&p - &want).abs().max() < 1e-12 * want.abs().max().max(1.0));
             prop_assert!(is_positive_definite(&p));
+        }
+    }
+
+    /// [`minus_outer_lower`] as it was written, one column of P per pass: the reference of
+    /// the two-column passes.
+    fn minus_outer_lower_by_columns(p: &mut DMatrix<f64>, w: &DMatrix<f64>) {
+        let n = p.nrows();
+        let rows = w.ncols();
+        let ws = w.as_slice();
+        let ps = p.as_mut_slice();
+        let quads = rows / 4;
+        for j in 0..n {
+            let col = &mut ps[j * n + j..(j + 1) * n];
+            for q in 0..quads {
+                let c = 4 * q;
+                let f = [0, 1, 2, 3].map(|d| -ws[j + (c + d) * n]);
+                let w_cols = [0, 1, 2, 3].map(|d| &ws[(c + d) * n + j..(c + d + 1) * n]);
+                for (i, y) in col.iter_mut().enumerate() {
+                    *y += w_cols[0][i] * f[0] + w_cols[1][i] * f[1] + w_cols[2][i] * f[2] + w_cols[3][i] * f[3];
+                }
+            }
+            for c in 4 * quads..rows {
+                let f = -ws[j + c * n];
+                for (y, &v) in col.iter_mut().zip(&ws[c * n + j..(c + 1) * n]) {
+                    *y += v * f;
+                }
+            }
+        }
+        for j in 0..n {
+            for i in j + 1..n {
+                ps[j + i * n] = ps[i + j * n];
+            }
+        }
+    }
+
+    proptest! {
+        /// The two-column passes of P − W Wᵀ equal the one-column passes bit for bit, odd
+        /// and even sizes, every remainder of the four-wide W passes.
+        #[test]
+        fn minus_outer_lower_equals_the_column_by_column_loop_bit_for_bit(
+            v in proptest::collection::vec(-1.0f64..1.0, 16..60),
+            n in 1usize..26,
+            rows in 1usize..24,
+        ) {
+            let p0 = spd(n, &v, 0.5);
+            let w = DMatrix::from_fn(n, rows, |i, j| v[(7 * i + 3 * j + 1) % v.len()]);
+            let (mut got, mut want) = (p0.clone(), p0.clone());
+            minus_outer_lower(&mut got, &w);
+            minus_outer_lower_by_columns(&mut want, &w);
+            let bits = |m: &[f64]| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            prop_assert_eq!(bits(got.as_slice()), bits(want.as_slice()));
         }
     }
 
