@@ -256,6 +256,79 @@ pub fn single_epoch_position_fix(epoch: &GnssEpoch, opts: &LsqOptions) -> Result
     }
 }
 
+/// [`single_epoch_position_fix`] whose Gauss–Newton starts, where `opts` gives no initial
+/// position, from the closed-form solution of the same pseudoranges ([`bancroft_position`])
+/// instead of the Earth's centre: two iterations instead of about six, to the same converged
+/// least-squares fix (the iteration stops at a step under 0.1 mm, from either start, so the
+/// two fixes differ by rounding and by what that last step leaves: micrometres at most,
+/// `closed_form_start_converges_to_the_earth_centre_fix`). A pure function of the epoch and
+/// the options, as the lock monitors' shared fix must be
+/// ([`crate::navigation::filter::replay::shared_position_fix`]). Where the closed form has
+/// no solution (fewer than four satellites, a degenerate geometry), the Earth's centre.
+pub fn single_epoch_position_fix_closed_form_start(
+    epoch: &GnssEpoch,
+    opts: &LsqOptions,
+) -> Result<PointFix, LsqError> {
+    if opts.initial_pos_m.is_some() {
+        return single_epoch_position_fix(epoch, opts);
+    }
+    let start = bancroft_position(epoch, opts);
+    single_epoch_position_fix(epoch, &LsqOptions { initial_pos_m: start, ..*opts })
+}
+
+/// The receiver position solving the usable pseudoranges ρ_i = |s_i − r| + b in closed form
+/// (Bancroft, "An algebraic solution of the GPS equations", IEEE Trans. Aerospace and
+/// Electronic Systems 21(1), 1985): with a_i = (s_i, ρ_i), the Lorentz product
+/// ⟨x, y⟩ = x₁y₁ + x₂y₂ + x₃y₃ − x₄y₄ and y = (r, b), every row reads
+/// ⟨a_i, y⟩ = ⟨a_i, a_i⟩/2 + Λ with Λ = ⟨y, y⟩/2, so M y = u Λ + v by least squares over the
+/// rows (B u = 1, B v = α; M = diag(1, 1, 1, −1)) and Λ solves
+/// ⟨u, u⟩ Λ² + 2 (⟨u, v⟩ − 1) Λ + ⟨v, v⟩ = 0. Of the two roots, the position nearer the
+/// Earth's surface. Unweighted: a start for the Gauss–Newton, not the fix.
+fn bancroft_position(epoch: &GnssEpoch, opts: &LsqOptions) -> Option<Ecef> {
+    // One pass over the usable rows: the normal matrix BᵀB (lower triangle, column-major)
+    // and the right-hand sides Bᵀ1, Bᵀα; the two solves share its factor.
+    let mut normal = [0.0; 16];
+    let (mut u, mut v) = ([0.0; 4], [0.0; 4]);
+    let mut n = 0;
+    for m in usable(epoch, opts, &[]) {
+        let s = m.sat_pos_m.0;
+        let a = [s.x, s.y, s.z, m.pseudorange_m];
+        let alpha = 0.5 * (s.norm_squared() - a[3] * a[3]);
+        for j in 0..4 {
+            for i in j..4 {
+                normal[i + 4 * j] += a[i] * a[j];
+            }
+            u[j] += a[j];
+            v[j] += a[j] * alpha;
+        }
+        n += 1;
+    }
+    if n < 4 || !kalman::cholesky_in_place(&mut normal, 4) {
+        return None;
+    }
+    for b in [&mut u, &mut v] {
+        kalman::solve_lower_in_place(&normal, b);
+        kalman::solve_lower_transposed_in_place(&normal, b);
+    }
+    let lorentz = |x: &[f64; 4], y: &[f64; 4]| x[0] * y[0] + x[1] * y[1] + x[2] * y[2] - x[3] * y[3];
+    let (qa, qb, qc) = (lorentz(&u, &u), lorentz(&u, &v) - 1.0, lorentz(&v, &v));
+    let disc = qb * qb - qa * qc;
+    if !(disc >= 0.0) || qa == 0.0 {
+        return None;
+    }
+    let root = disc.sqrt();
+    // M y = u Λ + v: the position is its first three components.
+    let position = |lambda: f64| Vector3::new(u[0], u[1], u[2]) * lambda + Vector3::new(v[0], v[1], v[2]);
+    let from_surface = |r: &Vector3<f64>| (r.norm() - EARTH_RADIUS_M).abs();
+    let candidates = [(-qb + root) / qa, (-qb - root) / qa].map(position);
+    let best = if from_surface(&candidates[0]) <= from_surface(&candidates[1]) { candidates[0] } else { candidates[1] };
+    best.iter().all(|x| x.is_finite()).then_some(Ecef(best))
+}
+
+/// Mean Earth radius, m, for choosing between the closed form's two roots (the wrong one is
+/// thousands of kilometres off the surface).
+const EARTH_RADIUS_M: f64 = 6_371_000.0;
+
 /// `chi2_quantile(prob, dof)` (∞ where it is undefined), remembered per thread: the fix of
 /// every epoch tests with the same few (probability, degrees of freedom), and each quantile
 /// is a root search over the incomplete gamma function.
@@ -528,6 +601,47 @@ mod tests {
             rms_residual_m: rms,
             excluded: Vec::new(),
         })
+    }
+
+    proptest! {
+        /// From the closed-form start the Gauss–Newton reaches the Earth-centre start's fix:
+        /// the same satellites and exclusions, the position within a micrometre and the
+        /// clock within ten (each stops at a step under 0.1 mm, from metres and from 6 400 km
+        /// away), the covariance to rounding; the closed form itself within metres of the
+        /// fix (pseudorange errors of metres, outliers of tens, a clock of tens of km).
+        #[test]
+        fn closed_form_start_converges_to_the_earth_centre_fix(
+            errs in proptest::collection::vec(-5.0f64..5.0, 10),
+            n in 4usize..11,
+            clock_m in -5e4f64..5e4,
+            outlier_m in proptest::option::of(10.0f64..40.0),
+        ) {
+            let (mut epoch, _) = epoch_with_outliers(&[]);
+            epoch.meas.truncate(n);
+            for (m, e) in epoch.meas.iter_mut().zip(&errs) {
+                m.pseudorange_m += clock_m + e;
+            }
+            if let Some(o) = outlier_m {
+                epoch.meas[1].pseudorange_m += o;
+            }
+            let opts = LsqOptions::default();
+            let start = bancroft_position(&epoch, &opts);
+            let (got, want) =
+                (single_epoch_position_fix_closed_form_start(&epoch, &opts), single_epoch_position_fix(&epoch, &opts));
+            match (got, want) {
+                (Ok(a), Ok(b)) => {
+                    let start = start.expect("a closed form where the fix exists");
+                    prop_assert!((start.0 - b.pos_m.0).norm() < 200.0, "start {} m off", (start.0 - b.pos_m.0).norm());
+                    prop_assert!((a.pos_m.0 - b.pos_m.0).norm() < 1e-6, "{} m", (a.pos_m.0 - b.pos_m.0).norm());
+                    prop_assert!((a.clock_m - b.clock_m).abs() < 1e-5);
+                    prop_assert!((a.cov_pos_m2 - b.cov_pos_m2).abs().max() < 1e-9 * b.cov_pos_m2.abs().max());
+                    prop_assert!((a.rms_residual_m - b.rms_residual_m).abs() < 1e-6);
+                    prop_assert_eq!(a.sats_used, b.sats_used);
+                    prop_assert_eq!(a.excluded, b.excluded);
+                }
+                (a, b) => prop_assert_eq!(a.is_err(), b.is_err()),
+            }
+        }
     }
 
     proptest! {

@@ -14,7 +14,7 @@
 use super::ins::mechanization::ImuSample;
 use super::{FilterError, RoverFilter, Solution};
 use crate::navigation::double_difference::GnssEpoch;
-use crate::navigation::lsq::{single_epoch_position_fix, LsqError, LsqOptions, PointFix};
+use crate::navigation::lsq::{single_epoch_position_fix_closed_form_start, LsqError, LsqOptions, PointFix};
 use std::cell::RefCell;
 use std::sync::Arc;
 
@@ -70,7 +70,8 @@ impl<F: RoverFilter> RoverFilter for ImuReplay<F> {
     }
 }
 
-/// The lock monitors' single-epoch fix ([`single_epoch_position_fix`]), remembered per thread
+/// The lock monitors' single-epoch fix ([`single_epoch_position_fix_closed_form_start`]: the
+/// Gauss–Newton from the closed-form solution, not the Earth's centre), remembered per thread
 /// for the last (epoch, options): a pure function of the two, so every filter of one replay
 /// that asks for it with the same options — the INS of every γ of an outlier draw — gets the
 /// value the first one computed, bit for bit, instead of repeating the search over the
@@ -82,7 +83,7 @@ pub fn shared_position_fix(epoch: &GnssEpoch, opts: &LsqOptions) -> Result<Point
         if let Some(m) = last.as_ref().filter(|m| m.opts == *opts && m.epoch == *epoch) {
             return m.fix.clone();
         }
-        let fix = single_epoch_position_fix(epoch, opts);
+        let fix = single_epoch_position_fix_closed_form_start(epoch, opts);
         remember(&mut last, epoch, opts, &fix);
         fix
     })
@@ -100,7 +101,7 @@ pub struct EpochWithFix {
 impl EpochWithFix {
     /// `epoch` and its fix with `opts`; with `None`, no fix (the filters compute their own).
     pub fn new(epoch: GnssEpoch, opts: Option<LsqOptions>) -> Self {
-        let fix = opts.map(|o| (o, single_epoch_position_fix(&epoch, &o)));
+        let fix = opts.map(|o| (o, single_epoch_position_fix_closed_form_start(&epoch, &o)));
         Self { epoch, fix }
     }
 
@@ -188,7 +189,8 @@ mod tests {
     /// pseudorange) or of the options is computed afresh, not served from the memo.
     #[test]
     fn shared_fix_equals_the_direct_one_and_follows_epoch_and_options() {
-        let direct = |e: &GnssEpoch, o: &LsqOptions| format!("{:?}", single_epoch_position_fix(e, o));
+        let direct =
+            |e: &GnssEpoch, o: &LsqOptions| format!("{:?}", single_epoch_position_fix_closed_form_start(e, o));
         let shared = |e: &GnssEpoch, o: &LsqOptions| format!("{:?}", shared_position_fix(e, o));
         let opts = LsqOptions::default();
         let moved = LsqOptions { initial_pos_m: Some(Ecef::zeros()), extra_pr_sigma_m: 2.0, ..opts };
