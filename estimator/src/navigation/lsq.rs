@@ -313,7 +313,7 @@ fn bancroft_position(epoch: &GnssEpoch, opts: &LsqOptions) -> Option<Ecef> {
     let lorentz = |x: &[f64; 4], y: &[f64; 4]| x[0] * y[0] + x[1] * y[1] + x[2] * y[2] - x[3] * y[3];
     let (qa, qb, qc) = (lorentz(&u, &u), lorentz(&u, &v) - 1.0, lorentz(&v, &v));
     let disc = qb * qb - qa * qc;
-    if !(disc >= 0.0) || qa == 0.0 {
+    if disc.is_nan() || disc < 0.0 || qa == 0.0 {
         return None;
     }
     let root = disc.sqrt();
@@ -321,7 +321,11 @@ fn bancroft_position(epoch: &GnssEpoch, opts: &LsqOptions) -> Option<Ecef> {
     let position = |lambda: f64| Vector3::new(u[0], u[1], u[2]) * lambda + Vector3::new(v[0], v[1], v[2]);
     let from_surface = |r: &Vector3<f64>| (r.norm() - EARTH_RADIUS_M).abs();
     let candidates = [(-qb + root) / qa, (-qb - root) / qa].map(position);
-    let best = if from_surface(&candidates[0]) <= from_surface(&candidates[1]) { candidates[0] } else { candidates[1] };
+    let best = if from_surface(&candidates[0]) <= from_surface(&candidates[1]) {
+        candidates[0]
+    } else {
+        candidates[1]
+    };
     best.iter().all(|x| x.is_finite()).then_some(Ecef(best))
 }
 

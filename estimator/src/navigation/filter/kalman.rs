@@ -259,6 +259,7 @@ pub(crate) fn gemm(
 /// receives Xᵀ and `row` one row of C: each row of C is summed over all its k elements at
 /// once, down the contiguous rows of Xᵀ (one vector operation per lane group and term instead
 /// of a gather per element), each element's terms still added in the same order.
+#[allow(clippy::too_many_arguments)]
 fn sparse_rows_times(
     c: &mut DMatrix<f64>,
     r: &DMatrix<f64>,
@@ -1124,7 +1125,8 @@ mod tests {
                 let f = [0, 1, 2, 3].map(|d| -ws[j + (c + d) * n]);
                 let w_cols = [0, 1, 2, 3].map(|d| &ws[(c + d) * n + j..(c + d + 1) * n]);
                 for (i, y) in col.iter_mut().enumerate() {
-                    *y += w_cols[0][i] * f[0] + w_cols[1][i] * f[1] + w_cols[2][i] * f[2] + w_cols[3][i] * f[3];
+                    *y +=
+                        w_cols[0][i] * f[0] + w_cols[1][i] * f[1] + w_cols[2][i] * f[2] + w_cols[3][i] * f[3];
                 }
             }
             for c in 4 * quads..rows {

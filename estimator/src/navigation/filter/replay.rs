@@ -189,8 +189,9 @@ mod tests {
     /// pseudorange) or of the options is computed afresh, not served from the memo.
     #[test]
     fn shared_fix_equals_the_direct_one_and_follows_epoch_and_options() {
-        let direct =
-            |e: &GnssEpoch, o: &LsqOptions| format!("{:?}", single_epoch_position_fix_closed_form_start(e, o));
+        let direct = |e: &GnssEpoch, o: &LsqOptions| {
+            format!("{:?}", single_epoch_position_fix_closed_form_start(e, o))
+        };
         let shared = |e: &GnssEpoch, o: &LsqOptions| format!("{:?}", shared_position_fix(e, o));
         let opts = LsqOptions::default();
         let moved = LsqOptions { initial_pos_m: Some(Ecef::zeros()), extra_pr_sigma_m: 2.0, ..opts };
