@@ -277,7 +277,7 @@ fn rejection_mu(curve: &[(f64, f64)], clean: f64) -> Option<f64> {
 /// Seed §IX-C: the INS rejects outliers at a smaller μ than PVA for the same γ
 /// (seed: μ ≈ 5.4 m vs 14.4 m at γ = 5).
 #[test]
-#[ignore = "outlier sweep μ = 0..20 m, γ = 5, 2 trials (≈ 70 s release). Measured (main at 87d25f8): INS mean horizontal error stays within 23 % of its outlier-free 0.53 m for every μ (max 0.65 m at μ = 7), so its rejection μ is the grid's first point (1 m); PVA (outlier-free 0.43 m) has excursions to 0.92 m (μ = 8), 1.70 m (17), 2.20 m (18), rejection μ 19 m. Seed: 5.4 vs 14.4 m"]
+#[ignore = "outlier sweep μ = 0..20 m, γ = 5, 2 trials (≈ 6 s release). Fails since both filters reject outliers everywhere — measured (main at 8499145, session 17): outlier-free mean H PVA 0.495 m, INS 0.503 m; with outliers at most 1.12× (PVA 0.554 m at μ = 4) and 1.09× (INS 0.549 m at μ = 3), so both rejection μ are the grid's first point (1 m) and the INS is not earlier than the PVA. The seed's 5.4 vs 14.4 m gap came from a PVA that coasted at manoeuvres; the two-mode PVA, the windowed start consensus and the lock monitor (issue 14 items 2 and 4) closed it"]
 fn ins_rejects_outliers_at_smaller_mu_than_pva() {
     let s = setup(1, 800.0, ErrorSwitches::default(), ImuSpec::adis16360());
     let mus: Vec<f64> = (0..=20).map(|k| k as f64).collect();
@@ -300,7 +300,7 @@ fn ins_rejects_outliers_at_smaller_mu_than_pva() {
 /// Carlo runs (independent world, traffic and IMU seeds) at every epoch of 500–700 s, against
 /// the two-sided 95 % χ² band of the run average (`estimator::analysis::consistency`).
 #[test]
-#[ignore = "50 Monte Carlo runs of 700 s (≈ 3 min release). Fails on honest data, conservatively — measured (50 runs, epochs 500–700 s, main at 87d25f8): 9-dof NEES mean 4.25, 0% of epochs in the 95% band; position 1.58, velocity 0.92, attitude 1.58 (each dof 3): the filter's 1000 s Markov bias with q = 2σ²/T_B + K² over-bounds the simulator's 25 s bias instability, and its multipath/DD noise model over-bounds the simulated residuals"]
+#[ignore = "50 Monte Carlo runs of 700 s (≈ 7 s release on 2 cores). Fails on honest data, conservatively — measured (50 runs, epochs 500–700 s, main at 8499145, session 17): 9-dof NEES mean 4.09, 0% of epochs in the 95% band; position 1.57, velocity 0.94, attitude 1.50 (each dof 3): the filter's bias model (the ADIS16360 data sheet's in-run stability as a 1000 s Gauss–Markov, gyro rate random walk K = 0 since session 16) over-bounds the simulator's 25 s bias instability on this IMU-point test, and its multipath/DD noise model over-bounds the simulated residuals; the route rows of `properties::consistency` are the in-band checks"]
 fn nees_over_monte_carlo_runs() {
     use estimator::analysis::consistency::{nees, MonteCarloAverage};
     use nalgebra::DVector;
