@@ -32,12 +32,7 @@ fn bench(c: &mut Criterion) {
     let dir = std::env::temp_dir().join(format!("dgnss-bench-process-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     dgnss::world_output::write_run(World::from_scenario(&sc).expect("world"), &dir).expect("write files");
-    let files = RecordedFiles {
-        rover: dir.join("rover.obs"),
-        base: dir.join("base.obs"),
-        nav: vec![dir.join("brdc.nav")],
-        base_pos: None,
-    };
+    let files = RecordedFiles::simulated_in(&dir);
     let kind = CorrectionKind::LineFit;
     let load = || Recorded::load(&files, sc.corrections().clone(), Some(kind)).expect("load");
     let rec = load();

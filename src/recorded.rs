@@ -141,6 +141,19 @@ pub struct RecordedFiles {
     pub base_pos: Option<Ecef>,
 }
 
+impl RecordedFiles {
+    /// The RINEX 2 files [`crate::world_output::write_run`] (`dgnss simulate`) writes into
+    /// `dir`, the base position from the base header.
+    pub fn simulated_in(dir: &Path) -> Self {
+        Self {
+            rover: dir.join("rover.obs"),
+            base: dir.join("base.obs"),
+            nav: vec![dir.join("brdc.nav")],
+            base_pos: None,
+        }
+    }
+}
+
 /// Recorded inputs read and checked, before the base station runs: everything of a run
 /// but the base's publications.
 #[derive(Debug, Clone)]
@@ -745,12 +758,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("dgnss-process-threads-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         crate::world_output::write_run(sim::world::World::from_scenario(&sc).unwrap(), &dir).unwrap();
-        let files = RecordedFiles {
-            rover: dir.join("rover.obs"),
-            base: dir.join("base.obs"),
-            nav: vec![dir.join("brdc.nav")],
-            base_pos: None,
-        };
+        let files = RecordedFiles::simulated_in(&dir);
         let kind = CorrectionKind::LineFit;
         let pva = sc.filter().pva();
         let ahead = LsqOptions { require_consistent: false, initial_pos_m: None, ..pva.lsq };

@@ -1,10 +1,11 @@
 //! What a run keeps: each filter's solutions ([`Fix`]) and their comparison with the truth
 //! ([`EpochRecord`], seed eq. 39), per filter ([`RunRecords`]).
 
+use estimator::analysis::consistency::nees_fixed;
 use estimator::navigation::filter::MeasurementCounts;
 use estimator::types::frames::{Ecef, Geodetic};
 use estimator::types::time::GpsTime;
-use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
 /// One filter's result at one epoch, compared with truth (seed eq. 39: NED at the truth).
@@ -124,11 +125,11 @@ impl ScoredTruth<'_> {
         let p_pos = sol.cov_pos_vel.fixed_view::<3, 3>(0, 0).into_owned();
         let tr = &self.truth_ned_m;
         let es = self.scorer.c_ned_from_ecef_origin * (sol.pos_m.0 - self.scorer.origin_m);
-        let nees_pos = nees_fixed(&err_ecef, &p_pos);
+        let nees_pos = nees_fixed(&err_ecef, &p_pos).ok();
         let nees_pos_vel = self.truth.vel_m_s.and_then(|v| {
             let vel_err = v.0 - sol.vel_m_s.0;
             let pv_err = Vector6::new(err_ecef.x, err_ecef.y, err_ecef.z, vel_err.x, vel_err.y, vel_err.z);
-            nees_fixed(&pv_err, &sol.cov_pos_vel)
+            nees_fixed(&pv_err, &sol.cov_pos_vel).ok()
         });
         EpochRecord {
             t_s,
@@ -149,18 +150,6 @@ impl ScoredTruth<'_> {
             reinit: sol.reinit,
         }
     }
-}
-
-/// [`estimator::analysis::consistency::nees`] on fixed sizes: the same nalgebra Cholesky
-/// factor and triangular solve on the same numbers, so the same bits (test
-/// `fixed_size_nees_is_the_dynamic_one_bit_for_bit`), without the dynamic version's five
-/// heap allocations per call (scoring was ≈ 28 M instructions of a default `dgnss run`, and
-/// it runs at every epoch of every sweep job). `None` where the covariance is not positive
-/// definite, as the dynamic version's error.
-fn nees_fixed<const N: usize>(err: &SVector<f64, N>, p: &SMatrix<f64, N, N>) -> Option<f64> {
-    let chol = p.cholesky()?;
-    let y = chol.l().solve_lower_triangular(err)?;
-    Some(y.norm_squared())
 }
 
 /// The rover antenna's true state at an epoch (ECEF, m and m/s).
@@ -196,49 +185,4 @@ pub struct Fix {
     pub nis: Option<(f64, usize)>,
     /// Whether the filter re-initialized at this epoch.
     pub reinit: bool,
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Random symmetric matrices, positive definite or not, and random errors: the fixed-size
-    /// NEES is the dynamic one of `estimator::analysis::consistency`, bit for bit, and `None`
-    /// exactly where that one fails.
-    #[test]
-    fn fixed_size_nees_is_the_dynamic_one_bit_for_bit() {
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
-        let dynamic = |e: &[f64], p: &[f64]| {
-            let n = e.len();
-            let (e, p) =
-                (nalgebra::DVector::from_column_slice(e), nalgebra::DMatrix::from_column_slice(n, n, p));
-            estimator::analysis::consistency::nees(&e, &p).ok().map(f64::to_bits)
-        };
-        let mut failures = 0;
-        for k in 0..20_000i32 {
-            let a = Matrix6::from_fn(|_, _| next());
-            // Mostly positive definite (A Aᵀ + δI, scaled over decades), some indefinite.
-            let scale = 10f64.powi(k % 9 - 4);
-            let p6 = if k % 5 == 4 {
-                (a + a.transpose()) * scale
-            } else {
-                (a * a.transpose()) * scale + Matrix6::identity() * 1e-9
-            };
-            let e6 = Vector6::from_fn(|_, _| next() * 10f64.powi(k % 7 - 3));
-            let got6 = nees_fixed(&e6, &p6).map(f64::to_bits);
-            assert_eq!(got6, dynamic(e6.as_slice(), p6.as_slice()), "6 dof, case {k}");
-            let p3 = p6.fixed_view::<3, 3>(0, 0).into_owned();
-            let e3 = e6.fixed_rows::<3>(0).into_owned();
-            let got3 = nees_fixed(&e3, &p3).map(f64::to_bits);
-            assert_eq!(got3, dynamic(e3.as_slice(), p3.as_slice()), "3 dof, case {k}");
-            failures += usize::from(got6.is_none()) + usize::from(got3.is_none());
-        }
-        assert!(failures > 1000, "the indefinite cases must be refused: {failures}");
-    }
 }

@@ -15,7 +15,7 @@
 //! Limitations: NEES needs the truth, so it is a simulation tool; NIS works on real data but
 //! the χ² assumption presumes a linear-Gaussian model.
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 
 /// Errors of the consistency helpers.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -65,6 +65,19 @@ pub fn normalized_squared(e: &DVector<f64>, p: &DMatrix<f64>) -> Result<f64, Con
 /// NEES of an estimation error `err = x_true − x̂` with covariance `p`.
 pub fn nees(err: &DVector<f64>, p: &DMatrix<f64>) -> Result<f64, ConsistencyError> {
     normalized_squared(err, p)
+}
+
+/// [`nees`] on fixed sizes: the same nalgebra Cholesky factor and triangular solve on the
+/// same numbers, so the same bits (test `fixed_size_nees_is_the_dynamic_one_bit_for_bit`),
+/// without the dynamic version's heap allocations: for scoring at every epoch of every run
+/// and sweep job.
+pub fn nees_fixed<const N: usize>(
+    err: &SVector<f64, N>,
+    p: &SMatrix<f64, N, N>,
+) -> Result<f64, ConsistencyError> {
+    let chol = p.cholesky().ok_or(ConsistencyError::NotPositiveDefinite(N))?;
+    let y = chol.l().solve_lower_triangular(err).ok_or(ConsistencyError::NotPositiveDefinite(N))?;
+    Ok(y.norm_squared())
 }
 
 /// NIS of an innovation `dz` with innovation covariance `s`.
@@ -351,6 +364,45 @@ fn inverse_gamma_p(a: f64, p: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Random symmetric matrices, positive definite or not, and random errors: the fixed-size
+    /// NEES is the dynamic [`nees`], bit for bit, and `None`
+    /// exactly where that one fails.
+    #[test]
+    fn fixed_size_nees_is_the_dynamic_one_bit_for_bit() {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let dynamic = |e: &[f64], p: &[f64]| {
+            let n = e.len();
+            let (e, p) = (DVector::from_column_slice(e), DMatrix::from_column_slice(n, n, p));
+            nees(&e, &p).ok().map(f64::to_bits)
+        };
+        let mut failures = 0;
+        for k in 0..20_000i32 {
+            let a = nalgebra::Matrix6::from_fn(|_, _| next());
+            // Mostly positive definite (A Aᵀ + δI, scaled over decades), some indefinite.
+            let scale = 10f64.powi(k % 9 - 4);
+            let p6 = if k % 5 == 4 {
+                (a + a.transpose()) * scale
+            } else {
+                (a * a.transpose()) * scale + nalgebra::Matrix6::identity() * 1e-9
+            };
+            let e6 = nalgebra::Vector6::from_fn(|_, _| next() * 10f64.powi(k % 7 - 3));
+            let got6 = nees_fixed(&e6, &p6).ok().map(f64::to_bits);
+            assert_eq!(got6, dynamic(e6.as_slice(), p6.as_slice()), "6 dof, case {k}");
+            let p3 = p6.fixed_view::<3, 3>(0, 0).into_owned();
+            let e3 = e6.fixed_rows::<3>(0).into_owned();
+            let got3 = nees_fixed(&e3, &p3).ok().map(f64::to_bits);
+            assert_eq!(got3, dynamic(e3.as_slice(), p3.as_slice()), "3 dof, case {k}");
+            failures += usize::from(got6.is_none()) + usize::from(got3.is_none());
+        }
+        assert!(failures > 1000, "the indefinite cases must be refused: {failures}");
+    }
 
     /// Tabulated χ² quantiles (Abramowitz & Stegun Table 26.8 / NIST handbook 1.3.6.7.4),
     /// given to 3–5 significant figures there.

@@ -22,7 +22,7 @@
 use crate::analysis::consistency::{chi2_cdf, chi2_quantile};
 use crate::navigation::double_difference::GnssEpoch;
 use crate::navigation::filter::kalman;
-use crate::types::frames::Ecef;
+use crate::types::frames::{wgs84, Ecef};
 use crate::types::sat::SatId;
 use crate::types::time::GpsTime;
 use nalgebra::{DVectorView, Matrix3, Matrix4, Vector3};
@@ -283,7 +283,8 @@ pub fn single_epoch_position_fix_closed_form_start(
 /// ⟨a_i, y⟩ = ⟨a_i, a_i⟩/2 + Λ with Λ = ⟨y, y⟩/2, so M y = u Λ + v by least squares over the
 /// rows (B u = 1, B v = α; M = diag(1, 1, 1, −1)) and Λ solves
 /// ⟨u, u⟩ Λ² + 2 (⟨u, v⟩ − 1) Λ + ⟨v, v⟩ = 0. Of the two roots, the position nearer the
-/// Earth's surface. Unweighted: a start for the Gauss–Newton, not the fix.
+/// Earth's surface (its distance from the WGS-84 semi-major axis: the wrong root is thousands
+/// of kilometres off). Unweighted: a start for the Gauss–Newton, not the fix.
 fn bancroft_position(epoch: &GnssEpoch, opts: &LsqOptions) -> Option<Ecef> {
     // One pass over the usable rows: the normal matrix BᵀB (lower triangle, column-major)
     // and the right-hand sides Bᵀ1, Bᵀα; the two solves share its factor.
@@ -319,7 +320,7 @@ fn bancroft_position(epoch: &GnssEpoch, opts: &LsqOptions) -> Option<Ecef> {
     let root = disc.sqrt();
     // M y = u Λ + v: the position is its first three components.
     let position = |lambda: f64| Vector3::new(u[0], u[1], u[2]) * lambda + Vector3::new(v[0], v[1], v[2]);
-    let from_surface = |r: &Vector3<f64>| (r.norm() - EARTH_RADIUS_M).abs();
+    let from_surface = |r: &Vector3<f64>| (r.norm() - wgs84::A_M).abs();
     let candidates = [(-qb + root) / qa, (-qb - root) / qa].map(position);
     let best = if from_surface(&candidates[0]) <= from_surface(&candidates[1]) {
         candidates[0]
@@ -328,10 +329,6 @@ fn bancroft_position(epoch: &GnssEpoch, opts: &LsqOptions) -> Option<Ecef> {
     };
     best.iter().all(|x| x.is_finite()).then_some(Ecef(best))
 }
-
-/// Mean Earth radius, m, for choosing between the closed form's two roots (the wrong one is
-/// thousands of kilometres off the surface).
-const EARTH_RADIUS_M: f64 = 6_371_000.0;
 
 /// `chi2_quantile(prob, dof)` (∞ where it is undefined), remembered per thread: the fix of
 /// every epoch tests with the same few (probability, degrees of freedom), and each quantile
