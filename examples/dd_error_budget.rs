@@ -6,11 +6,15 @@
 //! data were seen, so it is an example, not a test).
 //!
 //! Run: `cargo run --release --example dd_error_budget [NAME...]` with NAME among
-//! `budget`, `ec`, `ec-between`, `monitor`, `multipath` (default: all; ~1 min each).
+//! `budget`, `ec`, `ec-between`, `monitor`, `multipath`, `base-fresh` (default: all; ~1 min
+//! each).
 //! `monitor` also splits the base's statistic by the message's fit span and by elevation and
 //! fits the zenith law of `CorrectionErrorModel::base_monitor_zenith`; `multipath` also fits
 //! the filters' σ_M0 (a = 1) and the autocorrelation time τ_M; `budget` compares the truth's
-//! correction part with the default and the uniform aged-correction laws (a diagnosis).
+//! correction part with the default and the uniform aged-correction laws (a diagnosis), and
+//! with `DD_FRESH="f,h,e0"` a fresh-correction law; `DD_BUDGET_LATENCIES="0,500"` picks the
+//! ages. `base-fresh` measures that law from the base's own code-minus-carrier
+//! (`CorrectionErrorModel::fresh`).
 
 use dgnss::run::{prepare, warmup_s};
 use estimator::models::ephemeris::EphemerisStore;
@@ -66,7 +70,18 @@ fn diag(latency_s: f64, kind: CorrectionKind) {
     // Elevation bins of 10° for the undifferenced rover terms; DD rows pooled.
     let mut bins = [Acc::default(); 9];
     let mut dd = Acc::default();
-    let mut ce_bins = [(0.0f64, 0.0f64, 0.0f64, 0usize); 9];
+    let mut ce_bins = [(0.0f64, 0.0f64, 0.0f64, 0usize, 0.0f64); 9];
+    // DD_FRESH="f,h,e0": a fresh-correction law σ_f(el) = f + h·e^{−el/e0} (m, m, deg) to print
+    // beside the truth (`base-fresh` measures it from the base's data).
+    let fresh = std::env::var("DD_FRESH").ok().and_then(|v| {
+        let x: Vec<f64> = v.split(',').filter_map(|x| x.trim().parse().ok()).collect();
+        (x.len() == 3).then(|| estimator::navigation::double_difference::FreshCorrectionError {
+            floor_m: x[0],
+            horizon_m: x[1],
+            el_scale_deg: x[2],
+            tau_s: 240.0,
+        })
+    });
     let ce_model = estimator::navigation::double_difference::CorrectionErrorModel::base_monitor_zenith();
     let ce_uniform = estimator::navigation::double_difference::CorrectionErrorModel::base_monitor();
     // Correction error per satellite (undifferenced, common mode removed per epoch).
@@ -128,6 +143,7 @@ fn diag(latency_s: f64, kind: CorrectionKind) {
                 b.1 += ce_model.variance_m2(age, r.0);
                 b.2 += ce_uniform.variance_m2(age, r.0);
                 b.3 += 1;
+                b.4 += fresh.map_or(0.0, |f| f.variance_m2(r.0));
             }
         }
         for r in &rows {
@@ -166,17 +182,18 @@ fn diag(latency_s: f64, kind: CorrectionKind) {
             (b.dop_assumed / n).sqrt()
         );
     }
-    println!("  el bin | n | actual correction part about the satellite mean, m² | zenith law (base_monitor_zenith) | uniform base-monitor law");
+    println!("  el bin | n | actual correction part about the satellite mean, m² | zenith law (base_monitor_zenith) | uniform base-monitor law | DD_FRESH law");
     for (i, b) in ce_bins.iter().enumerate().filter(|(_, b)| b.3 > 0) {
         let n = b.3 as f64;
         println!(
-            "  {:2}-{:2}° | {:5} | {:.4} | {:.4} | {:.4}",
+            "  {:2}-{:2}° | {:5} | {:.4} | {:.4} | {:.4} | {:.4}",
             10 * i,
             10 * i + 10,
             b.3,
             b.0 / n,
             b.1 / n,
-            b.2 / n
+            b.2 / n,
+            b.4 / n
         );
     }
     let n = dd.n as f64;
@@ -193,7 +210,12 @@ fn diag(latency_s: f64, kind: CorrectionKind) {
 }
 
 fn dd_error_budget_actual_vs_assumed() {
-    for l in [0.0, 100.0, 250.0, 500.0] {
+    // DD_BUDGET_LATENCIES="0,500": the ages to print (default 0, 100, 250, 500 s).
+    let ls: Vec<f64> = std::env::var("DD_BUDGET_LATENCIES")
+        .ok()
+        .map(|v| v.split(',').filter_map(|x| x.trim().parse().ok()).collect())
+        .unwrap_or_else(|| vec![0.0, 100.0, 250.0, 500.0]);
+    for l in ls {
         diag(l, CorrectionKind::LineFit);
     }
 }
@@ -570,6 +592,46 @@ fn rover_multipath_from_code_minus_carrier() {
         den += *n as f64 * g * g;
     }
     println!("filters' law, a = {a}: σ_M0 = {:.3} m", (num / den).sqrt());
+    // The same law with both parameters, on the variances divided by the fraction of a
+    // Gauss–Markov variance that the centred W-second moving average keeps (at the τ whose
+    // detrended autocorrelation fits the measured one best, lags 1–30 s; `base-fresh` does
+    // the same for the base).
+    let c0m = acov[0].0 / acov[0].1 as f64 - noise_var / acov[0].1 as f64;
+    let rho_m: Vec<f64> = acov.iter().map(|(s, n)| s / *n as f64 / c0m).collect();
+    let mut best_tau = (f64::INFINITY, 0.0);
+    for ti in 5..=120 {
+        let tau = ti as f64;
+        let m0 = detrended_gm_acov(W, tau, 0);
+        let c: f64 = [1usize, 5, 10, 15, 20, 30]
+            .iter()
+            .map(|&j| (detrended_gm_acov(W, tau, j) / m0 - rho_m[j]).powi(2))
+            .sum();
+        if c < best_tau.0 {
+            best_tau = (c, tau);
+        }
+    }
+    let kept = detrended_gm_acov(W, best_tau.1, 0);
+    // σ² = s0 + s1/sin² el by count-weighted least squares, on the variances as measured and
+    // corrected.
+    for (what, k) in [("as measured", 1.0), ("corrected", kept)] {
+        let (mut a11, mut a12, mut a22, mut b1, mut b2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for (el, s, n) in &pts {
+            let (w, x, y) = (*n as f64, 1.0 / el.to_radians().sin().powi(2), s * s / k);
+            a11 += w;
+            a12 += w * x;
+            a22 += w * x * x;
+            b1 += w * y;
+            b2 += w * x * y;
+        }
+        let det = a11 * a22 - a12 * a12;
+        let (s0, s1) = ((b1 * a22 - a12 * b2) / det, (a11 * b2 - a12 * b1) / det);
+        println!(
+            "two-parameter law {what} (detrending: τ_M {:.0} s keeps {kept:.3} of the variance): σ² = {s0:.4} + {s1:.4}/sin² el, σ_M0 = {:.3} m, a = {:.2}",
+            best_tau.1,
+            s0.max(0.0).sqrt(),
+            s1 / s0
+        );
+    }
     // Multipath autocorrelation ρ(j) = C(j)/(C(0) − noise variance), and its 1/e time.
     let c0 = acov[0].0 / acov[0].1 as f64 - noise_var / acov[0].1 as f64;
     let rho: Vec<f64> = acov.iter().map(|(s, n)| s / *n as f64 / c0).collect();
@@ -579,13 +641,190 @@ fn rover_multipath_from_code_minus_carrier() {
     println!("multipath autocorrelation (1 s epochs): {}; 1/e at {:?} s", show.join(", "), tau);
 }
 
+/// A unit-variance Gauss–Markov process of correlation time `tau` (1 s samples) minus its
+/// centred `w`-sample moving average, r_c = x_c − (1/w)Σ_{i∈[c−w/2, c+w/2)} x_i (the
+/// code-minus-carrier detrending of `multipath` and `base-fresh`): Cov(r_c, r_{c+j}), from
+/// Cov(a·x, b·x) = (Q(a + b) − Q(a − b))/4 with Q the process's quadratic form.
+fn detrended_gm_acov(w: usize, tau: f64, j: usize) -> f64 {
+    let gm_q = |u: &[f64], phi: f64| {
+        let mut acc = 0.0;
+        let mut lower = 0.0;
+        for &x in u {
+            acc = phi * acc + x;
+            lower += x * acc;
+        }
+        2.0 * lower - u.iter().map(|x| x * x).sum::<f64>()
+    };
+    let phi = (-1.0 / tau).exp();
+    let len = w + j + 1;
+    let (mut a, mut b) = (vec![0.0; len], vec![0.0; len]);
+    for i in 0..w {
+        a[i] -= 1.0 / w as f64;
+        b[i + j] -= 1.0 / w as f64;
+    }
+    a[w / 2] += 1.0;
+    b[w / 2 + j] += 1.0;
+    let s: Vec<f64> = a.iter().zip(&b).map(|(x, y)| x + y).collect();
+    let d: Vec<f64> = a.iter().zip(&b).map(|(x, y)| x - y).collect();
+    (gm_q(&s, phi) - gm_q(&d, phi)) / 4.0
+}
+
+/// The fresh correction's error from the base's own multipath, from the base's own data
+/// (`CorrectionErrorModel::fresh`, GBAS's σ_pr_gnd idea): the base's code-minus-carrier per
+/// continuous arc minus its centred `W`-second moving average (removes λN and the slow 2I),
+/// its multipath variance per 5° bin from the lag-1 products (the code noise is white, so it
+/// drops out), the correlation time τ from the pooled autocorrelation at lags 1–`LAGS` against
+/// the same detrending applied to a Gauss–Markov process (grid search), the bins' variances
+/// divided by the detrending's retained fraction at τ, the law σ_M(el) = f + h·e^{−el/e₀}
+/// fitted to them, and the line's end-value factor after the base's Hatch filter
+/// (`gm_smoothed_line_variance_factors`) that turns it into the fresh correction's σ_f and
+/// the time over which that error keeps its value (`gm_smoothed_line_end_correlation`).
+/// BASE_FRESH_SEEDS (default 1,2,3,4; none a test seed), the default drive's 1800 s each.
+fn base_fresh_correction_error() {
+    use estimator::navigation::corrections::{
+        gm_smoothed_line_end_correlation, gm_smoothed_line_variance_factors,
+    };
+    use std::collections::BTreeMap;
+    const W: usize = 600;
+    const LAGS: usize = 300;
+    let seeds: Vec<u64> = std::env::var("BASE_FRESH_SEEDS")
+        .ok()
+        .map(|v| v.split(',').filter_map(|x| x.trim().parse().ok()).collect())
+        .unwrap_or_else(|| vec![1, 2, 3, 4]);
+    let mut bins = vec![(0.0f64, 0usize); 18];
+    let mut acov = vec![(0.0f64, 0usize); LAGS + 1];
+    let mut window_s = 500.0;
+    let mut hatch_s = 0.0;
+    for &seed in &seeds {
+        let sc = dgnss::run::load_scenario(None).expect("scenario").scenario;
+        let sc = sc.edit_world(|w| w.seed = seed).expect("scenario");
+        window_s = sc.corrections().window_s();
+        hatch_s = sc.corrections().smoothing_tau_s();
+        let p = prepare(&sc).expect("prepare");
+        // Per satellite: (epoch index, cmc, el). The elevation is the base's own (its surveyed
+        // position and the ephemeris give it to far better than a 5° bin).
+        let mut arcs: BTreeMap<_, Vec<(usize, f64, f64)>> = BTreeMap::new();
+        for (k, ep) in p.dataset.epochs.iter().enumerate() {
+            for o in &ep.base.obs {
+                let (Some(phi), Some(l)) = (
+                    o.carrier_cycles,
+                    ep.ledger.iter().find(|l| l.receiver == ReceiverRole::Base && l.sat == o.sat),
+                ) else {
+                    continue;
+                };
+                let cmc = o.pseudorange_m - phi * estimator::types::frames::GPS_L1_WAVELENGTH_M;
+                arcs.entry(o.sat).or_default().push((k, cmc, l.el_rad));
+            }
+        }
+        for v in arcs.values() {
+            let mut start = 0;
+            for i in 1..=v.len() {
+                if i == v.len() || v[i].0 != v[i - 1].0 + 1 {
+                    let arc = &v[start..i];
+                    if arc.len() > W + 1 {
+                        let mut res = Vec::with_capacity(arc.len());
+                        let mut sum: f64 = arc[..W].iter().map(|x| x.1).sum();
+                        for c in W / 2..arc.len() - W / 2 {
+                            if c > W / 2 {
+                                sum += arc[c + W / 2 - 1].1 - arc[c - W / 2 - 1].1;
+                            }
+                            res.push((arc[c].1 - sum / W as f64, arc[c].2));
+                        }
+                        for w in 0..res.len() - 1 {
+                            let b = ((res[w].1.to_degrees() / 5.0) as usize).min(17);
+                            bins[b].0 += res[w].0 * res[w + 1].0;
+                            bins[b].1 += 1;
+                        }
+                        for (j, a) in acov.iter_mut().enumerate() {
+                            for w in 0..res.len().saturating_sub(j) {
+                                a.0 += res[w].0 * res[w + j].0;
+                                a.1 += 1;
+                            }
+                        }
+                    }
+                    start = i;
+                }
+            }
+        }
+    }
+    let detrended_acov = |tau: f64, j: usize| detrended_gm_acov(W, tau, j);
+    let c1 = acov[1].0 / acov[1].1 as f64;
+    let rho: Vec<f64> = acov.iter().map(|(s, n)| s / *n as f64 / c1).collect();
+    let lags = [1usize, 10, 30, 60, 120, 180, 240, 300];
+    let mut best = (f64::INFINITY, 0.0);
+    for ti in 10..=600 {
+        let tau = ti as f64;
+        let m1 = detrended_acov(tau, 1);
+        let c: f64 = lags.iter().map(|&j| (detrended_acov(tau, j) / m1 - rho[j]).powi(2)).sum();
+        if c < best.0 {
+            best = (c, tau);
+        }
+    }
+    let tau = best.1;
+    let show: Vec<String> = lags
+        .iter()
+        .map(|&j| format!("{j} s {:.3} (GM {:.3})", rho[j], detrended_acov(tau, j) / detrended_acov(tau, 1)))
+        .collect();
+    println!("base CMC autocorrelation (relative to lag 1), seeds {seeds:?}: {}", show.join(", "));
+    let retained = detrended_acov(tau, 1) / (-1.0 / tau).exp();
+    println!("τ_M(base) = {tau:.0} s; a {W} s moving average keeps {retained:.3} of its variance at lag 1");
+    let pts: Vec<(f64, f64, usize)> = bins
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| b.1 > 200)
+        .map(|(i, b)| {
+            (5.0 * i as f64 + 2.5, (b.0 / b.1 as f64 / detrended_acov(tau, 1)).max(0.0).sqrt(), b.1)
+        })
+        .collect();
+    for (el, s, n) in &pts {
+        println!("  el {el:4.1}°: σ_M(base) {s:.3} m ({n} samples)");
+    }
+    let mut fit = (f64::INFINITY, 0.0, 0.0, 0.0);
+    for fi in 0..=60 {
+        for hi in 0..=100 {
+            for ei in 10..=60 {
+                let (f, h, e0) = (0.005 * fi as f64, 0.02 * hi as f64, 0.5 * ei as f64);
+                let c: f64 =
+                    pts.iter().map(|(el, s, _)| ((f + h * (-el / e0).exp()) / s - 1.0).powi(2)).sum();
+                if c < fit.0 {
+                    fit = (c, f, h, e0);
+                }
+            }
+        }
+    }
+    println!(
+        "fit σ_M(base)(el) = {:.3} + {:.2}·exp(−el/{:.1}°), rms relative error {:.3}",
+        fit.1,
+        fit.2,
+        fit.3,
+        (fit.0 / pts.len() as f64).sqrt()
+    );
+    let (g, _) = gm_smoothed_line_variance_factors(window_s, 1.0, tau, hatch_s, 0.0);
+    let corr: Vec<String> = [30.0, 60.0, 120.0, 250.0, 500.0]
+        .iter()
+        .map(|&d| format!("{d} s {:.3}", gm_smoothed_line_end_correlation(window_s, 1.0, tau, hatch_s, d)))
+        .collect();
+    let tau_f = (1..=200)
+        .map(|k| 5.0 * k as f64)
+        .find(|&d| gm_smoothed_line_end_correlation(window_s, 1.0, tau, hatch_s, d) < (-1.0f64).exp());
+    println!("end-value correlation 1/e after {tau_f:?} s");
+    println!(
+        "line end-value factor (L = {window_s} s, Hatch {hatch_s} s, τ {tau:.0} s) {g:.3}: fresh law σ_f(el) = {:.4} + {:.4}·exp(−el/{:.1}°) m; end-value correlation at {}",
+        fit.1 * g.sqrt(),
+        fit.2 * g.sqrt(),
+        fit.3,
+        corr.join(", ")
+    );
+}
+
 fn main() {
-    let all: [(&str, fn()); 5] = [
+    let all: [(&str, fn()); 6] = [
         ("budget", dd_error_budget_actual_vs_assumed),
         ("ec", base_ec_rms_vs_latency),
         ("ec-between", base_ec_between_satellites_rms_vs_latency),
         ("monitor", base_monitor_aged_correction_error),
         ("multipath", rover_multipath_from_code_minus_carrier),
+        ("base-fresh", base_fresh_correction_error),
     ];
     let wanted: Vec<String> = std::env::args().skip(1).collect();
     for (name, run) in all {

@@ -140,6 +140,52 @@ pub struct CorrectionErrorModel {
     pub tau_s: f64,
     /// How the variance depends on the satellite's elevation.
     pub elevation_law: CorrectionElevationLaw,
+    /// The fresh correction's error from the base's own multipath, σ_f(el) = f + h·e^{−el/e₀}
+    /// ([`FreshCorrectionError`]), added to the age law's variance; `None`: no such term.
+    pub fresh: Option<FreshCorrectionError>,
+}
+
+/// The error a fresh (ℓ = 0) line-fit correction carries from the base station's own code
+/// multipath: the smoothed multipath the line keeps at its end (the line absorbs only its
+/// linear part over the window), one value per satellite that changes as the window renews.
+/// The σ a ground station publishes with its corrections for this is GBAS's σ_pr_gnd, sent
+/// per satellite in the Type 1 message (RTCA DO-246), with an elevation curve of the same
+/// exponential form as the multipath it comes from (RTCA DO-245A, the ground accuracy
+/// designators: σ_pr_gnd(θ) = √((a₀ + a₁e^{−θ/θ₀})²/M + a₂²)); RTCM SSR's URA and SBAS's UDRE
+/// are the same idea for other error sources. The law is σ_f(el) = f + h·e^{−el/e₀}: the base's multipath curve from
+/// its own code-minus-carrier (Hofmann-Wellenhof et al., *GNSS*, §5.3.2), times the square
+/// root of the line's end-value variance factor for that multipath after the base's Hatch
+/// filter (`corrections::gm_smoothed_line_variance_factors`, exact for a Gauss–Markov
+/// process); `cargo run --release --example dd_error_budget base-fresh` measures both
+/// (`docs/findings.md`, session 18).
+///
+/// Why it matters: the base's own aged-correction monitor cannot see this part (its sample at
+/// t0 carries the same multipath as the line's end), so without it a rover filter with an
+/// honest multipath prior treats the low satellites' fresh corrections as exact.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FreshCorrectionError {
+    /// f, the floor (zenith-side) σ, m.
+    pub floor_m: f64,
+    /// h, the σ added toward the horizon, m.
+    pub horizon_m: f64,
+    /// e₀, the elevation scale, degrees.
+    pub el_scale_deg: f64,
+    /// τ_f, the time over which the error keeps its value while the window renews (the 1/e
+    /// time of the end values' correlation, `corrections::gm_smoothed_line_end_correlation`), s.
+    pub tau_s: f64,
+}
+
+impl FreshCorrectionError {
+    /// σ_f(el)², m².
+    pub fn variance_m2(&self, el_rad: f64) -> f64 {
+        let s = self.floor_m + self.horizon_m * (-el_rad.max(0.0).to_degrees() / self.el_scale_deg).exp();
+        s * s
+    }
+
+    /// Whether the law carries any error.
+    pub fn is_active(&self) -> bool {
+        self.floor_m > 0.0 || self.horizon_m > 0.0
+    }
 }
 
 /// The elevation dependence of a [`CorrectionErrorModel`]'s variance.
@@ -190,6 +236,7 @@ impl CorrectionErrorModel {
             growth_m_s: 9.47e-4,
             tau_s: 500.0,
             elevation_law: CorrectionElevationLaw::Uniform,
+            fresh: None,
         }
     }
 
@@ -212,6 +259,7 @@ impl CorrectionErrorModel {
             growth_m_s: 3.24e-4,
             tau_s: BASE_MONITOR_WINDOW_S,
             elevation_law: CorrectionElevationLaw::InverseSineSquared,
+            fresh: None,
         }
     }
 
@@ -248,6 +296,7 @@ impl CorrectionErrorModel {
             growth_m_s: self.growth_m_s * r.powf(1.5),
             tau_s: window_s,
             elevation_law: self.elevation_law,
+            fresh: self.fresh,
         }
     }
 
@@ -260,6 +309,7 @@ impl CorrectionErrorModel {
             growth_m_s: 0.0,
             tau_s: 500.0,
             elevation_law: CorrectionElevationLaw::Uniform,
+            fresh: None,
         }
     }
 
@@ -267,7 +317,10 @@ impl CorrectionErrorModel {
     /// k = 0, every variance is the floor [`CORRECTION_ERROR_FLOOR_M2`]). The rover filters
     /// allocate a correction-error state per satellite only for an active model.
     pub fn is_active(&self) -> bool {
-        self.sigma0_m > 0.0 || self.random_walk_m2_s > 0.0 || self.growth_m_s > 0.0
+        self.sigma0_m > 0.0
+            || self.random_walk_m2_s > 0.0
+            || self.growth_m_s > 0.0
+            || self.fresh.is_some_and(|f| f.is_active())
     }
 
     /// Bias states per tracked satellite in a rover filter with this model: the multipath
@@ -284,12 +337,13 @@ impl CorrectionErrorModel {
             Some(a) if a.is_finite() => {
                 let a = a.max(0.0);
                 let z = self.sigma0_m.powi(2) + self.random_walk_m2_s * a + (self.growth_m_s * a).powi(2);
-                match self.elevation_law {
+                let aged = match self.elevation_law {
                     CorrectionElevationLaw::Uniform => z,
                     CorrectionElevationLaw::InverseSineSquared => {
                         z / el_rad.max(CORRECTION_MIN_EL_RAD).sin().powi(2)
                     }
-                }
+                };
+                aged + self.fresh.map_or(0.0, |f| f.variance_m2(el_rad))
             }
             _ => 0.0,
         };
@@ -297,11 +351,21 @@ impl CorrectionErrorModel {
     }
 
     /// Transition and process noise (φ, q) of one state over `dt_s` whose variance target
-    /// moves from `var_prev_m2` to `var_now_m2`: φ = e^{−T/τ_c},
+    /// moves from `var_prev_m2` to `var_now_m2` (a satellite at `el_rad`): φ = e^{−T/τ},
     /// q = max(σ_now²(1 − φ²), σ_now² − φ² σ_prev²), so the state's variance follows a
-    /// growing age (outage) at once and otherwise stays at its stationary value.
-    pub fn discretize(&self, dt_s: f64, var_prev_m2: f64, var_now_m2: f64) -> (f64, f64) {
-        let phi = (-dt_s / self.tau_s).exp();
+    /// growing age (outage) at once and otherwise stays at its stationary value. τ is τ_c, or
+    /// with a [`FreshCorrectionError`] the variance-weighted mean of τ_c and τ_f: one
+    /// Gauss–Markov state standing for the sum of two keeps the sum's variance and its
+    /// spectral density at zero frequency (2τσ², what a filter averaging over time sees).
+    pub fn discretize(&self, dt_s: f64, var_prev_m2: f64, var_now_m2: f64, el_rad: f64) -> (f64, f64) {
+        let tau = match self.fresh {
+            Some(f) if var_now_m2 > 0.0 => {
+                let vf = f.variance_m2(el_rad).min(var_now_m2);
+                (vf * f.tau_s + (var_now_m2 - vf) * self.tau_s) / var_now_m2
+            }
+            _ => self.tau_s,
+        };
+        let phi = (-dt_s / tau).exp();
         let q = (var_now_m2 * (1.0 - phi * phi)).max(var_now_m2 - phi * phi * var_prev_m2);
         (phi, q.max(0.0))
     }
@@ -319,6 +383,20 @@ impl CorrectionErrorModel {
         }
         if !(self.tau_s > 0.0 && self.tau_s.is_finite()) {
             return Err(("correction_error.tau_s", self.tau_s));
+        }
+        if let Some(f) = self.fresh {
+            if !(f.floor_m >= 0.0 && f.floor_m.is_finite()) {
+                return Err(("correction_error.fresh.floor_m", f.floor_m));
+            }
+            if !(f.horizon_m >= 0.0 && f.horizon_m.is_finite()) {
+                return Err(("correction_error.fresh.horizon_m", f.horizon_m));
+            }
+            if !(f.el_scale_deg > 0.0 && f.el_scale_deg.is_finite()) {
+                return Err(("correction_error.fresh.el_scale_deg", f.el_scale_deg));
+            }
+            if !(f.tau_s > 0.0 && f.tau_s.is_finite()) {
+                return Err(("correction_error.fresh.tau_s", f.tau_s));
+            }
         }
         Ok(())
     }
@@ -843,6 +921,43 @@ mod tests {
             assert_eq!(CorrectionErrorModel::base_monitor_for_window(bad), reference);
         }
         assert!(short.validate().is_ok());
+    }
+
+    /// The fresh-correction term: σ_f(el) = f + h·e^{−el/e₀} added to the age law's variance at
+    /// every age (an unknown age keeps the floor), alone enough to make the model active; the
+    /// state's correlation time is the variance-weighted mean of τ_f and τ_c; bad values are
+    /// refused by name.
+    #[test]
+    fn fresh_correction_error_adds_its_elevation_law_and_its_time() {
+        let fresh = FreshCorrectionError { floor_m: 0.1, horizon_m: 1.3, el_scale_deg: 10.0, tau_s: 240.0 };
+        let only = CorrectionErrorModel { fresh: Some(fresh), ..CorrectionErrorModel::none() };
+        assert!(only.is_active() && only.states_per_satellite() == 2);
+        let el = 20f64.to_radians();
+        let want = (0.1 + 1.3 * (-2.0f64).exp()).powi(2);
+        assert!((only.variance_m2(Some(0.0), el) - want).abs() < 1e-12);
+        assert!((only.variance_m2(Some(500.0), el) - want).abs() < 1e-12, "no age law: constant in age");
+        assert_eq!(only.variance_m2(None, el), CORRECTION_ERROR_FLOOR_M2);
+        assert!(only.variance_m2(Some(0.0), 10f64.to_radians()) > 4.0 * only.variance_m2(Some(0.0), 1.2));
+        let both = CorrectionErrorModel { fresh: Some(fresh), ..CorrectionErrorModel::base_monitor_zenith() };
+        let aged = CorrectionErrorModel::base_monitor_zenith().variance_m2(Some(300.0), el);
+        assert!((both.variance_m2(Some(300.0), el) - aged - want).abs() < 1e-12);
+        // Time: fresh alone renews in τ_f; with the age law the mean of the two, by variance.
+        let (phi, _) = only.discretize(1.0, want, want, el);
+        assert!((phi - (-1.0f64 / 240.0).exp()).abs() < 1e-12);
+        let v = both.variance_m2(Some(300.0), el);
+        let tau = (want * 240.0 + aged * both.tau_s) / v;
+        let (phi, q) = both.discretize(1.0, v, v, el);
+        assert!((phi - (-1.0 / tau).exp()).abs() < 1e-12 && (q - v * (1.0 - phi * phi)).abs() < 1e-15);
+        assert_eq!(both.scaled_to_window(120.0).fresh, Some(fresh), "the law is the base's, as published");
+        for (bad, field) in [
+            (FreshCorrectionError { floor_m: -0.1, ..fresh }, "correction_error.fresh.floor_m"),
+            (FreshCorrectionError { horizon_m: f64::NAN, ..fresh }, "correction_error.fresh.horizon_m"),
+            (FreshCorrectionError { el_scale_deg: 0.0, ..fresh }, "correction_error.fresh.el_scale_deg"),
+            (FreshCorrectionError { tau_s: 0.0, ..fresh }, "correction_error.fresh.tau_s"),
+        ] {
+            let m = CorrectionErrorModel { fresh: Some(bad), ..CorrectionErrorModel::none() };
+            assert_eq!(m.validate().unwrap_err().0, field);
+        }
     }
 
     /// The zenith law maps by 1/sin² el (floored at 5°), the uniform law does not, and both

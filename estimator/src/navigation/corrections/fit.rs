@@ -170,8 +170,68 @@ pub fn gm_smoothed_line_variance_factors(
     }
 }
 
+/// The correlation between the end values of two line fits whose windows (each `window_s`,
+/// sampled every `dt_s`) end `shift_s` apart, for a Gauss–Markov input of correlation time
+/// `tau_s` after a steady-state Hatch filter of `smoothing_tau_s` (as
+/// [`gm_smoothed_line_variance_factors`]; 0 = no smoothing): how long the fresh correction's
+/// error from the base's multipath keeps its value while the window renews (a base publishing
+/// every second renews it by one sample a message). Cov(a·x, b·x) = (Q(a + b) − Q(a − b))/4
+/// with Q the process's quadratic form. 1 at `shift_s` = 0.
+pub fn gm_smoothed_line_end_correlation(
+    window_s: f64,
+    dt_s: f64,
+    tau_s: f64,
+    smoothing_tau_s: f64,
+    shift_s: f64,
+) -> f64 {
+    let n = (window_s / dt_s).round() as usize + 1;
+    let lag = (shift_s / dt_s).round() as usize;
+    let phi = (-dt_s / tau_s).exp();
+    let end = line_value_weights(n, dt_s, 0.0);
+    let (mut a, mut b) = (vec![0.0; n + lag], vec![0.0; n + lag]);
+    a[..n].copy_from_slice(&end);
+    b[lag..lag + n].copy_from_slice(&end);
+    let (a, b) = if smoothing_tau_s > 0.0 {
+        let alpha = (dt_s / smoothing_tau_s).min(1.0);
+        let taps = ((20.0 * smoothing_tau_s / dt_s).ceil() as usize).max(1);
+        let h: Vec<f64> = (0..taps).map(|m| alpha * (1.0 - alpha).powi(m as i32)).collect();
+        let smooth = |w: &[f64]| {
+            let mut out = vec![0.0; w.len() + taps - 1];
+            for (i, wi) in w.iter().enumerate() {
+                for (m, hm) in h.iter().enumerate() {
+                    out[i + taps - 1 - m] += wi * hm;
+                }
+            }
+            out
+        };
+        (smooth(&a), smooth(&b))
+    } else {
+        (a, b)
+    };
+    let sum: Vec<f64> = a.iter().zip(&b).map(|(x, y)| x + y).collect();
+    let diff: Vec<f64> = a.iter().zip(&b).map(|(x, y)| x - y).collect();
+    let cov = (gm_quadratic_form(&sum, phi) - gm_quadratic_form(&diff, phi)) / 4.0;
+    cov / gm_quadratic_form(&a, phi)
+}
+
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn end_correlation_is_one_at_no_shift_and_falls_with_the_window() {
+        let c0 = gm_smoothed_line_end_correlation(500.0, 1.0, 120.0, 100.0, 0.0);
+        assert!((c0 - 1.0).abs() < 1e-12, "{c0}");
+        let c = |s: f64| gm_smoothed_line_end_correlation(500.0, 1.0, 120.0, 100.0, s);
+        assert!(
+            c(50.0) < 1.0 && c(50.0) > c(200.0) && c(200.0) > c(600.0),
+            "{} {} {}",
+            c(50.0),
+            c(200.0),
+            c(600.0)
+        );
+        // White input, no smoothing: windows 600 s apart share no sample.
+        assert!(gm_smoothed_line_end_correlation(500.0, 1.0, 1e-9, 0.0, 600.0).abs() < 1e-12);
+    }
     use super::*;
     use rand::SeedableRng;
     use rand_distr::{Distribution, Normal};

@@ -60,7 +60,10 @@ mod tests;
 
 pub use base::{BaseCounters, BaseEpochReport, BaseSample, BaseStation};
 pub use config::{CorrectionConfig, CorrectionConfigError, RawCorrectionConfig};
-pub use fit::{fit_line, gm_line_variance_factors, gm_smoothed_line_variance_factors, LineFit};
+pub use fit::{
+    fit_line, gm_line_variance_factors, gm_smoothed_line_end_correlation, gm_smoothed_line_variance_factors,
+    LineFit,
+};
 pub use latency::{
     correction_error, correction_error_from, summarize, CorrectionErrorStats, CorrectionHistory,
 };

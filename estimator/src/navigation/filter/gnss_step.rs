@@ -455,7 +455,7 @@ impl BiasStates {
                 continue;
             }
             let var_now = self.correction_error.variance_m2(t.correction_age_s, t.el_rad);
-            let (phi_c, q_c) = self.correction_error.discretize(dt_s, t.ce_var_m2, var_now);
+            let (phi_c, q_c) = self.correction_error.discretize(dt_s, t.ce_var_m2, var_now, t.el_rad);
             t.ce_var_m2 = var_now;
             phi[(k + 1, k + 1)] = phi_c;
             q[(k + 1, k + 1)] = q_c;

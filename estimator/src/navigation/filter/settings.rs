@@ -39,13 +39,17 @@
 //! - non-holonomic constraint point (INS): `nhc_lever_arm_m` = [0, 0, 0], the IMU over the
 //!   rear axle; the installation's value, like the antenna lever arm
 //!   ([`InsConfig::nhc_lever_arm_b_m`]).
+//! - aged-correction error (`correction_error_*`) and the fresh correction's error from the
+//!   base's multipath (`correction_fresh_*`, [`FreshCorrectionError`]): off (no such states).
+//!   With the rover's own code-minus-carrier prior they make the PVA's NEES honest but cost
+//!   accuracy at ℓ = 0, so they are opt-in (docs/findings.md, sessions 16–18, with the keys).
 
 use super::gnss_step::{GnssStepOptions, MultipathModel, StandstillTest, DEFAULT_STANDSTILL_ALPHA};
 use super::ins::model::ImuErrorModel;
 use super::ins::InsConfig;
 use super::pva::{PvaConfig, STANDSTILL_ACC_SIGMA_M_S2, STANDSTILL_VEL_SIGMA_M_S};
 use crate::navigation::double_difference::{
-    CorrectionElevationLaw, CorrectionErrorModel, DdOptions, NoiseModel,
+    CorrectionElevationLaw, CorrectionErrorModel, DdOptions, FreshCorrectionError, NoiseModel,
 };
 use crate::navigation::outlier::{NpTest, DEFAULT_GAMMA};
 use crate::types::frames::Body;
@@ -154,6 +158,15 @@ pub struct RawFilterSettings {
     /// The aged-correction error's elevation law: "inverse_sine_squared" (the three terms at
     /// zenith, mapped by 1/sin² el) or "uniform".
     pub correction_error_elevation_law: CorrectionElevationLaw,
+    /// The fresh correction's error from the base's own multipath, σ_f(el) = f + h·e^{−el/e₀}
+    /// ([`FreshCorrectionError`]): the floor f, m, in [0, 10] (f and h both 0: no such term).
+    pub correction_fresh_floor_m: f64,
+    /// Its horizon term h, m, in [0, 10].
+    pub correction_fresh_horizon_m: f64,
+    /// Its elevation scale e₀, degrees, in (0, 90].
+    pub correction_fresh_el_scale_deg: f64,
+    /// Its correlation time τ_f, s, in (0, 86400].
+    pub correction_fresh_tau_s: f64,
 }
 
 impl Default for RawFilterSettings {
@@ -182,6 +195,10 @@ impl Default for RawFilterSettings {
             correction_error_growth_m_s: CorrectionErrorModel::default().growth_m_s,
             correction_error_window_s: CorrectionErrorModel::default().tau_s,
             correction_error_elevation_law: CorrectionErrorModel::default().elevation_law,
+            correction_fresh_floor_m: 0.0,
+            correction_fresh_horizon_m: 0.0,
+            correction_fresh_el_scale_deg: 15.0,
+            correction_fresh_tau_s: 240.0,
         }
     }
 }
@@ -217,8 +234,40 @@ impl Default for FilterSettings {
 /// or 0.5 m/s² is not standing.
 type Range = (&'static str, f64, f64, bool, f64, &'static str);
 
-fn ranges(raw: &RawFilterSettings) -> [Range; 18] {
+fn ranges(raw: &RawFilterSettings) -> [Range; 22] {
     [
+        (
+            "correction_fresh_tau_s",
+            raw.correction_fresh_tau_s,
+            0.0,
+            false,
+            86400.0,
+            "must be a finite number in (0, 86400]",
+        ),
+        (
+            "correction_fresh_floor_m",
+            raw.correction_fresh_floor_m,
+            0.0,
+            true,
+            10.0,
+            "must be a finite number in [0, 10]",
+        ),
+        (
+            "correction_fresh_horizon_m",
+            raw.correction_fresh_horizon_m,
+            0.0,
+            true,
+            10.0,
+            "must be a finite number in [0, 10]",
+        ),
+        (
+            "correction_fresh_el_scale_deg",
+            raw.correction_fresh_el_scale_deg,
+            0.0,
+            false,
+            90.0,
+            "must be a finite number in (0, 90]",
+        ),
         (
             "manoeuvre_bias_consider_mu",
             raw.manoeuvre_bias_consider_mu,
@@ -415,6 +464,13 @@ impl FilterSettings {
             growth_m_s: r.correction_error_growth_m_s,
             tau_s: r.correction_error_window_s,
             elevation_law: r.correction_error_elevation_law,
+            fresh: Some(FreshCorrectionError {
+                floor_m: r.correction_fresh_floor_m,
+                horizon_m: r.correction_fresh_horizon_m,
+                el_scale_deg: r.correction_fresh_el_scale_deg,
+                tau_s: r.correction_fresh_tau_s,
+            })
+            .filter(|f| f.is_active()),
         }
         .scaled_to_window(window_s)
     }
@@ -490,6 +546,29 @@ mod tests {
         assert_eq!(s.correction_error(120.0), z.scaled_to_window(120.0));
         assert_eq!(s.pva().correction_error, z);
         assert_eq!(s.ins(Body::zeros(), 0.005).correction_error, z);
+    }
+
+    /// The `correction_fresh_*` keys: no term unless f or h is set, then the law with its τ_f
+    /// in both filters' model (unscaled by the window: it is the base's published curve).
+    #[test]
+    fn fresh_correction_keys_reach_both_filters() {
+        assert_eq!(FilterSettings::default().correction_error(500.0).fresh, None);
+        let t: RawFilterSettings = toml::from_str(
+            "correction_fresh_floor_m = 0.0964\ncorrection_fresh_horizon_m = 1.332\n\
+             correction_fresh_el_scale_deg = 10.5\ncorrection_fresh_tau_s = 240.0\n",
+        )
+        .unwrap();
+        let s = FilterSettings::try_from(t).unwrap();
+        let want =
+            FreshCorrectionError { floor_m: 0.0964, horizon_m: 1.332, el_scale_deg: 10.5, tau_s: 240.0 };
+        assert_eq!(s.correction_error(120.0).fresh, Some(want));
+        assert_eq!(s.pva().correction_error.fresh, Some(want));
+        assert_eq!(s.ins(Body::zeros(), 0.005).correction_error.fresh, Some(want));
+        assert!(s.pva().correction_error.is_active());
+        let bad = RawFilterSettings { correction_fresh_tau_s: 0.0, ..Default::default() };
+        assert_eq!(FilterSettings::try_from(bad).unwrap_err().field, "correction_fresh_tau_s");
+        let bad = RawFilterSettings { correction_fresh_horizon_m: 11.0, ..Default::default() };
+        assert_eq!(FilterSettings::try_from(bad).unwrap_err().field, "correction_fresh_horizon_m");
     }
 
     /// The defaults are valid and reproduce the filters' own defaults (one home per value).
