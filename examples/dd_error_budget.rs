@@ -632,6 +632,29 @@ fn rover_multipath_from_code_minus_carrier() {
             s1 / s0
         );
     }
+    // The exponential law on the corrected bins (the grid of the fit above).
+    let mut best_c = (f64::INFINITY, 0.0, 0.0, 0.0);
+    for fi in 0..=60 {
+        for hi in 0..=100 {
+            for ei in 10..=60 {
+                let (f, h, e0) = (0.01 * fi as f64, 0.05 * hi as f64, 0.5 * ei as f64);
+                let c: f64 = pts
+                    .iter()
+                    .map(|(el, s, _)| ((f + h * (-el / e0).exp()) / (s / kept.sqrt()) - 1.0).powi(2))
+                    .sum();
+                if c < best_c.0 {
+                    best_c = (c, f, h, e0);
+                }
+            }
+        }
+    }
+    println!(
+        "corrected exponential law σ_M(el) = {:.2} + {:.2}·exp(−el/{:.1}°), rms relative error {:.3}",
+        best_c.1,
+        best_c.2,
+        best_c.3,
+        (best_c.0 / pts.len() as f64).sqrt()
+    );
     // Multipath autocorrelation ρ(j) = C(j)/(C(0) − noise variance), and its 1/e time.
     let c0 = acov[0].0 / acov[0].1 as f64 - noise_var / acov[0].1 as f64;
     let rho: Vec<f64> = acov.iter().map(|(s, n)| s / *n as f64 / c0).collect();
