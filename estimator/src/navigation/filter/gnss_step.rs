@@ -274,24 +274,6 @@ pub struct MultipathModel {
     pub sigma0_m: f64,
     /// Elevation coefficient a.
     pub elevation_a: f64,
-    /// The exponential elevation law σ_M(el) = f + h·e^{−el/e₀} instead of σ_M0 and a
-    /// (`None`: the 1/sin² law).
-    pub exponential: Option<ExponentialMultipathLaw>,
-}
-
-/// σ_M(el) = f + h·e^{−el/e₀}: the elevation law code multipath calibrations fit to a
-/// receiver's code-minus-carrier (Hofmann-Wellenhof et al., *GNSS*, §5.3.2; Rost & Wanninger
-/// 2009), the form GBAS ground accuracy designators use (RTCA DO-245A). A rover's own CMC fits
-/// it better than σ_M0²(1 + a/sin² el), which under-states 15–30° against the same data
-/// (`docs/findings.md`, session 18).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ExponentialMultipathLaw {
-    /// f, m.
-    pub floor_m: f64,
-    /// h, m.
-    pub horizon_m: f64,
-    /// e₀, degrees.
-    pub el_scale_deg: f64,
 }
 
 impl Default for MultipathModel {
@@ -301,7 +283,7 @@ impl Default for MultipathModel {
     /// 3.0·e^{−el/15°} + 0.3 m), with a shorter correlation than a static antenna's 100–150 s
     /// because the geometry to the reflectors changes as the car moves.
     fn default() -> Self {
-        Self { tau_s: 30.0, sigma0_m: 0.4, elevation_a: 1.0, exponential: None }
+        Self { tau_s: 30.0, sigma0_m: 0.4, elevation_a: 1.0 }
     }
 }
 
@@ -323,32 +305,7 @@ impl MultipathModel {
                 "must be >= 0",
             ),
         ];
-        let e = self.exponential.unwrap_or(ExponentialMultipathLaw {
-            floor_m: 1.0,
-            horizon_m: 0.0,
-            el_scale_deg: 1.0,
-        });
-        let exponential = [
-            (
-                "multipath.exponential.floor_m",
-                e.floor_m,
-                e.floor_m > 0.0 && e.floor_m.is_finite(),
-                "must be > 0",
-            ),
-            (
-                "multipath.exponential.horizon_m",
-                e.horizon_m,
-                e.horizon_m >= 0.0 && e.horizon_m.is_finite(),
-                "must be >= 0",
-            ),
-            (
-                "multipath.exponential.el_scale_deg",
-                e.el_scale_deg,
-                e.el_scale_deg > 0.0 && e.el_scale_deg.is_finite(),
-                "must be > 0",
-            ),
-        ];
-        match checks.into_iter().chain(exponential).find(|c| !c.2) {
+        match checks.into_iter().find(|c| !c.2) {
             Some((field, value, _, reason)) => Err(FilterError::Config { field, value, reason }),
             None => Ok(()),
         }
@@ -356,10 +313,6 @@ impl MultipathModel {
 
     /// Stationary variance at elevation `el_rad`, m².
     pub fn variance_m2(&self, el_rad: f64) -> f64 {
-        if let Some(e) = self.exponential {
-            let el_deg = el_rad.max(MP_MIN_EL_RAD).to_degrees();
-            return (e.floor_m + e.horizon_m * (-el_deg / e.el_scale_deg).exp()).powi(2);
-        }
         let s = el_rad.max(MP_MIN_EL_RAD).sin();
         self.sigma0_m.powi(2) * (1.0 + self.elevation_a / (s * s))
     }

@@ -44,9 +44,7 @@
 //!   With the rover's own code-minus-carrier prior they make the PVA's NEES honest but cost
 //!   accuracy at ℓ = 0, so they are opt-in (docs/findings.md, sessions 16–18, with the keys).
 
-use super::gnss_step::{
-    ExponentialMultipathLaw, GnssStepOptions, MultipathModel, StandstillTest, DEFAULT_STANDSTILL_ALPHA,
-};
+use super::gnss_step::{GnssStepOptions, MultipathModel, StandstillTest, DEFAULT_STANDSTILL_ALPHA};
 use super::ins::model::ImuErrorModel;
 use super::ins::InsConfig;
 use super::pva::{PvaConfig, STANDSTILL_ACC_SIGMA_M_S2, STANDSTILL_VEL_SIGMA_M_S};
@@ -169,14 +167,6 @@ pub struct RawFilterSettings {
     pub correction_fresh_el_scale_deg: f64,
     /// Its correlation time τ_f, s, in (0, 86400].
     pub correction_fresh_tau_s: f64,
-    /// The rover multipath's exponential law σ_M(el) = f + h·e^{−el/e₀}
-    /// ([`ExponentialMultipathLaw`]) instead of `multipath_sigma_m` and
-    /// `multipath_elevation_a`: f, m, in [0, 100] (0: the 1/sin² law).
-    pub multipath_exp_floor_m: f64,
-    /// Its h, m, in [0, 100].
-    pub multipath_exp_horizon_m: f64,
-    /// Its e₀, degrees, in (0, 90].
-    pub multipath_exp_el_scale_deg: f64,
 }
 
 impl Default for RawFilterSettings {
@@ -209,9 +199,6 @@ impl Default for RawFilterSettings {
             correction_fresh_horizon_m: 0.0,
             correction_fresh_el_scale_deg: 15.0,
             correction_fresh_tau_s: 240.0,
-            multipath_exp_floor_m: 0.0,
-            multipath_exp_horizon_m: 0.0,
-            multipath_exp_el_scale_deg: 15.0,
         }
     }
 }
@@ -247,32 +234,8 @@ impl Default for FilterSettings {
 /// or 0.5 m/s² is not standing.
 type Range = (&'static str, f64, f64, bool, f64, &'static str);
 
-fn ranges(raw: &RawFilterSettings) -> [Range; 25] {
+fn ranges(raw: &RawFilterSettings) -> [Range; 22] {
     [
-        (
-            "multipath_exp_floor_m",
-            raw.multipath_exp_floor_m,
-            0.0,
-            true,
-            100.0,
-            "must be a finite number in [0, 100]",
-        ),
-        (
-            "multipath_exp_horizon_m",
-            raw.multipath_exp_horizon_m,
-            0.0,
-            true,
-            100.0,
-            "must be a finite number in [0, 100]",
-        ),
-        (
-            "multipath_exp_el_scale_deg",
-            raw.multipath_exp_el_scale_deg,
-            0.0,
-            false,
-            90.0,
-            "must be a finite number in (0, 90]",
-        ),
         (
             "correction_fresh_tau_s",
             raw.correction_fresh_tau_s,
@@ -488,11 +451,6 @@ impl FilterSettings {
             tau_s: r.multipath_tau_s,
             sigma0_m: r.multipath_sigma_m,
             elevation_a: r.multipath_elevation_a,
-            exponential: (r.multipath_exp_floor_m > 0.0).then_some(ExponentialMultipathLaw {
-                floor_m: r.multipath_exp_floor_m,
-                horizon_m: r.multipath_exp_horizon_m,
-                el_scale_deg: r.multipath_exp_el_scale_deg,
-            }),
         }
     }
 
@@ -611,24 +569,6 @@ mod tests {
         assert_eq!(FilterSettings::try_from(bad).unwrap_err().field, "correction_fresh_tau_s");
         let bad = RawFilterSettings { correction_fresh_horizon_m: 11.0, ..Default::default() };
         assert_eq!(FilterSettings::try_from(bad).unwrap_err().field, "correction_fresh_horizon_m");
-    }
-
-    /// The `multipath_exp_*` keys replace the 1/sin² law by f + h·e^{−el/e₀} in both filters.
-    #[test]
-    fn exponential_multipath_keys_replace_the_law() {
-        assert_eq!(FilterSettings::default().multipath().exponential, None);
-        let t: RawFilterSettings =
-            toml::from_str("multipath_exp_floor_m = 0.33\nmultipath_exp_horizon_m = 3.0\nmultipath_exp_el_scale_deg = 13.5\n")
-                .unwrap();
-        let m = FilterSettings::try_from(t).unwrap().multipath();
-        let want = (0.33 + 3.0 * (-20.0f64 / 13.5).exp()).powi(2);
-        assert!((m.variance_m2(20f64.to_radians()) - want).abs() < 1e-12);
-        assert!(m.validate().is_ok());
-        let bad = MultipathModel {
-            exponential: Some(ExponentialMultipathLaw { floor_m: 0.3, horizon_m: 3.0, el_scale_deg: 0.0 }),
-            ..MultipathModel::default()
-        };
-        assert!(bad.validate().is_err());
     }
 
     /// The defaults are valid and reproduce the filters' own defaults (one home per value).
