@@ -1153,3 +1153,79 @@ fn pva_nees_per_axis() {
         }
     }
 }
+
+/// Issue 14 item 5, the opt-in honest PVA (docs/findings.md, session 18, variant HF): the
+/// rover's multipath prior from its own code-minus-carrier (σ_M0 0.138 m, a 5.3), the base
+/// monitor's aged-correction law without σ₀, and the fresh correction's error from the base's
+/// own multipath (`correction_fresh_*`, `dd_error_budget base-fresh`); nothing fitted on a
+/// test seed. On the route, seeds 100–123, the 300 s after the warm-up and ℓ, the PVA's
+/// time-averaged Monte Carlo NEES (position, position + velocity) lies inside its two-sided
+/// 95 % band at ℓ = 0 and 500 s (measured 0.95 [0.78, 1.24] / 0.95 [0.94, 1.06] and 0.93
+/// [0.75, 1.29] / 0.97 [0.93, 1.07]; main's defaults: 0.73 / 0.83 and 1.47 / 1.24, out). Not
+/// the default: it costs Table I 1.9 cm of PVA H mean at ℓ = 0.
+#[test]
+fn pva_with_the_base_fresh_correction_error_and_its_own_prior_nees_inside_two_sided_band() {
+    const SEEDS: u64 = 24;
+    let raw: estimator::navigation::filter::settings::RawFilterSettings = toml::from_str(
+        "multipath_sigma_m = 0.138\nmultipath_elevation_a = 5.3\n\
+         correction_error_random_walk_m2_s = 6.20e-5\ncorrection_error_growth_m_s = 3.24e-4\n\
+         correction_error_window_s = 500.0\ncorrection_error_elevation_law = \"inverse_sine_squared\"\n\
+         correction_fresh_floor_m = 0.0964\ncorrection_fresh_horizon_m = 1.332\n\
+         correction_fresh_el_scale_deg = 10.5\ncorrection_fresh_tau_s = 240.0\n",
+    )
+    .expect("keys");
+    let settings = FilterSettings::try_from(raw).expect("settings");
+    let mut lines = Vec::new();
+    let mut ok = true;
+    for latency_s in [0.0, 500.0] {
+        let case = Case {
+            latency_s,
+            mask_deg: 10.0,
+            route: true,
+            grade: Grade::Consumer,
+            seed0: 100,
+            age_states: false,
+        };
+        let t0 = full_window_s() + latency_s;
+        let span = move |t: f64| t >= t0 - 0.5 && t < t0 + SPAN_S - 0.5;
+        // Per seed: the 3-dof and 6-dof NEES per epoch of the span.
+        let per_seed: Vec<[Vec<f64>; 2]> = (0..SEEDS)
+            .into_par_iter()
+            .map(|i| {
+                let seed = case.seed0 + i;
+                let p = case.prepared_with(seed, |w| w.time.duration_s = (t0 + SPAN_S + 2.0).ceil());
+                let mut spec =
+                    RunSpec::with_latency(CorrectionKind::LineFit, latency_s, seed).expect("run spec");
+                spec.noise = settings.noise();
+                let mut pva = settings.pva();
+                pva.step.dd.elevation_mask_rad = case.mask_deg.to_radians();
+                let mut filters: Vec<Box<dyn RoverFilter + Send>> =
+                    vec![Box::new(PvaFilter::new(pva).expect("pva"))];
+                let run = run_rover(&p.dataset, &spec, &mut filters).expect("run");
+                let mut v = [vec![f64::NAN; SPAN_S as usize], vec![f64::NAN; SPAN_S as usize]];
+                for r in run.records[0].iter().filter(|r| span(r.t_s)) {
+                    let k = (r.t_s - t0).round() as usize;
+                    if k < SPAN_S as usize {
+                        v[0][k] = r.nees_pos.unwrap_or(f64::NAN);
+                        v[1][k] = r.nees_pos_vel.unwrap_or(f64::NAN);
+                    }
+                }
+                v
+            })
+            .collect();
+        for (j, (what, dof)) in [("NEES pos", 3), ("NEES pos+vel", 6)].into_iter().enumerate() {
+            let runs: Vec<Vec<f64>> = per_seed.iter().map(|s| s[j].clone()).collect();
+            let s = nees_stat(&runs, dof);
+            let pass = s.as_ref().is_some_and(|s| s.mean >= s.band.0 && s.mean <= s.band.1);
+            ok &= pass;
+            let text = s.as_ref().map_or("no epochs".to_string(), |s| s.to_string());
+            let line = format!(
+                "PVA ℓ={latency_s} route, {SEEDS} seeds: {what} {text} [{}]",
+                if pass { "pass" } else { "FAIL" }
+            );
+            println!("{line}");
+            lines.push(line);
+        }
+    }
+    assert!(ok, "{lines:#?}");
+}
