@@ -48,7 +48,7 @@
 //! Limitations: no quantization, misalignment/non-orthogonality, g-sensitivity, temperature
 //! effects or output saturation; axes are independent.
 
-use crate::trajectory::Trajectory;
+use crate::trajectory::{EvalHint, Trajectory};
 use estimator::navigation::filter::discretization::van_loan;
 use estimator::navigation::filter::ins::mechanization::ImuSample;
 use estimator::types::frames::Body;
@@ -284,6 +284,7 @@ impl AxisErrorProcess {
     }
 
     /// Next additive error sample `z(k) + b_0` (eq. 48), then advance the state (eq. 47).
+    #[inline]
     pub fn next_error(&mut self, rng: &mut impl Rng) -> f64 {
         let eta: f64 = StandardNormal.sample(rng);
         let z = self.bias() + self.sigma_eta * eta;
@@ -293,6 +294,7 @@ impl AxisErrorProcess {
     }
 
     /// Corrupt a true interval-average value `u` (eq. 41).
+    #[inline]
     pub fn measure(&mut self, u: f64, rng: &mut impl Rng) -> f64 {
         (1.0 + self.scale_factor) * u + self.next_error(rng)
     }
@@ -302,8 +304,8 @@ impl AxisErrorProcess {
 #[derive(Debug, Clone)]
 pub struct ImuErrorModel {
     dt_s: f64,
-    accel: [AxisErrorProcess; 3],
-    gyro: [AxisErrorProcess; 3],
+    /// The six axes in draw order: accelerometer x, y, z, then gyro x, y, z.
+    axes: [AxisErrorProcess; 6],
 }
 
 impl ImuErrorModel {
@@ -316,7 +318,7 @@ impl ImuErrorModel {
         let g0 = AxisErrorProcess::new(&spec.gyro, dt_s, "gyro", rng)?;
         let g1 = AxisErrorProcess::new(&spec.gyro, dt_s, "gyro", rng)?;
         let g2 = AxisErrorProcess::new(&spec.gyro, dt_s, "gyro", rng)?;
-        Ok(Self { dt_s, accel: [a0, a1, a2], gyro: [g0, g1, g2] })
+        Ok(Self { dt_s, axes: [a0, a1, a2, g0, g1, g2] })
     }
 
     /// Sample period the discretization was built for, s.
@@ -326,12 +328,12 @@ impl ImuErrorModel {
 
     /// Current true accelerometer bias (slow part, without white noise), m/s², body axes.
     pub fn accel_bias_m_s2(&self) -> Body {
-        Body::new(self.accel[0].bias(), self.accel[1].bias(), self.accel[2].bias())
+        Body::new(self.axes[0].bias(), self.axes[1].bias(), self.axes[2].bias())
     }
 
     /// Current true gyro bias (slow part, without white noise), rad/s, body axes.
     pub fn gyro_bias_rad_s(&self) -> Body {
-        Body::new(self.gyro[0].bias(), self.gyro[1].bias(), self.gyro[2].bias())
+        Body::new(self.axes[3].bias(), self.axes[4].bias(), self.axes[5].bias())
     }
 
     /// The measured sample for a true one (same interval). The true sample's interval should
@@ -340,15 +342,14 @@ impl ImuErrorModel {
         let t = truth.dt_s;
         let w = truth.omega_ib_b_rad_s();
         let f = truth.f_ib_b_m_s2();
-        let mut fm = [0.0; 3];
-        let mut wm = [0.0; 3];
-        for i in 0..3 {
-            fm[i] = self.accel[i].measure(f[i], rng);
+        // One loop over the six axes in draw order, the axis step inlined into it once: a
+        // call per axis cost its prologue and epilogue (≈ 40 instructions) beside ≈ 160.
+        let u = [f[0], f[1], f[2], w[0], w[1], w[2]];
+        let mut m = [0.0; 6];
+        for (m, (axis, &u)) in m.iter_mut().zip(self.axes.iter_mut().zip(&u)) {
+            *m = axis.measure(u, rng);
         }
-        for i in 0..3 {
-            wm[i] = self.gyro[i].measure(w[i], rng);
-        }
-        ImuSample::from_rates(truth.t, t, Body::new(wm[0], wm[1], wm[2]), Body::new(fm[0], fm[1], fm[2]))
+        ImuSample::from_rates(truth.t, t, Body::new(m[3], m[4], m[5]), Body::new(m[0], m[1], m[2]))
     }
 }
 
@@ -589,11 +590,14 @@ pub struct ImuSimulator<'a, T: Trajectory + ?Sized, R: Rng> {
     model: ImuErrorModel,
     rng: R,
     next_k: i64,
-    /// The inertial truth at the midpoints of the last samples, slot `k mod 3` for sample k:
-    /// each midpoint serves three consecutive samples of [`ImuSimulator::true_sample`].
-    mids: [Option<Midpoint>; 3],
+    /// The inertial truth at the midpoints of the last samples, slot `k mod 4` for sample k
+    /// (a mask, not the division of `k mod 3`): each midpoint serves three consecutive
+    /// samples of [`ImuSimulator::true_sample`].
+    mids: [Option<Midpoint>; 4],
     /// Where the last sample's window stood among the breakpoints.
     bp_cursor: BreakpointCursor,
+    /// Where the last midpoint's evaluation stood among the trajectory's pieces.
+    eval_hint: EvalHint,
 }
 
 /// Whether a window `[lo, hi]` holds a breakpoint, for windows that move forward: the
@@ -668,8 +672,9 @@ impl<'a, T: Trajectory + ?Sized, R: Rng> ImuSimulator<'a, T, R> {
             model,
             rng,
             next_k: 1,
-            mids: [None; 3],
+            mids: [None; 4],
             bp_cursor: BreakpointCursor::default(),
+            eval_hint: EvalHint::default(),
         })
     }
 
@@ -680,11 +685,12 @@ impl<'a, T: Trajectory + ?Sized, R: Rng> ImuSimulator<'a, T, R> {
 
     /// The ideal sensor outputs at the midpoint of sample `k` (evaluated once, then cached).
     fn midpoint(&mut self, k: i64) -> Midpoint {
-        let slot = k.rem_euclid(3) as usize;
+        let slot = (k & 3) as usize;
         if let Some(m) = self.mids[slot].filter(|m| m.k == k) {
             return m;
         }
-        let st = self.traj.state_at_offset_s(0.5 * (self.tau_s(k - 1) + self.tau_s(k)));
+        let tau_s = 0.5 * (self.tau_s(k - 1) + self.tau_s(k));
+        let st = self.traj.state_at_offset_s_hinted(tau_s, &mut self.eval_hint);
         let m = Midpoint { k, omega_ib_b_rad_s: st.omega_ib_b_rad_s().0, f_ib_b_m_s2: st.f_ib_b_m_s2().0 };
         self.mids[slot] = Some(m);
         m

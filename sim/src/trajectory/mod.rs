@@ -53,6 +53,51 @@ pub trait Trajectory: Send + Sync {
     fn breakpoints_s(&self) -> Vec<f64> {
         Vec::new()
     }
+    /// [`Trajectory::state_at_offset_s`], the same bits, for a caller that evaluates at
+    /// nearby, mostly increasing offsets (the IMU record at 200 Hz) and carries `hint`, where
+    /// the last evaluation stood, instead of a search per evaluation. Default: the plain one.
+    fn state_at_offset_s_hinted(&self, tau_s: f64, hint: &mut EvalHint) -> TruthState {
+        let _ = hint;
+        self.state_at_offset_s(tau_s)
+    }
+}
+
+/// Where a trajectory's last evaluation stood among its pieces (e.g. the street route's
+/// longitudinal primitive and path section), for [`Trajectory::state_at_offset_s_hinted`].
+/// Opaque; start from `EvalHint::default()`. Any hint gives the same state: it only saves the
+/// search when the offset is in the same piece or the next.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct EvalHint {
+    pub(crate) piece: usize,
+    pub(crate) section: usize,
+}
+
+/// The index of the piece covering `x` among `pieces` sorted by `start` (non-decreasing):
+/// `pieces.partition_point(|p| start(p) <= x).saturating_sub(1)`, the answer of a binary
+/// search, taken from `*hint` (the last answer) or the piece after it when one of them is
+/// the answer, else searched; `*hint` is updated. The piece `i` is the answer iff
+/// `start(i) <= x` (or `i` = 0) and not `start(i + 1) <= x` (or `i` is the last): the
+/// predicate is monotone over sorted starts, and false everywhere for a NaN `x`.
+#[inline]
+pub(crate) fn piece_at<T>(pieces: &[T], start: impl Fn(&T) -> f64, x: f64, hint: &mut usize) -> usize {
+    let i = *hint;
+    if let Some(p) = pieces.get(i) {
+        if i == 0 || start(p) <= x {
+            match pieces.get(i + 1) {
+                None => return i,
+                Some(next) if !(start(next) <= x) => return i,
+                Some(_) => {
+                    if pieces.get(i + 2).is_none_or(|after| !(start(after) <= x)) {
+                        *hint = i + 1;
+                        return i + 1;
+                    }
+                }
+            }
+        }
+    }
+    let found = pieces.partition_point(|p| start(p) <= x).saturating_sub(1);
+    *hint = found;
+    found
 }
 
 impl TruthState {
@@ -123,6 +168,37 @@ impl Trajectory for Static {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The hinted piece search answers as `partition_point` for sorted starts with repeats,
+    /// keys before, between, on and after them, NaN, and any hint (stale, past the end).
+    #[test]
+    fn piece_at_answers_as_the_binary_search() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        let mut checked = 0;
+        for len in 0..12usize {
+            for _ in 0..40 {
+                let mut starts: Vec<f64> = (0..len).map(|_| f64::from(rng.random_range(0..8u8))).collect();
+                starts.sort_by(f64::total_cmp);
+                let mut keys: Vec<f64> = (-2..20).map(|k| f64::from(k) * 0.5).collect();
+                keys.extend([f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -0.0]);
+                let mut hint = rng.random_range(0..len + 3);
+                for round in 0..3 {
+                    for &x in &keys {
+                        if round == 2 {
+                            hint = rng.random_range(0..len + 3);
+                        }
+                        let expected = starts.partition_point(|&s| s <= x).saturating_sub(1);
+                        assert_eq!(piece_at(&starts, |&s| s, x, &mut hint), expected, "{starts:?} {x}");
+                        assert_eq!(hint, expected);
+                        checked += 1;
+                    }
+                    keys.reverse();
+                }
+            }
+        }
+        assert!(checked > 10_000);
+    }
 
     #[test]
     fn static_heading_east_points_body_x_east() {

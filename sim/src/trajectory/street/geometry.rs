@@ -216,10 +216,15 @@ pub(super) struct PathPoint {
 }
 
 impl StreetTrajectory {
-    pub(super) fn path_at(&self, s_m: f64) -> PathPoint {
+    /// The path at arc length `s_m`, its section found from `hint` (the last section) if
+    /// given, else by a binary search (the same section either way).
+    pub(super) fn path_at_hinted(&self, s_m: f64, hint: Option<&mut usize>) -> PathPoint {
         let s_max = self.sections.last().map(|s| s.s0_m + s.len_m).unwrap_or(0.0);
         let s = s_m.clamp(0.0, s_max);
-        let i = self.sections.partition_point(|sec| sec.s0_m <= s).saturating_sub(1);
+        let i = match hint {
+            Some(h) => crate::trajectory::piece_at(&self.sections, |sec| sec.s0_m, s, h),
+            None => self.sections.partition_point(|sec| sec.s0_m <= s).saturating_sub(1),
+        };
         let sec = &self.sections[i];
         let sig = s - sec.s0_m;
         let (sn, c) = sec.sin_cos_psi0;

@@ -48,7 +48,7 @@ mod planner;
 
 pub use config::{RouteConfig, RouteConfigRaw, RouteError, TrafficLight};
 
-use super::{Trajectory, TruthState};
+use super::{piece_at, EvalHint, Trajectory, TruthState};
 use driver::{DriverSpectrum, SpeedFluctuation};
 use estimator::types::frames::{Body, Ecef, Geodetic};
 use estimator::types::time::GpsTime;
@@ -158,7 +158,7 @@ impl StreetTrajectory {
             .iter()
             .map(|p| {
                 let holds = p.v0_m_s == 0.0 && p.dv_m_s == 0.0;
-                holds.then(|| traj.state_from_longitudinal(p.eval(0.0), start))
+                holds.then(|| traj.state_from_longitudinal(p.eval(0.0), start, None))
             })
             .collect();
         Ok(traj)
@@ -301,16 +301,35 @@ impl StreetTrajectory {
     /// nanosecond rounding of [`GpsTime`]; used for the IMU quadrature.
     pub fn state_at_offset(&self, tau_s: f64) -> TruthState {
         let i = self.prim_index(tau_s.clamp(0.0, self.duration_s));
+        self.state_in_primitive(i, tau_s, None)
+    }
+
+    /// [`StreetTrajectory::state_at_offset`] with the primitive and the path section found
+    /// from `hint` (the same indices, so the same bits): the two binary searches were ≈ 10 %
+    /// of the route's evaluation in the 200 Hz IMU record.
+    pub fn state_at_offset_hinted(&self, tau_s: f64, hint: &mut EvalHint) -> TruthState {
+        let tau = tau_s.clamp(0.0, self.duration_s);
+        let i = piece_at(&self.prims, |p| p.t0_s, tau, &mut hint.piece);
+        self.state_in_primitive(i, tau_s, Some(&mut hint.section))
+    }
+
+    /// The truth at route time `tau_s` from primitive `i` (that of the clamped time).
+    fn state_in_primitive(&self, i: usize, tau_s: f64, section_hint: Option<&mut usize>) -> TruthState {
         let t = self.start.add_seconds(tau_s);
         if let Some(held) = self.hold_states.get(i).copied().flatten().filter(|_| !tau_s.is_nan()) {
             return TruthState { t, ..held };
         }
-        self.state_from_longitudinal(self.longitudinal(i, tau_s), t)
+        self.state_from_longitudinal(self.longitudinal(i, tau_s), t, section_hint)
     }
 
     /// The truth at time tag `t` for the longitudinal state (s, ṡ, s̈, s⃛).
-    fn state_from_longitudinal(&self, [s, sd, sdd, sddd]: [f64; 4], t: GpsTime) -> TruthState {
-        let pp = self.path_at(s);
+    fn state_from_longitudinal(
+        &self,
+        [s, sd, sdd, sddd]: [f64; 4],
+        t: GpsTime,
+        section_hint: Option<&mut usize>,
+    ) -> TruthState {
+        let pp = self.path_at_hinted(s, section_hint);
         let (sp, cp) = pp.sin_cos_psi;
         let t_hat = Vector2::new(cp, sp);
         let n_hat = Vector2::new(-sp, cp);
@@ -419,6 +438,9 @@ impl Trajectory for StreetTrajectory {
     }
     fn state_at_offset_s(&self, tau_s: f64) -> TruthState {
         self.state_at_offset(tau_s)
+    }
+    fn state_at_offset_s_hinted(&self, tau_s: f64, hint: &mut EvalHint) -> TruthState {
+        self.state_at_offset_hinted(tau_s, hint)
     }
     fn breakpoints_s(&self) -> Vec<f64> {
         self.breakpoints_s.clone()
@@ -560,12 +582,22 @@ mod tests {
             }
             taus.extend([-5.0, -0.0, 0.0, r.duration_s, r.duration_s + 3.0, f64::NAN]);
             let mut turning = 0;
+            // The hinted evaluation carries its hint through the list as it comes (forward
+            // along the route, then back to each breakpoint, then outside), and through
+            // the list reversed and strided (jumps forward and back).
+            let mut hint = EvalHint::default();
             for &tau in &taus {
                 let (new, old) = (r.state_at_offset(tau), reference_state_at_offset(&r, tau));
                 assert_eq!(bits(&new), bits(&old), "seed {seed}, tau {tau}: {new:?} vs {old:?}");
+                let hinted = r.state_at_offset_hinted(tau, &mut hint);
+                assert_eq!(bits(&hinted), bits(&old), "hinted, seed {seed}, tau {tau}");
                 turning += usize::from(new.omega_eb_b_rad_s.z.abs() > 0.1);
             }
             assert!(turning > 100, "the U-turns are covered ({turning} nodes)");
+            for &tau in taus.iter().rev().step_by(3).chain(taus.iter().step_by(101)) {
+                let hinted = r.state_at_offset_hinted(tau, &mut hint);
+                assert_eq!(bits(&hinted), bits(&reference_state_at_offset(&r, tau)), "tau {tau}");
+            }
         }
     }
 
