@@ -101,17 +101,30 @@ struct PhaseAnchors {
 /// Largest |ω (u − u_j)| of an anchored evaluation, rad: the Taylor series below are then
 /// accurate to 2.4·10⁻¹⁸ (sine, next term x¹³/13!) and 4.3·10⁻²⁰ (cosine, x¹⁴/14!), far
 /// below a double's rounding of values near 1.
-const MAX_SMALL_ANGLE_RAD: f64 = 0.25;
+pub(super) const MAX_SMALL_ANGLE_RAD: f64 = 0.25;
 
 /// Taylor coefficients of sin x / x − 1 in x² (−1/3!, 1/5!, …, −1/11!).
-const SIN_SERIES: [f64; 5] = [-1.0 / 6.0, 1.0 / 120.0, -1.0 / 5_040.0, 1.0 / 362_880.0, -1.0 / 39_916_800.0];
+pub(super) const SIN_SERIES: [f64; 5] =
+    [-1.0 / 6.0, 1.0 / 120.0, -1.0 / 5_040.0, 1.0 / 362_880.0, -1.0 / 39_916_800.0];
 /// Taylor coefficients of (cos x − 1) / x² in x² (−1/2!, 1/4!, …, 1/12!).
-const COS_SERIES: [f64; 6] =
+pub(super) const COS_SERIES: [f64; 6] =
     [-0.5, 1.0 / 24.0, -1.0 / 720.0, 1.0 / 40_320.0, -1.0 / 3_628_800.0, 1.0 / 479_001_600.0];
 
 /// Horner's rule for Σ cᵢ yⁱ.
-fn horner(c: &[f64], y: f64) -> f64 {
+pub(super) fn horner(c: &[f64], y: f64) -> f64 {
     c.iter().rev().fold(0.0, |acc, &ci| acc * y + ci)
+}
+
+/// `x.sin_cos()` for |x| ≤ [`MAX_SMALL_ANGLE_RAD`] by the series above (within a rounding
+/// or two of the library's, ≈ 75 instructions fewer than the library call in callgrind),
+/// the library's beyond. For the car's pitch and roll and their halves (hundredths of a
+/// radian), evaluated at every 200 Hz IMU sample.
+pub(super) fn sin_cos_small(x: f64) -> (f64, f64) {
+    if !(x.abs() <= MAX_SMALL_ANGLE_RAD) {
+        return x.sin_cos();
+    }
+    let x2 = x * x;
+    (x + x * x2 * horner(&SIN_SERIES, x2), 1.0 + x2 * horner(&COS_SERIES, x2))
 }
 
 impl PhaseAnchors {

@@ -258,7 +258,7 @@ impl StreetTrajectory {
         let u = self.street_u;
         let x = u.dot(ne);
         let k = self.undulation_wavenumber_rad_m;
-        let (sk, ck) = (k * x).sin_cos();
+        let (sk, ck) = self.undulation_anchors.sin_cos(k, x);
         let h = c.grade * x + c.undulation_m * sk;
         let dh = c.grade + c.undulation_m * k * ck;
         let d2h = -c.undulation_m * k * k * sk;
@@ -266,6 +266,61 @@ impl StreetTrajectory {
         let grad = -dh * u + Vector2::new(ne.x / self.r_m, ne.y / self.r_n);
         let hess = -d2h * u * u.transpose() + Matrix2::new(1.0 / self.r_m, 0.0, 0.0, 1.0 / self.r_n);
         (d, grad, hess)
+    }
+}
+
+/// `(sin kx, cos kx)` of the road undulation's phase at anchors `x_j = j·step` along the
+/// street (|k·step| ≤ 1/4 rad, from 1 km before the street's start to 1 km past its end):
+/// at an along-street position x, the nearest anchor's pair rotated by the remainder's
+/// angle `k(x − x_j)` (≤ 1/8 rad, the series of [`super::driver::sin_cos_small`]), the
+/// angle-sum identity. The same to a few roundings of the phase as `(k x).sin_cos()`
+/// (whose argument `k x` is itself rounded, ≈ 4·10⁻¹⁵ rad at 20 rad), ≈ 85 instructions
+/// instead of the ≈ 190 of the library's separate sine and cosine that the 200 Hz IMU
+/// record paid per evaluation (callgrind).
+#[derive(Debug, Clone)]
+pub(super) struct UndulationAnchors {
+    step_m: f64,
+    per_step: f64,
+    first: i64,
+    sin_cos: Vec<(f64, f64)>,
+}
+
+impl UndulationAnchors {
+    /// Anchors for wavenumber `k_rad_m` over a street of `length_m`; none (every evaluation
+    /// by the library) for a table beyond a million anchors or a non-finite step.
+    pub(super) fn new(k_rad_m: f64, length_m: f64) -> Self {
+        const MARGIN_M: f64 = 1000.0;
+        const MAX_ANCHORS: f64 = 1e6;
+        let step_m = 0.25 / k_rad_m.abs();
+        let none = Self { step_m: 0.0, per_step: 0.0, first: 0, sin_cos: Vec::new() };
+        if !(step_m.is_finite() && step_m > 0.0 && length_m.is_finite()) {
+            return none;
+        }
+        let (lo, hi) = ((-MARGIN_M / step_m).floor(), ((length_m + MARGIN_M) / step_m).ceil());
+        if !(hi - lo < MAX_ANCHORS) {
+            return none;
+        }
+        let (first, last) = (lo as i64, hi as i64);
+        let sin_cos = (first..=last).map(|j| (k_rad_m * (j as f64 * step_m)).sin_cos()).collect();
+        Self { step_m, per_step: 1.0 / step_m, first, sin_cos }
+    }
+
+    /// `(sin kx, cos kx)` at `x_m`; `(k x).sin_cos()` outside the table.
+    pub(super) fn sin_cos(&self, k_rad_m: f64, x_m: f64) -> (f64, f64) {
+        let y = x_m * self.per_step;
+        // Nearest anchor by truncation (as `driver::PhaseAnchors::eval`); NaN and positions
+        // beyond the table take the library.
+        let anchor = if y.is_nan() || y.abs() >= 1e15 {
+            None
+        } else {
+            let j = (y + 0.5f64.copysign(y)) as i64;
+            usize::try_from(j - self.first).ok().and_then(|i| self.sin_cos.get(i)).map(|&sc| (j, sc))
+        };
+        let Some((j, (sj, cj))) = anchor else {
+            return (k_rad_m * x_m).sin_cos();
+        };
+        let (sr, cr) = super::driver::sin_cos_small(k_rad_m * (x_m - j as f64 * self.step_m));
+        (sj * cr + cj * sr, cj * cr - sj * sr)
     }
 }
 

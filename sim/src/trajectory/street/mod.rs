@@ -49,10 +49,10 @@ mod planner;
 pub use config::{RouteConfig, RouteConfigRaw, RouteError, TrafficLight};
 
 use super::{piece_at, EvalHint, Trajectory, TruthState};
-use driver::{DriverSpectrum, SpeedFluctuation};
+use driver::{sin_cos_small, DriverSpectrum, SpeedFluctuation};
 use estimator::types::frames::{Body, Ecef, Geodetic};
 use estimator::types::time::GpsTime;
-use geometry::{Primitive, Section, UTurn};
+use geometry::{Primitive, Section, UTurn, UndulationAnchors};
 use nalgebra::{Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector2, Vector3};
 use planner::u_turn_speed_and_transition;
 use rand::{Rng, SeedableRng};
@@ -110,6 +110,9 @@ pub struct StreetTrajectory {
     street_u: Vector2<f64>,
     /// `2π / undulation_wavelength_m`, rad/m.
     undulation_wavenumber_rad_m: f64,
+    /// `(sin kx, cos kx)` of the undulation's phase at anchors along the street, for
+    /// [`StreetTrajectory::undulation_sin_cos`].
+    undulation_anchors: UndulationAnchors,
     u_turn: UTurn,
     sections: Vec<Section>,
     prims: Vec<Primitive>,
@@ -223,6 +226,7 @@ impl StreetTrajectory {
             r_n: origin.prime_vertical_radius_m() + origin.h_m,
             street_u,
             undulation_wavenumber_rad_m: TAU / c.undulation_wavelength_m,
+            undulation_anchors: UndulationAnchors::new(TAU / c.undulation_wavelength_m, c.length_m),
             u_turn,
             sections,
             prims: Vec::new(),
@@ -305,8 +309,8 @@ impl StreetTrajectory {
     }
 
     /// [`StreetTrajectory::state_at_offset`] with the primitive and the path section found
-    /// from `hint` (the same indices, so the same bits): the two binary searches were ≈ 10 %
-    /// of the route's evaluation in the 200 Hz IMU record.
+    /// from `hint` (the same indices, so the same bits): the two binary searches were ≈ 6 %
+    /// of the route's evaluation in the 200 Hz IMU record (callgrind).
     pub fn state_at_offset_hinted(&self, tau_s: f64, hint: &mut EvalHint) -> TruthState {
         let tau = tau_s.clamp(0.0, self.duration_s);
         let i = piece_at(&self.prims, |p| p.t0_s, tau, &mut hint.piece);
@@ -355,17 +359,19 @@ impl StreetTrajectory {
         let psi_dot = pp.kappa * sd;
         // sin(±0) = ±0 and cos(±0) = 1 exactly (IEEE 754): on straight passes φ is a signed
         // zero and its sine and cosine need no call.
-        let (sf, cf) = if phi == 0.0 { (phi, 1.0) } else { phi.sin_cos() };
+        // Pitch and roll are small angles: their sines and cosines by the series of
+        // `sin_cos_small` (two library calls were ≈ 4 % of the IMU record).
+        let (sf, cf) = if phi == 0.0 { (phi, 1.0) } else { sin_cos_small(phi) };
         let half_phi = phi * 0.5;
-        let sin_cos_half_phi = if half_phi == 0.0 { (half_phi, 1.0) } else { half_phi.sin_cos() };
-        let (st, ct) = theta.sin_cos();
+        let sin_cos_half_phi = if half_phi == 0.0 { (half_phi, 1.0) } else { sin_cos_small(half_phi) };
+        let (st, ct) = sin_cos_small(theta);
         let omega_eb_b = Body::new(
             phi_dot - psi_dot * st,
             theta_dot * cf + psi_dot * sf * ct,
             -theta_dot * sf + psi_dot * cf * ct,
         );
         let q_n0_b =
-            quat_from_half_angle_sin_cos(sin_cos_half_phi, (theta * 0.5).sin_cos(), pp.sin_cos_half_psi);
+            quat_from_half_angle_sin_cos(sin_cos_half_phi, sin_cos_small(theta * 0.5), pp.sin_cos_half_psi);
         TruthState {
             t,
             pos_m: Ecef(self.origin_ecef.0 + self.c_e_n0 * pos_n0),
@@ -459,8 +465,9 @@ mod tests {
         StreetTrajectory::new(GpsTime::from_week_tow(2000, 0.0), &RouteConfig::default(), &mut rng).unwrap()
     }
 
-    /// The evaluation as it was before the per-section trigonometry, the held-state cache and
-    /// the half-angle quaternion (verbatim), to check that those are the same bits.
+    /// The evaluation as it was before the per-section trigonometry, the held-state cache,
+    /// the half-angle quaternion and the small-angle series (verbatim), to check that the
+    /// first three are the same bits and the series the same to rounding.
     fn reference_state_at_offset(r: &StreetTrajectory, tau_s: f64) -> TruthState {
         let longitudinal = |tau_s: f64| {
             let tau = tau_s.clamp(0.0, r.duration_s);
@@ -558,13 +565,65 @@ mod tests {
         (s.t.nanos(), v.iter().flat_map(|x| x.iter()).chain(q.iter()).map(|x| x.to_bits()).collect())
     }
 
+    /// The largest differences of the evaluation from the reference, whose pitch, roll and
+    /// road undulation take the library's `sin_cos` where the evaluation takes
+    /// `sin_cos_small` and the undulation's anchors: the time bit for bit, the rest within a
+    /// few roundings.
+    #[derive(Default)]
+    struct Rounding {
+        differ: usize,
+        pos: f64,
+        vel: f64,
+        acc: f64,
+        q: f64,
+        omega_eb: f64,
+        omega_ib: f64,
+        f_ib: f64,
+    }
+
+    impl Rounding {
+        fn check(&mut self, new: &TruthState, old: &TruthState, what: &str) {
+            assert_eq!(new.t, old.t, "{what}");
+            if bits(new) == bits(old) {
+                return;
+            }
+            self.differ += 1;
+            let dp = (new.pos_m.0 - old.pos_m.0).amax();
+            let dv = (new.vel_m_s.0 - old.vel_m_s.0).amax();
+            let da = (new.acc_m_s2.0 - old.acc_m_s2.0).amax();
+            // One rounding of an ECEF coordinate (≈ 6.4e6 m) is 9.3e-10 m.
+            assert!(dp <= 1e-9 && dv <= 1e-12 && da <= 1e-12, "{what}: {dp:e} m {dv:e} m/s {da:e} m/s²");
+            self.pos = self.pos.max(dp);
+            self.vel = self.vel.max(dv);
+            self.acc = self.acc.max(da);
+            let dq = (new.att_ecef_from_body.quaternion().coords
+                - old.att_ecef_from_body.quaternion().coords)
+                .amax();
+            let dw = (new.omega_eb_b_rad_s.0 - old.omega_eb_b_rad_s.0).amax();
+            let dwi = (new.omega_ib_b_rad_s().0 - old.omega_ib_b_rad_s().0).amax();
+            let df = (new.f_ib_b_m_s2().0 - old.f_ib_b_m_s2().0).amax();
+            // A double's rounding of a unit quaternion's component and of rates below
+            // 2 rad/s is ≤ 1.1e-16 and 2.2e-16; the specific force (≈ 10 m/s²) rotated by
+            // a quaternion a rounding off moves by ≈ 4 · 2.2e-16 · 10 m/s² ≈ 1e-14.
+            assert!(
+                dq <= 1e-15 && dw <= 1e-15 && dwi <= 1e-15 && df <= 5e-14,
+                "{what}: {dq:e} {dw:e} {dwi:e} {df:e}"
+            );
+            self.q = self.q.max(dq);
+            self.omega_eb = self.omega_eb.max(dw);
+            self.omega_ib = self.omega_ib.max(dwi);
+            self.f_ib = self.f_ib.max(df);
+        }
+    }
+
     #[test]
-    fn cached_evaluation_equals_the_plain_one_bit_for_bit() {
+    fn cached_evaluation_equals_the_plain_one_to_rounding() {
         for seed in [3, 11] {
             let r = default_route(seed);
             assert!(r.hold_states.iter().any(Option::is_some) && r.hold_states.iter().any(Option::is_none));
-            // The IMU quadrature's own nodes (4-point Gauss-Legendre on 5 ms samples) over the
-            // whole route, every breakpoint and its neighbours, and times outside the route.
+            // The IMU record's own evaluations (the midpoint of every 5 ms sample, 4-point
+            // Gauss-Legendre nodes on every 7th) over the whole route, every breakpoint and its
+            // neighbours, and times outside the route.
             let mut taus = Vec::new();
             let gl4 = [
                 -0.861_136_311_594_052_6,
@@ -573,9 +632,13 @@ mod tests {
                 0.861_136_311_594_052_6,
             ];
             let n = (r.duration_s / 0.005) as i64;
-            for k in (1..=n).step_by(7) {
+            for k in 1..=n {
                 let (a, b) = (((k - 1) * 5_000_000) as f64 * 1e-9, (k * 5_000_000) as f64 * 1e-9);
-                taus.extend(gl4.iter().map(|x| 0.5 * (a + b) + 0.5 * (b - a) * x));
+                // The IMU record's midpoint of every sample, and its fallback's nodes.
+                taus.push(0.5 * (a + b));
+                if k % 7 == 0 {
+                    taus.extend(gl4.iter().map(|x| 0.5 * (a + b) + 0.5 * (b - a) * x));
+                }
             }
             for &b in &r.breakpoints_s {
                 taus.extend([b, b.next_down(), b.next_up(), b - 1e-6, b + 1e-6]);
@@ -586,18 +649,33 @@ mod tests {
             // along the route, then back to each breakpoint, then outside), and through
             // the list reversed and strided (jumps forward and back).
             let mut hint = EvalHint::default();
+            let mut worst = Rounding::default();
             for &tau in &taus {
                 let (new, old) = (r.state_at_offset(tau), reference_state_at_offset(&r, tau));
-                assert_eq!(bits(&new), bits(&old), "seed {seed}, tau {tau}: {new:?} vs {old:?}");
+                worst.check(&new, &old, &format!("seed {seed}, tau {tau}"));
                 let hinted = r.state_at_offset_hinted(tau, &mut hint);
-                assert_eq!(bits(&hinted), bits(&old), "hinted, seed {seed}, tau {tau}");
+                assert_eq!(bits(&hinted), bits(&new), "hinted, seed {seed}, tau {tau}");
                 turning += usize::from(new.omega_eb_b_rad_s.z.abs() > 0.1);
             }
             assert!(turning > 100, "the U-turns are covered ({turning} nodes)");
             for &tau in taus.iter().rev().step_by(3).chain(taus.iter().step_by(101)) {
                 let hinted = r.state_at_offset_hinted(tau, &mut hint);
-                assert_eq!(bits(&hinted), bits(&reference_state_at_offset(&r, tau)), "tau {tau}");
+                assert_eq!(bits(&hinted), bits(&r.state_at_offset(tau)), "tau {tau}");
             }
+            println!(
+                "seed {seed}: {} of {} states differ from the library's trigonometry; largest \
+                 |d pos| {:.1e} m, |d vel| {:.1e} m/s, |d acc| {:.1e} m/s^2, |dq| {:.1e}, \
+                 |d omega_eb| {:.1e} rad/s, |d omega_ib| {:.1e} rad/s, |d f_ib| {:.1e} m/s^2",
+                worst.differ,
+                taus.len(),
+                worst.pos,
+                worst.vel,
+                worst.acc,
+                worst.q,
+                worst.omega_eb,
+                worst.omega_ib,
+                worst.f_ib
+            );
         }
     }
 
