@@ -80,14 +80,16 @@ pub struct EvalHint {
 /// predicate is monotone over sorted starts, and false everywhere for a NaN `x`.
 #[inline]
 pub(crate) fn piece_at<T>(pieces: &[T], start: impl Fn(&T) -> f64, x: f64, hint: &mut usize) -> usize {
+    // The predicate of the binary search: the piece starts at or before x.
+    let starts_by = |p: &T| start(p) <= x;
     let i = *hint;
     if let Some(p) = pieces.get(i) {
-        if i == 0 || start(p) <= x {
+        if i == 0 || starts_by(p) {
             match pieces.get(i + 1) {
                 None => return i,
-                Some(next) if !(start(next) <= x) => return i,
+                Some(next) if !starts_by(next) => return i,
                 Some(_) => {
-                    if pieces.get(i + 2).is_none_or(|after| !(start(after) <= x)) {
+                    if pieces.get(i + 2).is_none_or(|after| !starts_by(after)) {
                         *hint = i + 1;
                         return i + 1;
                     }
@@ -95,7 +97,7 @@ pub(crate) fn piece_at<T>(pieces: &[T], start: impl Fn(&T) -> f64, x: f64, hint:
             }
         }
     }
-    let found = pieces.partition_point(|p| start(p) <= x).saturating_sub(1);
+    let found = pieces.partition_point(starts_by).saturating_sub(1);
     *hint = found;
     found
 }

@@ -120,7 +120,7 @@ pub(super) fn horner(c: &[f64], y: f64) -> f64 {
 /// the library's beyond. For the car's pitch and roll and their halves (hundredths of a
 /// radian), evaluated at every 200 Hz IMU sample.
 pub(super) fn sin_cos_small(x: f64) -> (f64, f64) {
-    if !(x.abs() <= MAX_SMALL_ANGLE_RAD) {
+    if x.is_nan() || x.abs() > MAX_SMALL_ANGLE_RAD {
         return x.sin_cos();
     }
     let x2 = x * x;

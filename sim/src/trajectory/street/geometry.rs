@@ -297,7 +297,8 @@ impl UndulationAnchors {
             return none;
         }
         let (lo, hi) = ((-MARGIN_M / step_m).floor(), ((length_m + MARGIN_M) / step_m).ceil());
-        if !(hi - lo < MAX_ANCHORS) {
+        let count = hi - lo;
+        if count.is_nan() || count >= MAX_ANCHORS {
             return none;
         }
         let (first, last) = (lo as i64, hi as i64);
