@@ -342,8 +342,9 @@ impl ImuErrorModel {
         let t = truth.dt_s;
         let w = truth.omega_ib_b_rad_s();
         let f = truth.f_ib_b_m_s2();
-        // One loop over the six axes in draw order, the axis step inlined into it once: a
-        // call per axis cost its prologue and epilogue (≈ 40 instructions) beside ≈ 160.
+        // One loop over the six axes in draw order, the axis step inlined into it once: the
+        // call per axis cost ≈ 18 instructions of prologue and epilogue beside ≈ 165 (net
+        // −5 an axis in callgrind after the loop's own).
         let u = [f[0], f[1], f[2], w[0], w[1], w[2]];
         let mut m = [0.0; 6];
         for (m, (axis, &u)) in m.iter_mut().zip(self.axes.iter_mut().zip(&u)) {
