@@ -461,6 +461,8 @@ pub struct World {
     /// The last horizon pre-check of each satellite ([`Ctx::observe`]), base and rover.
     horizon: [Vec<Option<HorizonCheck>>; 2],
     nav_sent: BTreeSet<(SatId, i64)>,
+    /// The set each satellite is broadcasting ([`InUse`]).
+    in_use: InUse,
     /// The earliest upload time of a set not yet sent, as of the last scan of the store
     /// (`None`: every set was sent; the first epoch scans).
     next_upload: Option<GpsTime>,
@@ -530,6 +532,7 @@ impl World {
             horizon: [vec![None; sats.len()], vec![None; sats.len()]],
             sats,
             nav_sent: BTreeSet::new(),
+            in_use: InUse::default(),
             next_upload: None,
             k: 0,
             n_epochs,
@@ -659,8 +662,8 @@ impl World {
             }
         }
         // The set each satellite is broadcasting now: the truth refers to it.
-        let in_use: Vec<Option<&BroadcastEphemeris>> =
-            self.sats.iter().map(|&s| self.store.select(s, t).ok()).collect();
+        self.in_use.refresh(&self.store, &self.sats, t);
+        let in_use: Vec<Option<&BroadcastEphemeris>> = self.in_use.sets.iter().map(Option::as_ref).collect();
 
         let base_clock =
             ClockTruth { bias_s: self.base.clock().bias_s(), drift_s_s: self.base.clock().drift_s_s() };
@@ -737,6 +740,65 @@ impl Iterator for World {
         let e = self.epoch();
         self.k += 1;
         Some(e)
+    }
+}
+
+/// The set [`EphemerisStore::select`] picks for each satellite, kept while it provably stays
+/// the same: the choice (healthy, inside the fit interval, transmitted, nearest t_oe) changes
+/// only at a set's fit-interval ends and transmit time and at the midpoint between two sets'
+/// t_oe. Selected again from [`IN_USE_MARGIN_S`] before the next of those instants, and at
+/// every epoch within the margin after one (the comparisons there are on exact nanoseconds,
+/// the margin covers the seconds' rounding of a fractional epoch). With sets every 2 h this
+/// selects at about one epoch in 3 600 where every epoch re-selected for every satellite.
+#[derive(Debug, Clone, Default)]
+struct InUse {
+    /// Per satellite of [`World::sats`], the selected set (`None`: none valid).
+    sets: Vec<Option<BroadcastEphemeris>>,
+    /// The last reception time at which `sets` is still the selection (`None`: select now).
+    until: Option<GpsTime>,
+}
+
+/// See [`InUse`], s.
+const IN_USE_MARGIN_S: f64 = 1.0;
+
+impl InUse {
+    /// `sets` as `store.select` would give them at `t`.
+    fn refresh(&mut self, store: &EphemerisStore, sats: &[SatId], t: GpsTime) {
+        if self.until.is_some_and(|u| t <= u) && self.sets.len() == sats.len() {
+            return;
+        }
+        self.sets = sats.iter().map(|&s| store.select(s, t).ok().cloned()).collect();
+        let margin_ns = (IN_USE_MARGIN_S * 1e9) as i64;
+        let (mut next, mut recent) = (None::<i64>, false);
+        let mut event = |at_ns: i64| {
+            let dt = at_ns - t.nanos();
+            if dt > -margin_ns && dt <= 0 {
+                recent = true;
+            } else if dt > 0 {
+                next = Some(next.map_or(at_ns, |n| n.min(at_ns)));
+            }
+        };
+        for &sat in sats {
+            for a in store.sets_of(sat) {
+                let half_fit_ns = (0.5 * a.fit_interval_s * 1e9).round() as i64;
+                event(a.toe.nanos() - half_fit_ns);
+                event(a.toe.nanos() + half_fit_ns);
+                if let Some(tt) = a.transmit_time {
+                    event(tt.nanos());
+                }
+                for b in store.sets_of(sat).filter(|b| b.toe != a.toe) {
+                    event(((i128::from(a.toe.nanos()) + i128::from(b.toe.nanos())) / 2) as i64);
+                }
+            }
+        }
+        // Valid through `next − margin`; right after an event (or with none ahead and one just
+        // passed) selected again at the next epoch.
+        self.until = match (recent, next) {
+            (true, _) => None,
+            (false, Some(n)) if n - margin_ns > t.nanos() => Some(GpsTime::from_nanos(n - margin_ns)),
+            (false, Some(_)) => None,
+            (false, None) => Some(GpsTime::from_nanos(i64::MAX)),
+        };
     }
 }
 
@@ -1241,6 +1303,32 @@ mod tests {
     /// The navigation sets each epoch hands out, with the store scanned only at upload times,
     /// are those of a scan at every epoch: over 8 h at 1 min epochs, every set in the order
     /// of the satellites and their sets, at the first epoch at or after its upload.
+    #[test]
+    fn in_use_sets_are_the_stores_selection_at_every_epoch() {
+        // 9 h (four changes of set per satellite, transmit times and fit ends among them) at
+        // 1 s and at a fractional 0.37 s step from an odd start, and a set that is unhealthy.
+        let start = GpsTime::from_calendar(2026, 3, 20, 18, 0, 0.0);
+        let duration_s = 9.0 * 3600.0;
+        let mut store = nominal_ephemerides(start, duration_s).unwrap();
+        let sats: Vec<SatId> = store.satellites().collect();
+        let mut sick = store.sets_of(sats[3]).nth(1).unwrap().clone();
+        sick.health = 1;
+        store.insert(sick);
+        let mut refreshed = 0;
+        for (t0, step_s, n) in [(start, 1.0, 32_400), (start.add_seconds(-0.21), 0.37, 87_600)] {
+            let mut in_use = InUse::default();
+            for k in 0..n {
+                let t = t0.add_seconds(k as f64 * step_s);
+                refreshed += usize::from(!in_use.until.is_some_and(|u| t <= u));
+                in_use.refresh(&store, &sats, t);
+                for (s, got) in sats.iter().zip(&in_use.sets) {
+                    assert_eq!(got.as_ref(), store.select(*s, t).ok(), "{s:?} at {t:?}");
+                }
+            }
+        }
+        assert!(refreshed < 200, "selected again {refreshed} times");
+    }
+
     #[test]
     fn nav_sets_come_at_their_upload_as_with_a_scan_every_epoch() {
         let start = GpsTime::from_calendar(2026, 3, 20, 18, 0, 0.0);
