@@ -49,7 +49,7 @@
 //! `errors::orbit`).
 
 use crate::constellation::{load_ephemerides, ConstellationError};
-use crate::errors::iono::{IonoTruth, IonoTruthConfig};
+use crate::errors::iono::{IonoSite, IonoTruth, IonoTruthConfig};
 use crate::errors::orbit::{upload_time, OrbitClockOffset, OrbitClockTruth, OrbitErrorConfig};
 use crate::errors::slips::{equivalent_sigma_rad, slip_probability, SlipConfig};
 use crate::errors::tropo::{TropoTruth, TropoTruthConfig, TropoZenith};
@@ -61,7 +61,7 @@ use crate::trajectory::{Trajectory, TruthState};
 use estimator::models::atmosphere::KlobucharParams;
 use estimator::models::ephemeris::{earth_rotation, BroadcastEphemeris, EphemerisStore, SatState};
 use estimator::types::frames::{
-    azimuth_elevation, wgs84, Body, Ecef, Geodetic, GPS_L1_WAVELENGTH_M, SPEED_OF_LIGHT_M_S,
+    azimuth_elevation_in, wgs84, Body, Ecef, Geodetic, GPS_L1_WAVELENGTH_M, SPEED_OF_LIGHT_M_S,
 };
 use estimator::types::observation::{Observation, ObservationEpoch, ReceiverRole};
 use estimator::types::sat::SatId;
@@ -887,6 +887,14 @@ impl HorizonCheck {
 /// Half the span of the central difference of the atmosphere rates of [`Ctx::observe`], s.
 const RATE_HALF_SPAN_S: f64 = 0.5;
 
+/// A receiver position of the atmosphere rates' central difference ([`Ctx::observe`]) and
+/// what every satellite's delays there share.
+struct RateSite {
+    ned_from_ecef: Matrix3<f64>,
+    iono: IonoSite,
+    zenith: TropoZenith,
+}
+
 /// Shared read-only state of one epoch.
 struct Ctx<'a> {
     /// The scenario's first epoch (its tracks were acquired before it).
@@ -925,11 +933,20 @@ impl Ctx<'_> {
         let role = rx.role();
         // Where the receiver is half a span before and after the reception instant (for the
         // atmosphere rates below): the same for every satellite, so converted once.
+        // Their NED rotations and latitudes' sines and cosines, like the instant's own below,
+        // serve every satellite's azimuth, elevation and ionospheric pierce point.
         let rate_sites = [-RATE_HALF_SPAN_S, RATE_HALF_SPAN_S].map(|dt| {
             let here = Ecef(pos_m.0 + vel_m_s.0 * dt);
             let g_here = here.to_geodetic();
-            (here, g_here, self.tropo.zenith(&g_here))
+            let site = RateSite {
+                ned_from_ecef: g_here.rot_ned_from_ecef(),
+                iono: IonoSite::new(&g_here),
+                zenith: self.tropo.zenith(&g_here),
+            };
+            (here, site)
         });
+        let ned_from_ecef = geod.rot_ned_from_ecef();
+        let iono_site = IonoSite::new(geod);
         // The troposphere's zenith part is the same for every satellite of the instant.
         let zenith = self.tropo.zenith(geod);
         let mut obs = Vec::with_capacity(self.sats.len());
@@ -946,7 +963,7 @@ impl Ctx<'_> {
                 Some(below) => below,
                 None => {
                     let sat_pos = eph.state_at(t_true).pos_m;
-                    let (_, el_approx) = azimuth_elevation(geod, pos_m, &sat_pos);
+                    let (_, el_approx) = azimuth_elevation_in(&ned_from_ecef, pos_m, &sat_pos);
                     *last_check =
                         HorizonCheck::new(eph, t_true, pos_m, geod, &sat_pos, el_approx - threshold_rad);
                     el_approx < threshold_rad
@@ -958,7 +975,7 @@ impl Ctx<'_> {
                 continue;
             }
             let g = true_geometry(self.orbit, &sw, eph, t_true, pos_m, vel_m_s);
-            let (az, el) = azimuth_elevation(geod, pos_m, &g.sat_pos_m);
+            let (az, el) = azimuth_elevation_in(&ned_from_ecef, pos_m, &g.sat_pos_m);
             let Some(noise) = rx.draw_noise(sat, el, sw.noise) else { continue };
             let obstructed = heading.is_some_and(|h| el < self.cfg.obstruction.min_elevation_rad(az, h));
             let tracked = el >= mask_rad && !obstructed && noise.cn0_dbhz >= cn0_min;
@@ -980,7 +997,7 @@ impl Ctx<'_> {
             });
             let ev =
                 rx.carrier_events(sat, t, new_track, !self.first_epoch, p_slip, self.cfg.slips.subframe_s);
-            let (iono, phases) = self.iono.delay_and_phases(t_true, geod, az, el);
+            let (iono, phases) = self.iono.delay_and_phases(t_true, &iono_site, az, el);
             let iono_m = if sw.iono { iono.slant_m } else { 0.0 };
             let tropo_m = if sw.tropo { zenith.slant(el).slant_m } else { 0.0 };
             let (mp_m, mp_carrier_m) = match rx.pair_mut(sat) {
@@ -998,16 +1015,16 @@ impl Ctx<'_> {
             // tracks over ±0.5 s (Misra & Enge §5.3–5.4). Up to ~1 cm/s below 10° elevation.
             let atmosphere_rate_m_s = if sw.iono || sw.tropo {
                 let h = RATE_HALF_SPAN_S;
-                let slant = |dt: f64, (here, g_here, zenith_here): &(Ecef, Geodetic, TropoZenith)| {
+                let slant = |dt: f64, (here, site): &(Ecef, RateSite)| {
                     let at = t_true.add_seconds(dt);
                     let sat = broadcast_position_after(&g.broadcast_state, at.seconds_since(g.transmit_time));
-                    let (az_h, el_h) = azimuth_elevation(g_here, here, &sat);
+                    let (az_h, el_h) = azimuth_elevation_in(&site.ned_from_ecef, here, &sat);
                     let i = if sw.iono {
-                        self.iono.delay_near(&phases, at, g_here, az_h, el_h).slant_m
+                        self.iono.delay_near(&phases, at, &site.iono, az_h, el_h).slant_m
                     } else {
                         0.0
                     };
-                    let tr = if sw.tropo { zenith_here.slant(el_h).slant_m } else { 0.0 };
+                    let tr = if sw.tropo { site.zenith.slant(el_h).slant_m } else { 0.0 };
                     tr - i
                 };
                 (slant(h, &rate_sites[1]) - slant(-h, &rate_sites[0])) / (2.0 * h)
@@ -1079,6 +1096,7 @@ fn quantize_observables(o: &mut Observation) {
 mod tests {
     use super::*;
     use crate::constellation::nominal_ephemerides;
+    use estimator::types::frames::azimuth_elevation;
 
     /// The light-time iteration as it was before it kept its last state (verbatim): the
     /// state at the final transmit time evaluated once more after the loop.

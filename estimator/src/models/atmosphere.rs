@@ -109,12 +109,25 @@ pub fn klobuchar_terms(
     az_rad: f64,
     el_rad: f64,
 ) -> KlobucharTerms {
+    klobuchar_terms_sin_cos(p, t, rx, az_rad.sin_cos(), el_rad)
+}
+
+/// [`klobuchar_terms`] from the azimuth's (sine, cosine), for a caller that has them for
+/// other terms of the same line of sight (the simulator's pierce point); the same
+/// operations on the same operands.
+pub fn klobuchar_terms_sin_cos(
+    p: &KlobucharParams,
+    t: GpsTime,
+    rx: &Geodetic,
+    (sin_az, cos_az): (f64, f64),
+    el_rad: f64,
+) -> KlobucharTerms {
     let e_sc = el_rad.max(0.0) / PI;
     let psi = 0.0137 / (e_sc + 0.11) - 0.022;
     let phi_u = rx.lat_rad / PI;
     let lam_u = rx.lon_rad / PI;
-    let phi_i = (phi_u + psi * az_rad.cos()).clamp(-0.416, 0.416);
-    let lam_i = lam_u + psi * az_rad.sin() / (phi_i * PI).cos();
+    let phi_i = (phi_u + psi * cos_az).clamp(-0.416, 0.416);
+    let lam_i = lam_u + psi * sin_az / (phi_i * PI).cos();
     let phi_m = phi_i + 0.064 * ((lam_i - 1.617) * PI).cos();
     let local_time_s = (4.32e4 * lam_i + t.tow_s()).rem_euclid(86_400.0);
     let obliquity = 1.0 + 16.0 * (0.53 - e_sc).powi(3);

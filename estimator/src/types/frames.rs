@@ -181,8 +181,18 @@ impl Ecef {
 /// Azimuth (rad, clockwise from north, in [0, 2π)) and elevation (rad) of `target_ecef` seen
 /// from `site`.
 pub fn azimuth_elevation(site: &Geodetic, site_ecef: &Ecef, target_ecef: &Ecef) -> (f64, f64) {
+    azimuth_elevation_in(&site.rot_ned_from_ecef(), site_ecef, target_ecef)
+}
+
+/// [`azimuth_elevation`] with the site's [`Geodetic::rot_ned_from_ecef`] made once for many
+/// targets (the same operations on the same operands).
+pub fn azimuth_elevation_in(
+    rot_ned_from_ecef: &Matrix3<f64>,
+    site_ecef: &Ecef,
+    target_ecef: &Ecef,
+) -> (f64, f64) {
     let los = Ecef(target_ecef.0 - site_ecef.0);
-    let ned = site.ned_from_ecef_vector(&los);
+    let ned = Ned(rot_ned_from_ecef * los.0);
     let horiz = (ned.x * ned.x + ned.y * ned.y).sqrt();
     let el = (-ned.z).atan2(horiz);
     let az = ned.y.atan2(ned.x).rem_euclid(std::f64::consts::TAU);

@@ -49,7 +49,7 @@
 
 use super::tropo::OffsetOrigin;
 use super::{in_range, ParamError};
-use estimator::models::atmosphere::{klobuchar_terms, KlobucharParams};
+use estimator::models::atmosphere::{klobuchar_terms_sin_cos, KlobucharParams};
 use estimator::types::frames::{wgs84, Geodetic};
 use estimator::types::time::GpsTime;
 use rand::Rng;
@@ -420,12 +420,42 @@ pub fn thin_shell_slant_factor(el_rad: f64, shell_height_m: f64) -> f64 {
 
 /// Thin-shell ionospheric pierce point (latitude, longitude on the shell; height = shell).
 pub fn pierce_point(rx: &Geodetic, az_rad: f64, el_rad: f64, shell_height_m: f64) -> Geodetic {
+    pierce_point_and_slant_factor(&IonoSite::new(rx), az_rad.sin_cos(), el_rad, shell_height_m).0
+}
+
+/// [`pierce_point`] and [`thin_shell_slant_factor`] of one line of sight, from the site's and
+/// the azimuth's sines and cosines: the same operations on the same operands as the two
+/// functions, R_e cos E/(R_e + h) taken once for both.
+fn pierce_point_and_slant_factor(
+    site: &IonoSite,
+    (sin_az, cos_az): (f64, f64),
+    el_rad: f64,
+    shell_height_m: f64,
+) -> (Geodetic, f64) {
     let el = el_rad.max(0.0);
-    let psi =
-        std::f64::consts::FRAC_PI_2 - el - (wgs84::A_M * el.cos() / (wgs84::A_M + shell_height_m)).asin();
-    let lat = (rx.lat_rad.sin() * psi.cos() + rx.lat_rad.cos() * psi.sin() * az_rad.cos()).asin();
-    let lon = rx.lon_rad + (psi.sin() * az_rad.sin() / lat.cos()).asin();
-    Geodetic { lat_rad: lat, lon_rad: lon, h_m: shell_height_m }
+    let x = wgs84::A_M * el.cos() / (wgs84::A_M + shell_height_m);
+    let psi = std::f64::consts::FRAC_PI_2 - el - x.asin();
+    let (sin_psi, cos_psi) = psi.sin_cos();
+    let lat = (site.sin_lat * cos_psi + site.cos_lat * sin_psi * cos_az).asin();
+    let lon = site.rx.lon_rad + (sin_psi * sin_az / lat.cos()).asin();
+    (Geodetic { lat_rad: lat, lon_rad: lon, h_m: shell_height_m }, 1.0 / (1.0 - x * x).sqrt())
+}
+
+/// A receiver position and the sine and cosine of its latitude, for the ionospheric delays of
+/// all the satellites it sees at one instant ([`IonoTruth::delay_and_phases`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IonoSite {
+    rx: Geodetic,
+    sin_lat: f64,
+    cos_lat: f64,
+}
+
+impl IonoSite {
+    /// The site at `rx`.
+    pub fn new(rx: &Geodetic) -> Self {
+        let (sin_lat, cos_lat) = rx.lat_rad.sin_cos();
+        Self { rx: *rx, sin_lat, cos_lat }
+    }
 }
 
 /// One slant ionospheric delay split into its parts, m (L1 group delay).
@@ -519,7 +549,9 @@ impl IonoTruth {
     /// True L1 slant delay at `t` for a receiver at `rx` seeing a satellite at `az_rad`,
     /// `el_rad`.
     pub fn delay(&self, t: GpsTime, rx: &Geodetic, az_rad: f64, el_rad: f64) -> IonoDelay {
-        self.delay_with(t, rx, az_rad, el_rad, |t_s, dn_km, de_km| (self.waves.sum(t_s, dn_km, de_km), ())).0
+        let site = IonoSite::new(rx);
+        self.delay_with(t, &site, az_rad, el_rad, |t_s, dn_km, de_km| (self.waves.sum(t_s, dn_km, de_km), ()))
+            .0
     }
 
     /// [`IonoTruth::delay`] (the same bits) and its waves' phases, for
@@ -527,11 +559,11 @@ impl IonoTruth {
     pub fn delay_and_phases(
         &self,
         t: GpsTime,
-        rx: &Geodetic,
+        site: &IonoSite,
         az_rad: f64,
         el_rad: f64,
     ) -> (IonoDelay, WavePhases) {
-        self.delay_with(t, rx, az_rad, el_rad, |t_s, dn_km, de_km| {
+        self.delay_with(t, site, az_rad, el_rad, |t_s, dn_km, de_km| {
             self.waves.sum_and_phases(t_s, dn_km, de_km)
         })
     }
@@ -543,30 +575,31 @@ impl IonoTruth {
         &self,
         phases: &WavePhases,
         t: GpsTime,
-        rx: &Geodetic,
+        site: &IonoSite,
         az_rad: f64,
         el_rad: f64,
     ) -> IonoDelay {
         let near = |t_s, dn_km, de_km| (self.waves.sum_near(phases, t_s, dn_km, de_km), ());
-        self.delay_with(t, rx, az_rad, el_rad, near).0
+        self.delay_with(t, site, az_rad, el_rad, near).0
     }
 
     /// The delay with the vertical residual V + W (and anything else) from
-    /// `residual(t_s, Δn_km, Δe_km)`.
+    /// `residual(t_s, Δn_km, Δe_km)`. The azimuth's sine and cosine serve both the
+    /// Klobuchar terms and the pierce point, the site's latitude's every line of sight.
     fn delay_with<X>(
         &self,
         t: GpsTime,
-        rx: &Geodetic,
+        site: &IonoSite,
         az_rad: f64,
         el_rad: f64,
         residual: impl FnOnce(f64, f64, f64) -> (f64, X),
     ) -> (IonoDelay, X) {
-        let k = klobuchar_terms(&self.klobuchar, t, rx, az_rad, el_rad);
-        let ipp = pierce_point(rx, az_rad, el_rad, self.cfg.shell_height_m);
+        let az_sin_cos = az_rad.sin_cos();
+        let k = klobuchar_terms_sin_cos(&self.klobuchar, t, &site.rx, az_sin_cos, el_rad);
+        let (ipp, m) = pierce_point_and_slant_factor(site, az_sin_cos, el_rad, self.cfg.shell_height_m);
         let ground = Geodetic { h_m: 0.0, ..ipp };
         let (dn_km, de_km) = self.origin.offset_km(&ground);
         let (vertical, extra) = residual(t.seconds_since(self.epoch), dn_km, de_km);
-        let m = thin_shell_slant_factor(el_rad, self.cfg.shell_height_m);
         let slant_m = ((1.0 + self.scale_error) * k.slant_delay_m + m * vertical).max(0.0);
         (IonoDelay { klobuchar_m: k.slant_delay_m, slant_m, ipp }, extra)
     }
@@ -845,7 +878,7 @@ mod tests {
             for _ in 0..5000 {
                 let t = t0.add_seconds(rng.random_range(0.0..86_400.0));
                 let (az, el) = (rng.random_range(0.0..std::f64::consts::TAU), rng.random_range(0.05..1.57));
-                let (d, p) = truth.delay_and_phases(t, &rx, az, el);
+                let (d, p) = truth.delay_and_phases(t, &IonoSite::new(&rx), az, el);
                 assert_eq!(format!("{d:?}"), format!("{:?}", truth.delay(t, &rx, az, el)));
                 for (i, w) in truth.field.iter().chain(&truth.tids).enumerate() {
                     let arg = w.k_north_rad_per_km * p.dn_km + w.k_east_rad_per_km * p.de_km
@@ -856,6 +889,54 @@ mod tests {
                         "{arg}"
                     );
                 }
+            }
+        }
+    }
+
+    /// The delay as it was before [`IonoSite`] (verbatim): the Klobuchar terms, the pierce
+    /// point and the slant factor each with its own sines and cosines.
+    fn reference_delay(truth: &IonoTruth, t: GpsTime, rx: &Geodetic, az_rad: f64, el_rad: f64) -> IonoDelay {
+        let k = estimator::models::atmosphere::klobuchar_terms(&truth.klobuchar, t, rx, az_rad, el_rad);
+        let h = truth.cfg.shell_height_m;
+        let el = el_rad.max(0.0);
+        let psi = std::f64::consts::FRAC_PI_2 - el - (wgs84::A_M * el.cos() / (wgs84::A_M + h)).asin();
+        let lat = (rx.lat_rad.sin() * psi.cos() + rx.lat_rad.cos() * psi.sin() * az_rad.cos()).asin();
+        let lon = rx.lon_rad + (psi.sin() * az_rad.sin() / lat.cos()).asin();
+        let ipp = Geodetic { lat_rad: lat, lon_rad: lon, h_m: h };
+        let (dn_km, de_km) = truth.origin.offset_km(&Geodetic { h_m: 0.0, ..ipp });
+        let vertical = truth.waves.sum(t.seconds_since(truth.epoch), dn_km, de_km);
+        let m = thin_shell_slant_factor(el_rad, h);
+        let slant_m = ((1.0 + truth.scale_error) * k.slant_delay_m + m * vertical).max(0.0);
+        IonoDelay { klobuchar_m: k.slant_delay_m, slant_m, ipp }
+    }
+
+    /// The delays from a site's sines and cosines are the per-delay ones bit for bit: sites
+    /// over the globe (the Klobuchar latitude clamp and the longitude wrap), any azimuth,
+    /// elevations from below the horizon (clamped) to the zenith.
+    #[test]
+    fn delays_from_a_site_are_the_plain_ones_bit_for_bit() {
+        let t0 = GpsTime::from_calendar(2026, 3, 20, 20, 0, 0.0);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(10);
+        for seed in 0..3 {
+            let truth = default_truth(Geodetic::from_deg(33.97, -117.33, 250.0), t0, seed, "iono");
+            for _ in 0..20_000 {
+                let rx = Geodetic {
+                    lat_rad: rng.random_range(-1.5..1.5),
+                    lon_rad: rng.random_range(-3.2..3.2),
+                    h_m: rng.random_range(-100.0..3000.0),
+                };
+                let t = t0.add_seconds(rng.random_range(0.0..86_400.0));
+                let (az, el) = (rng.random_range(-0.1..6.4), rng.random_range(-0.2..1.5708));
+                let want = format!("{:?}", reference_delay(&truth, t, &rx, az, el));
+                let site = IonoSite::new(&rx);
+                let (d, p) = truth.delay_and_phases(t, &site, az, el);
+                assert_eq!(format!("{d:?}"), want);
+                assert_eq!(format!("{:?}", truth.delay(t, &rx, az, el)), want);
+                let near = truth.delay_near(&p, t, &site, az, el);
+                assert_eq!(near.klobuchar_m.to_bits(), d.klobuchar_m.to_bits());
+                assert_eq!(format!("{:?}", near.ipp), format!("{:?}", d.ipp));
+                let pp = pierce_point(&rx, az, el, truth.cfg.shell_height_m);
+                assert_eq!(format!("{pp:?}"), format!("{:?}", d.ipp));
             }
         }
     }
