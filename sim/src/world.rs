@@ -369,6 +369,9 @@ fn rotation_derivative(rot: &Matrix3<f64>) -> Matrix3<f64> {
     Matrix3::new(-s, c, 0.0, -c, -s, 0.0, 0.0, 0.0, 0.0)
 }
 
+/// The light time the iteration of [`true_geometry`] starts from without a prediction, s.
+pub const LIGHT_TIME_START_S: f64 = 0.075;
+
 /// Light-time iteration on the true orbit (module docs), mirroring
 /// `estimator::models::ephemeris::transmit_state`; `t_rx` is the GPS reception time.
 pub fn true_geometry(
@@ -379,7 +382,28 @@ pub fn true_geometry(
     rx_pos_m: &Ecef,
     rx_vel_m_s: &Ecef,
 ) -> TrueGeometry {
-    let mut tau = 0.075;
+    true_geometry_from(orbit, switches, eph, t_rx, rx_pos_m, rx_vel_m_s, LIGHT_TIME_START_S)
+}
+
+/// [`true_geometry`] with the iteration started from `tau_start_s`. Each step shrinks the
+/// error by |Ṙ|/c ≲ 3·10⁻⁶: from [`LIGHT_TIME_START_S`] (up to 8 ms off) the third
+/// evaluation is the first whose step is below the 10⁻¹² s tolerance, from the last epoch's
+/// light time and rate ([`LightTimeGuess`], ≲ 10⁻⁸ s off) the second. Both end within
+/// ≈ 10⁻¹³ s of the fixed point, where the transmit time (whole nanoseconds) is the same but
+/// where a fraction within 10⁻⁴ ns of a half rounds to a neighbour: the range then moves by
+/// |Ṙ|·1 ns ≲ 1 µm (test `light_time_from_the_last_epochs_is_the_fixed_starts_geometry`: 2 of
+/// 55 800 lines of sight, 0.63 µm).
+#[allow(clippy::too_many_arguments)]
+pub fn true_geometry_from(
+    orbit: &OrbitClockTruth,
+    switches: &ErrorSwitches,
+    eph: &BroadcastEphemeris,
+    t_rx: GpsTime,
+    rx_pos_m: &Ecef,
+    rx_vel_m_s: &Ecef,
+    tau_start_s: f64,
+) -> TrueGeometry {
+    let mut tau = tau_start_s;
     let mut iterations = 0;
     // The loop hands out the state at its last transmit time: the geometry below refers to
     // that same time, and evaluating it again would give the same bits.
@@ -460,6 +484,8 @@ pub struct World {
     sats: Vec<SatId>,
     /// The last horizon pre-check of each satellite ([`Ctx::observe`]), base and rover.
     horizon: [Vec<Option<HorizonCheck>>; 2],
+    /// The last light time of each satellite ([`Ctx::observe`]), base and rover.
+    light_time: [Vec<Option<LightTimeGuess>>; 2],
     nav_sent: BTreeSet<(SatId, i64)>,
     /// The set each satellite is broadcasting ([`InUse`]).
     in_use: InUse,
@@ -530,6 +556,7 @@ impl World {
             base,
             rover,
             horizon: [vec![None; sats.len()], vec![None; sats.len()]],
+            light_time: [vec![None; sats.len()], vec![None; sats.len()]],
             sats,
             nav_sent: BTreeSet::new(),
             in_use: InUse::default(),
@@ -684,6 +711,7 @@ impl World {
         let rover_stress =
             self.cfg.switches.cycle_slips.then(|| self.antenna_loop_dynamics(t, rover_clock.bias_s));
         let [base_horizon, rover_horizon] = &mut self.horizon;
+        let [base_light_time, rover_light_time] = &mut self.light_time;
         let base = ctx.observe(
             &mut self.base,
             t,
@@ -693,6 +721,7 @@ impl World {
             None,
             None,
             base_horizon,
+            base_light_time,
             &mut ledger,
         );
         let (rover_antenna_pos_m, rover_antenna_vel_m_s) =
@@ -707,6 +736,7 @@ impl World {
             Some(heading_rad(&rover_truth)),
             rover_stress,
             rover_horizon,
+            rover_light_time,
             &mut ledger,
         );
         if let Some(b) = self.cfg.faults.sky_blockage.filter(|b| b.contains_s(self.k as f64 * dt)) {
@@ -810,6 +840,36 @@ impl InUse {
 /// r·|Ω̇ − ω_e| ≤ 2.1 km/s, the inclination term < 1 m/s: 6.8 km/s (GPS satellites move at
 /// about 3–4 km/s in ECEF).
 const LNAV_SPEED_BOUND_M_S: f64 = 8_000.0;
+
+/// A satellite's light time at one reception and its rate, to start the next epoch's
+/// iteration from ([`true_geometry_from`]): τ(t) ≈ τ₀ + (Ṙ/c)(t − t₀), off by the line of
+/// sight's acceleration, ≲ 10 m/s² · (1 s)²/(2c) ≈ 2·10⁻⁸ s over one epoch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct LightTimeGuess {
+    t_rx: GpsTime,
+    tau_s: f64,
+    rate: f64,
+}
+
+/// The longest gap over which [`LightTimeGuess`] predicts, s (beyond it the iteration starts
+/// from [`LIGHT_TIME_START_S`]).
+const LIGHT_TIME_GUESS_MAX_S: f64 = 10.0;
+
+impl LightTimeGuess {
+    fn start_at(guess: Option<&Self>, t_rx: GpsTime) -> f64 {
+        match guess {
+            Some(g) if t_rx.seconds_since(g.t_rx).abs() <= LIGHT_TIME_GUESS_MAX_S => {
+                let tau = g.tau_s + g.rate * t_rx.seconds_since(g.t_rx);
+                if tau.is_finite() && tau > 0.0 {
+                    tau
+                } else {
+                    LIGHT_TIME_START_S
+                }
+            }
+            _ => LIGHT_TIME_START_S,
+        }
+    }
+}
 
 /// The outcome of one horizon pre-check of [`Ctx::observe`] and what bounds how fast it can
 /// change: while the elevation provably stays on the same side of the threshold, the
@@ -920,6 +980,7 @@ impl Ctx<'_> {
         heading: Option<f64>,
         loop_dynamics_m: Option<Ecef>,
         horizon: &mut [Option<HorizonCheck>],
+        light_time: &mut [Option<LightTimeGuess>],
         ledger: &mut Vec<LedgerEntry>,
     ) -> ObservationEpoch {
         let sw = self.cfg.switches;
@@ -950,7 +1011,9 @@ impl Ctx<'_> {
         // The troposphere's zenith part is the same for every satellite of the instant.
         let zenith = self.tropo.zenith(geod);
         let mut obs = Vec::with_capacity(self.sats.len());
-        for ((&sat, eph), last_check) in self.sats.iter().zip(self.in_use).zip(horizon) {
+        for (((&sat, eph), last_check), last_light_time) in
+            self.sats.iter().zip(self.in_use).zip(horizon).zip(light_time)
+        {
             let Some(eph) = eph else {
                 rx.skip_noise(sat);
                 rx.ambiguity(sat, false);
@@ -974,7 +1037,13 @@ impl Ctx<'_> {
                 rx.ambiguity(sat, false);
                 continue;
             }
-            let g = true_geometry(self.orbit, &sw, eph, t_true, pos_m, vel_m_s);
+            let tau_start_s = LightTimeGuess::start_at(last_light_time.as_ref(), t_true);
+            let g = true_geometry_from(self.orbit, &sw, eph, t_true, pos_m, vel_m_s, tau_start_s);
+            *last_light_time = Some(LightTimeGuess {
+                t_rx: t_true,
+                tau_s: g.range_m / SPEED_OF_LIGHT_M_S,
+                rate: g.range_rate_m_s / SPEED_OF_LIGHT_M_S,
+            });
             let (az, el) = azimuth_elevation_in(&ned_from_ecef, pos_m, &g.sat_pos_m);
             let Some(noise) = rx.draw_noise(sat, el, sw.noise) else { continue };
             let obstructed = heading.is_some_and(|h| el < self.cfg.obstruction.min_elevation_rad(az, h));
@@ -1318,9 +1387,51 @@ mod tests {
         assert!(compared > 100, "{compared}");
     }
 
-    /// The navigation sets each epoch hands out, with the store scanned only at upload times,
-    /// are those of a scan at every epoch: over 8 h at 1 min epochs, every set in the order
-    /// of the satellites and their sets, at the first epoch at or after its upload.
+    /// The light time started from the last epoch's converges to the geometry of the fixed
+    /// start: every satellite over 30 min at 1 s from a moving receiver, the guess chained as
+    /// `Ctx::observe` chains it, with gaps of more than [`LIGHT_TIME_GUESS_MAX_S`].
+    #[test]
+    fn light_time_from_the_last_epochs_is_the_fixed_starts_geometry() {
+        let start = GpsTime::from_calendar(2026, 3, 20, 18, 0, 0.0);
+        let store = nominal_ephemerides(start, 1800.0).unwrap();
+        let orbit = OrbitClockTruth::new(&store, OrbitErrorConfig::default(), 7).unwrap();
+        let rx0 = default_rover_site().to_ecef();
+        let vel = Ecef::new(8.0, -12.5, 0.4);
+        let sw = ErrorSwitches::default();
+        let (mut compared, mut same_tx, mut worst_m, mut worst_m_s) = (0, 0, 0.0f64, 0.0f64);
+        for sat in store.satellites() {
+            let mut guess = None;
+            for k in 0..1800 {
+                if k % 600 == 300 {
+                    guess = guess
+                        .map(|g: LightTimeGuess| LightTimeGuess { t_rx: g.t_rx.add_seconds(-11.0), ..g });
+                }
+                let t_rx = start.add_seconds(k as f64 + 0.123_456_789);
+                let rx = Ecef(rx0.0 + vel.0 * k as f64);
+                let Ok(eph) = store.select(sat, t_rx) else { continue };
+                let tau0 = LightTimeGuess::start_at(guess.as_ref(), t_rx);
+                let new = true_geometry_from(&orbit, &sw, eph, t_rx, &rx, &vel, tau0);
+                let old = true_geometry(&orbit, &sw, eph, t_rx, &rx, &vel);
+                guess = Some(LightTimeGuess {
+                    t_rx,
+                    tau_s: new.range_m / SPEED_OF_LIGHT_M_S,
+                    rate: new.range_rate_m_s / SPEED_OF_LIGHT_M_S,
+                });
+                let dt_ns = new.transmit_time.nanos() - old.transmit_time.nanos();
+                assert!(dt_ns.abs() <= 1, "{sat:?} at {t_rx:?}: {dt_ns} ns");
+                same_tx += usize::from(dt_ns == 0);
+                worst_m = worst_m.max((new.range_m - old.range_m).abs());
+                worst_m_s = worst_m_s.max((new.range_rate_m_s - old.range_rate_m_s).abs());
+                compared += 1;
+            }
+        }
+        println!("{same_tx} of {compared} transmit times the same; max |Δ range| {worst_m:.1e} m, |Δ rate| {worst_m_s:.1e} m/s");
+        assert!(compared > 10_000, "{compared}");
+        assert!(same_tx as f64 >= 0.999 * compared as f64, "{same_tx} of {compared}");
+        // A neighbouring nanosecond moves the range by |Ṙ|·1 ns ≲ 1 µm.
+        assert!(worst_m < 1e-6 && worst_m_s < 1e-9, "{worst_m} m, {worst_m_s} m/s");
+    }
+
     #[test]
     fn in_use_sets_are_the_stores_selection_at_every_epoch() {
         // 9 h (four changes of set per satellite, transmit times and fit ends among them) at
@@ -1347,6 +1458,9 @@ mod tests {
         assert!(refreshed < 200, "selected again {refreshed} times");
     }
 
+    /// The navigation sets each epoch hands out, with the store scanned only at upload times,
+    /// are those of a scan at every epoch: over 8 h at 1 min epochs, every set in the order
+    /// of the satellites and their sets, at the first epoch at or after its upload.
     #[test]
     fn nav_sets_come_at_their_upload_as_with_a_scan_every_epoch() {
         let start = GpsTime::from_calendar(2026, 3, 20, 18, 0, 0.0);
