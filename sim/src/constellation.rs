@@ -212,10 +212,30 @@ pub fn table_epoch() -> GpsTime {
 /// Broadcast ephemerides of the default constellation covering `[start, start + duration_s]`:
 /// every set with toe (even GPS hours) within 2 h of the span, so a receiver finds a set
 /// already transmitted and inside its fit interval at every instant of the span.
+///
+/// The satellites' fits are independent (each its own orbit and sets, ≈ 3 M instructions a
+/// set, 7 % of a default `dgnss run`): they are made on up to two threads, half the
+/// satellites each, and stored in the satellites' order, the same store as one by one.
 pub fn nominal_ephemerides(start: GpsTime, duration_s: f64) -> Result<EphemerisStore, ConstellationError> {
+    let slots = default_slots();
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).clamp(1, 2);
+    let fit_all = |chunk: &[SlotAssignment]| -> Vec<Result<Vec<BroadcastEphemeris>, ConstellationError>> {
+        chunk.iter().map(|s| satellite_ephemerides(s, start, duration_s)).collect()
+    };
+    let fitted = if threads > 1 {
+        let (first, second) = slots.split_at(slots.len().div_ceil(2));
+        std::thread::scope(|scope| {
+            let other = scope.spawn(move || fit_all(second));
+            let mut fitted = fit_all(first);
+            fitted.extend(other.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)));
+            fitted
+        })
+    } else {
+        fit_all(&slots)
+    };
     let mut store = EphemerisStore::new();
-    for s in default_slots() {
-        for eph in satellite_ephemerides(&s, start, duration_s)? {
+    for sets in fitted {
+        for eph in sets? {
             store.insert(eph);
         }
     }
