@@ -1448,7 +1448,7 @@ mod tests {
             let mut in_use = InUse::default();
             for k in 0..n {
                 let t = t0.add_seconds(k as f64 * step_s);
-                refreshed += usize::from(!in_use.until.is_some_and(|u| t <= u));
+                refreshed += usize::from(in_use.until.is_none_or(|u| t > u));
                 in_use.refresh(&store, &sats, t);
                 for (s, got) in sats.iter().zip(&in_use.sets) {
                     assert_eq!(got.as_ref(), store.select(*s, t).ok(), "{s:?} at {t:?}");

@@ -926,7 +926,8 @@ mod tests {
                     h_m: rng.random_range(-100.0..3000.0),
                 };
                 let t = t0.add_seconds(rng.random_range(0.0..86_400.0));
-                let (az, el) = (rng.random_range(-0.1..6.4), rng.random_range(-0.2..1.5708));
+                let (az, el) =
+                    (rng.random_range(-0.1..6.4), rng.random_range(-0.2..std::f64::consts::FRAC_PI_2));
                 let want = format!("{:?}", reference_delay(&truth, t, &rx, az, el));
                 let site = IonoSite::new(&rx);
                 let (d, p) = truth.delay_and_phases(t, &site, az, el);
