@@ -30,12 +30,11 @@ use crate::errors::{non_negative, ParamError};
 use crate::rng::stream;
 use crate::validation::FieldError;
 use estimator::types::observation::ReceiverRole;
-use estimator::types::sat::SatId;
+use estimator::types::sat::{Constellation, SatId};
 use estimator::types::time::GpsTime;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
 
 /// Configuration of one receiver.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -258,7 +257,18 @@ pub struct Receiver {
     seed: u64,
     clock: ReceiverClock,
     clock_rng: ChaCha8Rng,
-    pairs: BTreeMap<SatId, PairState>,
+    /// Every satellite's processes, in the order they were made ([`Self::ensure_pair`]).
+    pairs: Vec<PairState>,
+    /// Index into `pairs` by PRN ([`pair_key`]): the world looks a satellite's state up four
+    /// times per observation, where a `BTreeMap` search was ≈ 14 M instructions of a run.
+    pair_index: Vec<Option<usize>>,
+}
+
+/// A satellite's place in [`Receiver`]'s PRN index (one constellation: the PRN itself).
+fn pair_key(sat: SatId) -> usize {
+    match sat.constellation {
+        Constellation::Gps => usize::from(sat.prn),
+    }
 }
 
 impl Receiver {
@@ -271,7 +281,8 @@ impl Receiver {
             seed,
             clock: ReceiverClock::new(cfg.clock)?,
             clock_rng: stream(seed, &format!("clock/{}", role_name(role))),
-            pairs: BTreeMap::new(),
+            pairs: Vec::new(),
+            pair_index: Vec::new(),
         })
     }
 
@@ -297,32 +308,35 @@ impl Receiver {
 
     /// Create the processes of `sat` if new (stationary start) — each from its own stream.
     pub(crate) fn ensure_pair(&mut self, sat: SatId) -> Result<(), ParamError> {
-        if self.pairs.contains_key(&sat) {
+        if self.pair(sat).is_some() {
             return Ok(());
         }
         let r = role_name(self.role);
         let mut mp_rng = stream(self.seed, &format!("multipath/{r}/{sat}"));
         let multipath = Multipath::new(self.cfg.multipath, &mut mp_rng)?;
-        self.pairs.insert(
-            sat,
-            PairState {
-                multipath,
-                mp_rng,
-                noise_rng: stream(self.seed, &format!("noise/{r}/{sat}")),
-                amb_rng: stream(self.seed, &format!("ambiguity/{r}/{sat}")),
-                slip_rng: stream(self.seed, &format!("slips/{r}/{sat}")),
-                ambiguity_cycles: None,
-                half_cycle: false,
-                half_cycle_resolved_at: None,
-            },
-        );
+        let key = pair_key(sat);
+        if self.pair_index.len() <= key {
+            self.pair_index.resize(key + 1, None);
+        }
+        self.pair_index[key] = Some(self.pairs.len());
+        self.pairs.push(PairState {
+            multipath,
+            mp_rng,
+            noise_rng: stream(self.seed, &format!("noise/{r}/{sat}")),
+            amb_rng: stream(self.seed, &format!("ambiguity/{r}/{sat}")),
+            slip_rng: stream(self.seed, &format!("slips/{r}/{sat}")),
+            ambiguity_cycles: None,
+            half_cycle: false,
+            half_cycle_resolved_at: None,
+        });
         Ok(())
     }
 
     /// Advance the clock and every satellite's multipath by `dt_s`.
     pub(crate) fn step(&mut self, dt_s: f64) {
         self.clock.step(dt_s, &mut self.clock_rng);
-        for p in self.pairs.values_mut() {
+        // Each pair draws from its own stream: the order of the pairs is not the data's.
+        for p in &mut self.pairs {
             p.multipath.step(dt_s, &mut p.mp_rng);
         }
     }
@@ -331,20 +345,26 @@ impl Receiver {
     /// every epoch, tracked or not, so the streams stay aligned).
     pub(crate) fn draw_noise(&mut self, sat: SatId, el_rad: f64, enabled: bool) -> Option<ThermalNoise> {
         let tracking = self.cfg.tracking;
-        self.pairs.get_mut(&sat).map(|p| ThermalNoise::draw(&tracking, el_rad, enabled, &mut p.noise_rng))
+        self.pair_mut(sat).map(|p| ThermalNoise::draw(&tracking, el_rad, enabled, &mut p.noise_rng))
     }
 
     /// Advance `sat`'s noise stream past this epoch's draws ([`Self::draw_noise`]'s), for a
     /// satellite not observed this epoch: the same stream position, no noise made.
     pub(crate) fn skip_noise(&mut self, sat: SatId) {
-        if let Some(p) = self.pairs.get_mut(&sat) {
+        if let Some(p) = self.pair_mut(sat) {
             ThermalNoise::skip(&mut p.noise_rng);
         }
     }
 
     /// The pair state of `sat`.
     pub(crate) fn pair_mut(&mut self, sat: SatId) -> Option<&mut PairState> {
-        self.pairs.get_mut(&sat)
+        let i = self.pair(sat)?;
+        self.pairs.get_mut(i)
+    }
+
+    /// The index of `sat`'s pair state, if made.
+    fn pair(&self, sat: SatId) -> Option<usize> {
+        self.pair_index.get(pair_key(sat)).copied().flatten()
     }
 
     /// Integer ambiguity for a tracked satellite: kept along a continuous track, drawn anew
@@ -352,7 +372,7 @@ impl Receiver {
     /// `true` when this epoch starts a new track (a new ambiguity): the carrier is not
     /// continuous with any earlier observation of the satellite.
     pub(crate) fn ambiguity(&mut self, sat: SatId, tracked: bool) -> (i64, bool) {
-        let Some(p) = self.pairs.get_mut(&sat) else { return (0, false) };
+        let Some(p) = self.pair_mut(sat) else { return (0, false) };
         if !tracked {
             p.ambiguity_cycles = None;
             return (0, false);
@@ -381,7 +401,7 @@ impl Receiver {
     ) -> CarrierEvents {
         let enabled = p_slip.is_some();
         let p_slip = p_slip.unwrap_or(0.0);
-        let Some(p) = self.pairs.get_mut(&sat) else {
+        let Some(p) = self.pair_mut(sat) else {
             return CarrierEvents {
                 ambiguity_cycles: 0,
                 half_cycle: false,
