@@ -49,7 +49,7 @@
 //! `errors::orbit`).
 
 use crate::constellation::{load_ephemerides, ConstellationError};
-use crate::errors::iono::{IonoTruth, IonoTruthConfig};
+use crate::errors::iono::{IonoSite, IonoTruth, IonoTruthConfig};
 use crate::errors::orbit::{upload_time, OrbitClockOffset, OrbitClockTruth, OrbitErrorConfig};
 use crate::errors::slips::{equivalent_sigma_rad, slip_probability, SlipConfig};
 use crate::errors::tropo::{TropoTruth, TropoTruthConfig, TropoZenith};
@@ -61,7 +61,7 @@ use crate::trajectory::{Trajectory, TruthState};
 use estimator::models::atmosphere::KlobucharParams;
 use estimator::models::ephemeris::{earth_rotation, BroadcastEphemeris, EphemerisStore, SatState};
 use estimator::types::frames::{
-    azimuth_elevation, wgs84, Body, Ecef, Geodetic, GPS_L1_WAVELENGTH_M, SPEED_OF_LIGHT_M_S,
+    azimuth_elevation_in, wgs84, Body, Ecef, Geodetic, GPS_L1_WAVELENGTH_M, SPEED_OF_LIGHT_M_S,
 };
 use estimator::types::observation::{Observation, ObservationEpoch, ReceiverRole};
 use estimator::types::sat::SatId;
@@ -369,6 +369,9 @@ fn rotation_derivative(rot: &Matrix3<f64>) -> Matrix3<f64> {
     Matrix3::new(-s, c, 0.0, -c, -s, 0.0, 0.0, 0.0, 0.0)
 }
 
+/// The light time the iteration of [`true_geometry`] starts from without a prediction, s.
+pub const LIGHT_TIME_START_S: f64 = 0.075;
+
 /// Light-time iteration on the true orbit (module docs), mirroring
 /// `estimator::models::ephemeris::transmit_state`; `t_rx` is the GPS reception time.
 pub fn true_geometry(
@@ -379,7 +382,28 @@ pub fn true_geometry(
     rx_pos_m: &Ecef,
     rx_vel_m_s: &Ecef,
 ) -> TrueGeometry {
-    let mut tau = 0.075;
+    true_geometry_from(orbit, switches, eph, t_rx, rx_pos_m, rx_vel_m_s, LIGHT_TIME_START_S)
+}
+
+/// [`true_geometry`] with the iteration started from `tau_start_s`. Each step shrinks the
+/// error by |Ṙ|/c ≲ 3·10⁻⁶: from [`LIGHT_TIME_START_S`] (up to 8 ms off) the third
+/// evaluation is the first whose step is below the 10⁻¹² s tolerance, from the last epoch's
+/// light time and rate ([`LightTimeGuess`], ≲ 10⁻⁸ s off) the second. Both end within
+/// ≈ 10⁻¹³ s of the fixed point, where the transmit time (whole nanoseconds) is the same but
+/// where a fraction within 10⁻⁴ ns of a half rounds to a neighbour: the range then moves by
+/// |Ṙ|·1 ns ≲ 1 µm (test `light_time_from_the_last_epochs_is_the_fixed_starts_geometry`: 2 of
+/// 55 800 lines of sight, 0.63 µm).
+#[allow(clippy::too_many_arguments)]
+pub fn true_geometry_from(
+    orbit: &OrbitClockTruth,
+    switches: &ErrorSwitches,
+    eph: &BroadcastEphemeris,
+    t_rx: GpsTime,
+    rx_pos_m: &Ecef,
+    rx_vel_m_s: &Ecef,
+    tau_start_s: f64,
+) -> TrueGeometry {
+    let mut tau = tau_start_s;
     let mut iterations = 0;
     // The loop hands out the state at its last transmit time: the geometry below refers to
     // that same time, and evaluating it again would give the same bits.
@@ -460,7 +484,11 @@ pub struct World {
     sats: Vec<SatId>,
     /// The last horizon pre-check of each satellite ([`Ctx::observe`]), base and rover.
     horizon: [Vec<Option<HorizonCheck>>; 2],
+    /// The last light time of each satellite ([`Ctx::observe`]), base and rover.
+    light_time: [Vec<Option<LightTimeGuess>>; 2],
     nav_sent: BTreeSet<(SatId, i64)>,
+    /// The set each satellite is broadcasting ([`InUse`]).
+    in_use: InUse,
     /// The earliest upload time of a set not yet sent, as of the last scan of the store
     /// (`None`: every set was sent; the first epoch scans).
     next_upload: Option<GpsTime>,
@@ -528,8 +556,10 @@ impl World {
             base,
             rover,
             horizon: [vec![None; sats.len()], vec![None; sats.len()]],
+            light_time: [vec![None; sats.len()], vec![None; sats.len()]],
             sats,
             nav_sent: BTreeSet::new(),
+            in_use: InUse::default(),
             next_upload: None,
             k: 0,
             n_epochs,
@@ -659,8 +689,8 @@ impl World {
             }
         }
         // The set each satellite is broadcasting now: the truth refers to it.
-        let in_use: Vec<Option<&BroadcastEphemeris>> =
-            self.sats.iter().map(|&s| self.store.select(s, t).ok()).collect();
+        self.in_use.refresh(&self.store, &self.sats, t);
+        let in_use: Vec<Option<&BroadcastEphemeris>> = self.in_use.sets.iter().map(Option::as_ref).collect();
 
         let base_clock =
             ClockTruth { bias_s: self.base.clock().bias_s(), drift_s_s: self.base.clock().drift_s_s() };
@@ -681,6 +711,7 @@ impl World {
         let rover_stress =
             self.cfg.switches.cycle_slips.then(|| self.antenna_loop_dynamics(t, rover_clock.bias_s));
         let [base_horizon, rover_horizon] = &mut self.horizon;
+        let [base_light_time, rover_light_time] = &mut self.light_time;
         let base = ctx.observe(
             &mut self.base,
             t,
@@ -690,6 +721,7 @@ impl World {
             None,
             None,
             base_horizon,
+            base_light_time,
             &mut ledger,
         );
         let (rover_antenna_pos_m, rover_antenna_vel_m_s) =
@@ -704,6 +736,7 @@ impl World {
             Some(heading_rad(&rover_truth)),
             rover_stress,
             rover_horizon,
+            rover_light_time,
             &mut ledger,
         );
         if let Some(b) = self.cfg.faults.sky_blockage.filter(|b| b.contains_s(self.k as f64 * dt)) {
@@ -740,6 +773,65 @@ impl Iterator for World {
     }
 }
 
+/// The set [`EphemerisStore::select`] picks for each satellite, kept while it provably stays
+/// the same: the choice (healthy, inside the fit interval, transmitted, nearest t_oe) changes
+/// only at a set's fit-interval ends and transmit time and at the midpoint between two sets'
+/// t_oe. Selected again from [`IN_USE_MARGIN_S`] before the next of those instants, and at
+/// every epoch within the margin after one (the comparisons there are on exact nanoseconds,
+/// the margin covers the seconds' rounding of a fractional epoch). With sets every 2 h this
+/// selects at about one epoch in 3 600 where every epoch re-selected for every satellite.
+#[derive(Debug, Clone, Default)]
+struct InUse {
+    /// Per satellite of [`World::sats`], the selected set (`None`: none valid).
+    sets: Vec<Option<BroadcastEphemeris>>,
+    /// The last reception time at which `sets` is still the selection (`None`: select now).
+    until: Option<GpsTime>,
+}
+
+/// See [`InUse`], s.
+const IN_USE_MARGIN_S: f64 = 1.0;
+
+impl InUse {
+    /// `sets` as `store.select` would give them at `t`.
+    fn refresh(&mut self, store: &EphemerisStore, sats: &[SatId], t: GpsTime) {
+        if self.until.is_some_and(|u| t <= u) && self.sets.len() == sats.len() {
+            return;
+        }
+        self.sets = sats.iter().map(|&s| store.select(s, t).ok().cloned()).collect();
+        let margin_ns = (IN_USE_MARGIN_S * 1e9) as i64;
+        let (mut next, mut recent) = (None::<i64>, false);
+        let mut event = |at_ns: i64| {
+            let dt = at_ns - t.nanos();
+            if dt > -margin_ns && dt <= 0 {
+                recent = true;
+            } else if dt > 0 {
+                next = Some(next.map_or(at_ns, |n| n.min(at_ns)));
+            }
+        };
+        for &sat in sats {
+            for a in store.sets_of(sat) {
+                let half_fit_ns = (0.5 * a.fit_interval_s * 1e9).round() as i64;
+                event(a.toe.nanos() - half_fit_ns);
+                event(a.toe.nanos() + half_fit_ns);
+                if let Some(tt) = a.transmit_time {
+                    event(tt.nanos());
+                }
+                for b in store.sets_of(sat).filter(|b| b.toe != a.toe) {
+                    event(((i128::from(a.toe.nanos()) + i128::from(b.toe.nanos())) / 2) as i64);
+                }
+            }
+        }
+        // Valid through `next − margin`; right after an event (or with none ahead and one just
+        // passed) selected again at the next epoch.
+        self.until = match (recent, next) {
+            (true, _) => None,
+            (false, Some(n)) if n - margin_ns > t.nanos() => Some(GpsTime::from_nanos(n - margin_ns)),
+            (false, Some(_)) => None,
+            (false, None) => Some(GpsTime::from_nanos(i64::MAX)),
+        };
+    }
+}
+
 /// Upper bound on the ECEF speed of the broadcast position, m/s, of a set with GPS-like
 /// elements ([`HorizonCheck::new`]). From the Table 20-IV equations,
 /// |v| ≤ ṙ + r·u̇ + r·|Ω̇ − ω_e| + r·|i̇|, with √a ∈ [5100, 5200] √m, e ≤ 0.03, the harmonic
@@ -748,6 +840,36 @@ impl Iterator for World {
 /// r·|Ω̇ − ω_e| ≤ 2.1 km/s, the inclination term < 1 m/s: 6.8 km/s (GPS satellites move at
 /// about 3–4 km/s in ECEF).
 const LNAV_SPEED_BOUND_M_S: f64 = 8_000.0;
+
+/// A satellite's light time at one reception and its rate, to start the next epoch's
+/// iteration from ([`true_geometry_from`]): τ(t) ≈ τ₀ + (Ṙ/c)(t − t₀), off by the line of
+/// sight's acceleration, ≲ 10 m/s² · (1 s)²/(2c) ≈ 2·10⁻⁸ s over one epoch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct LightTimeGuess {
+    t_rx: GpsTime,
+    tau_s: f64,
+    rate: f64,
+}
+
+/// The longest gap over which [`LightTimeGuess`] predicts, s (beyond it the iteration starts
+/// from [`LIGHT_TIME_START_S`]).
+const LIGHT_TIME_GUESS_MAX_S: f64 = 10.0;
+
+impl LightTimeGuess {
+    fn start_at(guess: Option<&Self>, t_rx: GpsTime) -> f64 {
+        match guess {
+            Some(g) if t_rx.seconds_since(g.t_rx).abs() <= LIGHT_TIME_GUESS_MAX_S => {
+                let tau = g.tau_s + g.rate * t_rx.seconds_since(g.t_rx);
+                if tau.is_finite() && tau > 0.0 {
+                    tau
+                } else {
+                    LIGHT_TIME_START_S
+                }
+            }
+            _ => LIGHT_TIME_START_S,
+        }
+    }
+}
 
 /// The outcome of one horizon pre-check of [`Ctx::observe`] and what bounds how fast it can
 /// change: while the elevation provably stays on the same side of the threshold, the
@@ -825,6 +947,14 @@ impl HorizonCheck {
 /// Half the span of the central difference of the atmosphere rates of [`Ctx::observe`], s.
 const RATE_HALF_SPAN_S: f64 = 0.5;
 
+/// A receiver position of the atmosphere rates' central difference ([`Ctx::observe`]) and
+/// what every satellite's delays there share.
+struct RateSite {
+    ned_from_ecef: Matrix3<f64>,
+    iono: IonoSite,
+    zenith: TropoZenith,
+}
+
 /// Shared read-only state of one epoch.
 struct Ctx<'a> {
     /// The scenario's first epoch (its tracks were acquired before it).
@@ -850,6 +980,7 @@ impl Ctx<'_> {
         heading: Option<f64>,
         loop_dynamics_m: Option<Ecef>,
         horizon: &mut [Option<HorizonCheck>],
+        light_time: &mut [Option<LightTimeGuess>],
         ledger: &mut Vec<LedgerEntry>,
     ) -> ObservationEpoch {
         let sw = self.cfg.switches;
@@ -863,15 +994,26 @@ impl Ctx<'_> {
         let role = rx.role();
         // Where the receiver is half a span before and after the reception instant (for the
         // atmosphere rates below): the same for every satellite, so converted once.
+        // Their NED rotations and latitudes' sines and cosines, like the instant's own below,
+        // serve every satellite's azimuth, elevation and ionospheric pierce point.
         let rate_sites = [-RATE_HALF_SPAN_S, RATE_HALF_SPAN_S].map(|dt| {
             let here = Ecef(pos_m.0 + vel_m_s.0 * dt);
             let g_here = here.to_geodetic();
-            (here, g_here, self.tropo.zenith(&g_here))
+            let site = RateSite {
+                ned_from_ecef: g_here.rot_ned_from_ecef(),
+                iono: IonoSite::new(&g_here),
+                zenith: self.tropo.zenith(&g_here),
+            };
+            (here, site)
         });
+        let ned_from_ecef = geod.rot_ned_from_ecef();
+        let iono_site = IonoSite::new(geod);
         // The troposphere's zenith part is the same for every satellite of the instant.
         let zenith = self.tropo.zenith(geod);
         let mut obs = Vec::with_capacity(self.sats.len());
-        for ((&sat, eph), last_check) in self.sats.iter().zip(self.in_use).zip(horizon) {
+        for (((&sat, eph), last_check), last_light_time) in
+            self.sats.iter().zip(self.in_use).zip(horizon).zip(light_time)
+        {
             let Some(eph) = eph else {
                 rx.skip_noise(sat);
                 rx.ambiguity(sat, false);
@@ -884,7 +1026,7 @@ impl Ctx<'_> {
                 Some(below) => below,
                 None => {
                     let sat_pos = eph.state_at(t_true).pos_m;
-                    let (_, el_approx) = azimuth_elevation(geod, pos_m, &sat_pos);
+                    let (_, el_approx) = azimuth_elevation_in(&ned_from_ecef, pos_m, &sat_pos);
                     *last_check =
                         HorizonCheck::new(eph, t_true, pos_m, geod, &sat_pos, el_approx - threshold_rad);
                     el_approx < threshold_rad
@@ -895,8 +1037,14 @@ impl Ctx<'_> {
                 rx.ambiguity(sat, false);
                 continue;
             }
-            let g = true_geometry(self.orbit, &sw, eph, t_true, pos_m, vel_m_s);
-            let (az, el) = azimuth_elevation(geod, pos_m, &g.sat_pos_m);
+            let tau_start_s = LightTimeGuess::start_at(last_light_time.as_ref(), t_true);
+            let g = true_geometry_from(self.orbit, &sw, eph, t_true, pos_m, vel_m_s, tau_start_s);
+            *last_light_time = Some(LightTimeGuess {
+                t_rx: t_true,
+                tau_s: g.range_m / SPEED_OF_LIGHT_M_S,
+                rate: g.range_rate_m_s / SPEED_OF_LIGHT_M_S,
+            });
+            let (az, el) = azimuth_elevation_in(&ned_from_ecef, pos_m, &g.sat_pos_m);
             let Some(noise) = rx.draw_noise(sat, el, sw.noise) else { continue };
             let obstructed = heading.is_some_and(|h| el < self.cfg.obstruction.min_elevation_rad(az, h));
             let tracked = el >= mask_rad && !obstructed && noise.cn0_dbhz >= cn0_min;
@@ -918,7 +1066,7 @@ impl Ctx<'_> {
             });
             let ev =
                 rx.carrier_events(sat, t, new_track, !self.first_epoch, p_slip, self.cfg.slips.subframe_s);
-            let (iono, phases) = self.iono.delay_and_phases(t_true, geod, az, el);
+            let (iono, phases) = self.iono.delay_and_phases(t_true, &iono_site, az, el);
             let iono_m = if sw.iono { iono.slant_m } else { 0.0 };
             let tropo_m = if sw.tropo { zenith.slant(el).slant_m } else { 0.0 };
             let (mp_m, mp_carrier_m) = match rx.pair_mut(sat) {
@@ -936,16 +1084,16 @@ impl Ctx<'_> {
             // tracks over ±0.5 s (Misra & Enge §5.3–5.4). Up to ~1 cm/s below 10° elevation.
             let atmosphere_rate_m_s = if sw.iono || sw.tropo {
                 let h = RATE_HALF_SPAN_S;
-                let slant = |dt: f64, (here, g_here, zenith_here): &(Ecef, Geodetic, TropoZenith)| {
+                let slant = |dt: f64, (here, site): &(Ecef, RateSite)| {
                     let at = t_true.add_seconds(dt);
                     let sat = broadcast_position_after(&g.broadcast_state, at.seconds_since(g.transmit_time));
-                    let (az_h, el_h) = azimuth_elevation(g_here, here, &sat);
+                    let (az_h, el_h) = azimuth_elevation_in(&site.ned_from_ecef, here, &sat);
                     let i = if sw.iono {
-                        self.iono.delay_near(&phases, at, g_here, az_h, el_h).slant_m
+                        self.iono.delay_near(&phases, at, &site.iono, az_h, el_h).slant_m
                     } else {
                         0.0
                     };
-                    let tr = if sw.tropo { zenith_here.slant(el_h).slant_m } else { 0.0 };
+                    let tr = if sw.tropo { site.zenith.slant(el_h).slant_m } else { 0.0 };
                     tr - i
                 };
                 (slant(h, &rate_sites[1]) - slant(-h, &rate_sites[0])) / (2.0 * h)
@@ -1017,6 +1165,7 @@ fn quantize_observables(o: &mut Observation) {
 mod tests {
     use super::*;
     use crate::constellation::nominal_ephemerides;
+    use estimator::types::frames::azimuth_elevation;
 
     /// The light-time iteration as it was before it kept its last state (verbatim): the
     /// state at the final transmit time evaluated once more after the loop.
@@ -1236,6 +1385,77 @@ mod tests {
             }
         }
         assert!(compared > 100, "{compared}");
+    }
+
+    /// The light time started from the last epoch's converges to the geometry of the fixed
+    /// start: every satellite over 30 min at 1 s from a moving receiver, the guess chained as
+    /// `Ctx::observe` chains it, with gaps of more than [`LIGHT_TIME_GUESS_MAX_S`].
+    #[test]
+    fn light_time_from_the_last_epochs_is_the_fixed_starts_geometry() {
+        let start = GpsTime::from_calendar(2026, 3, 20, 18, 0, 0.0);
+        let store = nominal_ephemerides(start, 1800.0).unwrap();
+        let orbit = OrbitClockTruth::new(&store, OrbitErrorConfig::default(), 7).unwrap();
+        let rx0 = default_rover_site().to_ecef();
+        let vel = Ecef::new(8.0, -12.5, 0.4);
+        let sw = ErrorSwitches::default();
+        let (mut compared, mut same_tx, mut worst_m, mut worst_m_s) = (0, 0, 0.0f64, 0.0f64);
+        for sat in store.satellites() {
+            let mut guess = None;
+            for k in 0..1800 {
+                if k % 600 == 300 {
+                    guess = guess
+                        .map(|g: LightTimeGuess| LightTimeGuess { t_rx: g.t_rx.add_seconds(-11.0), ..g });
+                }
+                let t_rx = start.add_seconds(k as f64 + 0.123_456_789);
+                let rx = Ecef(rx0.0 + vel.0 * k as f64);
+                let Ok(eph) = store.select(sat, t_rx) else { continue };
+                let tau0 = LightTimeGuess::start_at(guess.as_ref(), t_rx);
+                let new = true_geometry_from(&orbit, &sw, eph, t_rx, &rx, &vel, tau0);
+                let old = true_geometry(&orbit, &sw, eph, t_rx, &rx, &vel);
+                guess = Some(LightTimeGuess {
+                    t_rx,
+                    tau_s: new.range_m / SPEED_OF_LIGHT_M_S,
+                    rate: new.range_rate_m_s / SPEED_OF_LIGHT_M_S,
+                });
+                let dt_ns = new.transmit_time.nanos() - old.transmit_time.nanos();
+                assert!(dt_ns.abs() <= 1, "{sat:?} at {t_rx:?}: {dt_ns} ns");
+                same_tx += usize::from(dt_ns == 0);
+                worst_m = worst_m.max((new.range_m - old.range_m).abs());
+                worst_m_s = worst_m_s.max((new.range_rate_m_s - old.range_rate_m_s).abs());
+                compared += 1;
+            }
+        }
+        println!("{same_tx} of {compared} transmit times the same; max |Δ range| {worst_m:.1e} m, |Δ rate| {worst_m_s:.1e} m/s");
+        assert!(compared > 10_000, "{compared}");
+        assert!(same_tx as f64 >= 0.999 * compared as f64, "{same_tx} of {compared}");
+        // A neighbouring nanosecond moves the range by |Ṙ|·1 ns ≲ 1 µm.
+        assert!(worst_m < 1e-6 && worst_m_s < 1e-9, "{worst_m} m, {worst_m_s} m/s");
+    }
+
+    #[test]
+    fn in_use_sets_are_the_stores_selection_at_every_epoch() {
+        // 9 h (four changes of set per satellite, transmit times and fit ends among them) at
+        // 1 s and at a fractional 0.37 s step from an odd start, and a set that is unhealthy.
+        let start = GpsTime::from_calendar(2026, 3, 20, 18, 0, 0.0);
+        let duration_s = 9.0 * 3600.0;
+        let mut store = nominal_ephemerides(start, duration_s).unwrap();
+        let sats: Vec<SatId> = store.satellites().collect();
+        let mut sick = store.sets_of(sats[3]).nth(1).unwrap().clone();
+        sick.health = 1;
+        store.insert(sick);
+        let mut refreshed = 0;
+        for (t0, step_s, n) in [(start, 1.0, 32_400), (start.add_seconds(-0.21), 0.37, 87_600)] {
+            let mut in_use = InUse::default();
+            for k in 0..n {
+                let t = t0.add_seconds(k as f64 * step_s);
+                refreshed += usize::from(in_use.until.is_none_or(|u| t > u));
+                in_use.refresh(&store, &sats, t);
+                for (s, got) in sats.iter().zip(&in_use.sets) {
+                    assert_eq!(got.as_ref(), store.select(*s, t).ok(), "{s:?} at {t:?}");
+                }
+            }
+        }
+        assert!(refreshed < 200, "selected again {refreshed} times");
     }
 
     /// The navigation sets each epoch hands out, with the store scanned only at upload times,
