@@ -9,6 +9,14 @@
 //!   Φ = (lower right)ᵀ and Q_d = Φ · (upper right).
 //! - [`taylor`] is the same integral's Taylor series, cheap for short intervals: it needs no
 //!   matrix exponential of twice the size, only one product per order for Φ and one for Q_d.
+//!
+//! [`taylor`], [`chain`] and [`propagate`] are compiled twice, for baseline x86-64 (SSE2: two
+//! f64 lanes) and with AVX2 (four lanes), the second chosen at run time where the CPU has it
+//! (`is_x86_feature_detected!`, one cached load), as the update kernels of `kalman` are
+//! (BENCHMARKS.md, session 17): AVX2 alone does not enable FMA and Rust never contracts a
+//! multiply and an add, so both versions do the same IEEE operations on every element and
+//! give the same bits. Why: their column sums over N = 15 rows are the INS discretization's
+//! whole cost, and at two lanes they took about three instructions per multiply-add.
 
 use nalgebra::{Const, DimMin, SMatrix};
 
@@ -42,6 +50,36 @@ where
 /// Q_d ≈ WΔt + (FW + WFᵀ)Δt²/2 + (F²W + 2FWFᵀ + WF²ᵀ)Δt³/6. A_k is symmetric, so
 /// A_k (FΔt)ᵀ is the transpose of FΔt A_k.
 pub fn taylor<const N: usize>(
+    f: &SMatrix<f64, N, N>,
+    w: &SMatrix<f64, N, N>,
+    dt_s: f64,
+    order: usize,
+) -> (SMatrix<f64, N, N>, SMatrix<f64, N, N>) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2")]
+        fn wide<const N: usize>(
+            f: &SMatrix<f64, N, N>,
+            w: &SMatrix<f64, N, N>,
+            dt_s: f64,
+            order: usize,
+        ) -> (SMatrix<f64, N, N>, SMatrix<f64, N, N>) {
+            taylor_body(f, w, dt_s, order)
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: `wide` is safe code compiled with AVX2 enabled; the CPU was
+            // just found to have AVX2, which is all that calling it requires.
+            #[allow(unsafe_code)]
+            let out = unsafe { wide(f, w, dt_s, order) };
+            return out;
+        }
+    }
+    taylor_body(f, w, dt_s, order)
+}
+
+/// [`taylor`]'s body, compiled into both of its versions.
+#[inline(always)]
+fn taylor_body<const N: usize>(
     f: &SMatrix<f64, N, N>,
     w: &SMatrix<f64, N, N>,
     dt_s: f64,
@@ -95,7 +133,7 @@ pub fn taylor<const N: usize>(
 /// m ← m / d, bit for bit as `m / d as f64`, with the division (the series' costliest
 /// element-wise operation) skipped for d = 1 and made a multiplication for d = 2, 4: x / 2ʲ
 /// and x · 2⁻ʲ are both the correctly rounded value of the same real number.
-#[inline]
+#[inline(always)]
 fn divide_exactly<const N: usize>(m: &mut SMatrix<f64, N, N>, d: usize) {
     match d {
         1 => {}
@@ -111,6 +149,36 @@ fn divide_exactly<const N: usize>(m: &mut SMatrix<f64, N, N>, d: usize) {
 /// exactly zero (the bias rows are diagonal, attitude does not depend on position or
 /// velocity). `q` and `phi_acc` are replaced by the chained values.
 pub(crate) fn chain<const N: usize>(
+    phi: &SMatrix<f64, N, N>,
+    q_b: &SMatrix<f64, N, N>,
+    q: &mut SMatrix<f64, N, N>,
+    phi_acc: &mut SMatrix<f64, N, N>,
+) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2")]
+        fn wide<const N: usize>(
+            phi: &SMatrix<f64, N, N>,
+            q_b: &SMatrix<f64, N, N>,
+            q: &mut SMatrix<f64, N, N>,
+            phi_acc: &mut SMatrix<f64, N, N>,
+        ) {
+            chain_body(phi, q_b, q, phi_acc)
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: as in [`taylor`].
+            #[allow(unsafe_code)]
+            unsafe {
+                wide(phi, q_b, q, phi_acc)
+            };
+            return;
+        }
+    }
+    chain_body(phi, q_b, q, phi_acc)
+}
+
+#[inline(always)]
+fn chain_body<const N: usize>(
     phi: &SMatrix<f64, N, N>,
     q_b: &SMatrix<f64, N, N>,
     q: &mut SMatrix<f64, N, N>,
@@ -133,6 +201,26 @@ pub(crate) fn propagate<const N: usize>(
     p: &mut SMatrix<f64, N, N>,
     q: &SMatrix<f64, N, N>,
 ) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2")]
+        fn wide<const N: usize>(phi: &SMatrix<f64, N, N>, p: &mut SMatrix<f64, N, N>, q: &SMatrix<f64, N, N>) {
+            propagate_body(phi, p, q)
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: as in [`taylor`].
+            #[allow(unsafe_code)]
+            unsafe {
+                wide(phi, p, q)
+            };
+            return;
+        }
+    }
+    propagate_body(phi, p, q)
+}
+
+#[inline(always)]
+fn propagate_body<const N: usize>(phi: &SMatrix<f64, N, N>, p: &mut SMatrix<f64, N, N>, q: &SMatrix<f64, N, N>) {
     let phi_t = phi.transpose();
     SparseFactor::new(&phi_t).sandwich(p, q);
 }
@@ -152,6 +240,7 @@ struct SparseFactor<'a, const N: usize> {
 }
 
 impl<'a, const N: usize> SparseFactor<'a, N> {
+    #[inline(always)]
     fn new(m: &'a SMatrix<f64, N, N>) -> Self {
         const { assert!(N <= 256, "SparseFactor: row indices are stored as u8") };
         let (mut by_col, mut col_len) = ([[0; N]; N], [0; N]);
@@ -168,6 +257,7 @@ impl<'a, const N: usize> SparseFactor<'a, N> {
     }
 
     /// C ← A M, each c_ij = Σ_k a_ik m_kj in ascending k.
+    #[inline(always)]
     fn right_of_into(&self, a: &SMatrix<f64, N, N>, c: &mut SMatrix<f64, N, N>) {
         // The columns as fixed-size arrays (nalgebra's column-major storage): the inner loop's
         // length is the constant N, which the compiler unrolls and vectorizes whole; over a
@@ -190,6 +280,7 @@ impl<'a, const N: usize> SparseFactor<'a, N> {
 
     /// P ← Mᵀ P M + Q, i.e. Φ P Φᵀ + Q for this factor M = Φᵀ: both products have Φ on the
     /// left of a right product, Φ A = (Aᵀ Φᵀ)ᵀ term by term, and X Φᵀ is a right product.
+    #[inline(always)]
     fn sandwich(&self, p: &mut SMatrix<f64, N, N>, q: &SMatrix<f64, N, N>) {
         let (mut a_t, mut x_t) = (SMatrix::<f64, N, N>::zeros(), SMatrix::<f64, N, N>::zeros());
         p.transpose_to(&mut a_t);
