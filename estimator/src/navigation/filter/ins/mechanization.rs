@@ -43,7 +43,9 @@
 //! Limitations: no vibration-rectification terms beyond the two-sample level (not needed for
 //! a 200 Hz car IMU); no size-effect or g-sensitivity compensation.
 
-use crate::types::frames::{earth_rate_ecef_rad_s, gravity_ecef_m_s2, wgs84, Body, Ecef};
+use crate::types::frames::{earth_rate_ecef_rad_s, gravitation_ecef_m_s2, wgs84, Body, Ecef};
+#[cfg(test)]
+use crate::types::frames::gravity_ecef_m_s2;
 use crate::types::time::GpsTime;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -148,7 +150,7 @@ pub struct Strapdown {
     /// once instead of at every step (the same value, bit for bit).
     earth_turn: Option<(f64, UnitQuaternion<f64>)>,
     /// Gravity at the last step's mid-interval point, used for the next step's mid-point
-    /// prediction ([`step_impl`]).
+    /// prediction ([`advance_impl`]).
     g_mid_prev: Option<Vector3<f64>>,
 }
 
@@ -174,6 +176,58 @@ impl Strapdown {
         bias_accel_m_s2: &Body,
         bias_gyro_rad_s: &Body,
     ) -> Result<NavState, InsMechError> {
+        let mut next = *state;
+        self.advance(&mut next, sample, bias_accel_m_s2, bias_gyro_rad_s)?;
+        Ok(next)
+    }
+
+    /// [`Self::step`] in place: on an error `state` is left as it was. Why: the filter's
+    /// state is advanced 200 times a second, and a step by value moved it (≈ 100 bytes) in
+    /// and out through the result.
+    #[inline]
+    pub fn advance(
+        &mut self,
+        state: &mut NavState,
+        sample: &ImuSample,
+        bias_accel_m_s2: &Body,
+        bias_gyro_rad_s: &Body,
+    ) -> Result<(), InsMechError> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            #[target_feature(enable = "avx2")]
+            fn wide(
+                s: &mut Strapdown,
+                state: &mut NavState,
+                sample: &ImuSample,
+                ba: &Body,
+                bg: &Body,
+            ) -> Result<(), InsMechError> {
+                s.advance_body(state, sample, ba, bg)
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: `wide` is safe code compiled with AVX2 enabled; the CPU was just
+                // found to have AVX2, which is all that calling it requires.
+                #[allow(unsafe_code)]
+                let out = unsafe { wide(self, state, sample, bias_accel_m_s2, bias_gyro_rad_s) };
+                return out;
+            }
+        }
+        self.advance_body(state, sample, bias_accel_m_s2, bias_gyro_rad_s)
+    }
+
+    /// [`Self::advance`]'s body, compiled for baseline x86-64 and with AVX2 (chosen at run
+    /// time): AVX2 without FMA does the same IEEE operations (Rust never contracts a multiply
+    /// and an add), so both give the same bits, but its three-operand instructions need none
+    /// of the register copies that SSE2's two-operand ones cost (a quarter of the step's
+    /// instructions on baseline x86-64, the ins_epoch bench).
+    #[inline(always)]
+    fn advance_body(
+        &mut self,
+        state: &mut NavState,
+        sample: &ImuSample,
+        bias_accel_m_s2: &Body,
+        bias_gyro_rad_s: &Body,
+    ) -> Result<(), InsMechError> {
         let q_earth = match self.earth_turn {
             Some((t_s, q)) if t_s.to_bits() == sample.dt_s.to_bits() => q,
             _ => {
@@ -182,7 +236,7 @@ impl Strapdown {
                 q
             }
         };
-        let (next, cur, g_mid) = step_impl(
+        let (cur, g_mid) = advance_impl(
             state,
             self.prev.as_ref(),
             sample,
@@ -193,7 +247,7 @@ impl Strapdown {
         )?;
         self.prev = Some(cur);
         self.g_mid_prev = Some(g_mid);
-        Ok(next)
+        Ok(())
     }
 }
 
@@ -205,8 +259,9 @@ pub fn propagate(
     bias_accel_m_s2: &Body,
     bias_gyro_rad_s: &Body,
 ) -> Result<NavState, InsMechError> {
-    step_impl(state, None, sample, bias_accel_m_s2, bias_gyro_rad_s, &earth_turn(sample.dt_s), None)
-        .map(|(s, _, _)| s)
+    let mut next = *state;
+    advance_impl(&mut next, None, sample, bias_accel_m_s2, bias_gyro_rad_s, &earth_turn(sample.dt_s), None)?;
+    Ok(next)
 }
 
 /// The Earth's rotation over an interval of `t_s`, as the frame update R_z(−ω_ie T).
@@ -214,7 +269,232 @@ fn earth_turn(t_s: f64) -> UnitQuaternion<f64> {
     UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -wgs84::OMEGA_E_RAD_S * t_s)
 }
 
-/// One step; also returns the gravity at the mid-interval point. `g_start` stands in for the
+/// One step of the module's scheme in place (on an error `state` is unchanged); returns the
+/// increments for the next step's coning and sculling terms and the gravity at the
+/// mid-interval point. `g_start` stands in for the gravity at the start of the interval,
+/// which only predicts the mid-interval point: the previous step's mid-interval gravity, half
+/// an interval (and any injected correction δp) away, differs from it by |Γ|·|Δp| ≤ 3e-6 s⁻²
+/// × |Δp| and moves the predicted point by T²/8 of that (3e-6 s² at 200 Hz), so the
+/// mid-interval gravity by ≈ 3e-17 m/s² per metre of Δp — far below the ADIS16360's
+/// 0.05 m/s² of noise per sample — for one gravity evaluation per step instead of two.
+///
+/// Written on the components: every sum and product is nalgebra's (its `cross`, its 3- and
+/// 4-element `norm_squared`, `UnitQuaternion * Vector3` as v + w t + q_v × t with
+/// t = 2 q_v × v, the Hamilton product, `new_normalize`'s division by the norm) in its order,
+/// so the step equals the operator form ([`step_impl`], the test reference) bit for bit, but
+/// without its packing of three-vectors into two-lane registers (a third of the operator
+/// form's 676 instructions a step were shuffles and register moves, the ins_epoch bench).
+/// Products with the exact zeros of ω_ie = (0, 0, Ω) and of the Earth turn's quaternion
+/// (0, 0, sin, cos) are left out: they add ±0, which changes at most the sign of an
+/// exact-zero result.
+#[inline(always)]
+fn advance_impl(
+    state: &mut NavState,
+    prev: Option<&Previous>,
+    sample: &ImuSample,
+    bias_accel_m_s2: &Body,
+    bias_gyro_rad_s: &Body,
+    q_earth: &UnitQuaternion<f64>,
+    g_start: Option<&Vector3<f64>>,
+) -> Result<(Previous, Vector3<f64>), InsMechError> {
+    let t_s = sample.dt_s;
+    if !(t_s > 0.0 && t_s.is_finite()) {
+        return Err(InsMechError::BadInterval { t: sample.t, dt_s: t_s });
+    }
+    let (th, vv, bg, ba) =
+        (&sample.delta_theta_b_rad.0, &sample.delta_v_b_m_s.0, &bias_gyro_rad_s.0, &bias_accel_m_s2.0);
+    let dtheta: V3 = [th.x - bg.x * t_s, th.y - bg.y * t_s, th.z - bg.z * t_s];
+    let dv: V3 = [vv.x - ba.x * t_s, vv.y - ba.y * t_s, vv.z - ba.z * t_s];
+    if !(dtheta.iter().chain(dv.iter()).all(|x| x.is_finite())) {
+        return Err(InsMechError::NonFinite { t: sample.t });
+    }
+
+    // 1. Attitude (rotation vector with coning correction).
+    let (phi, sculling) = match prev {
+        Some(p) => {
+            let (pth, pdv) = (p.dtheta.into(), p.dv.into());
+            let coning = cross3(&pth, &dtheta);
+            let (s1, s2) = (cross3(&pth, &dv), cross3(&pdv, &dtheta));
+            (
+                [
+                    dtheta[0] + coning[0] / 12.0,
+                    dtheta[1] + coning[1] / 12.0,
+                    dtheta[2] + coning[2] / 12.0,
+                ],
+                [(s1[0] + s2[0]) / 12.0, (s1[1] + s2[1]) / 12.0, (s1[2] + s2[2]) / 12.0],
+            )
+        }
+        None => (dtheta, [0.0; 3]),
+    };
+    let q_old: [f64; 4] = state.att_ecef_from_body.coords.into();
+    let q_body = small_rotation_coords(&phi);
+    // q_z(−ω_ie T) ⊗ q_old over the turn's two nonzero components (sin, cos), then ⊗ q_body.
+    let (e_s, e_c) = (q_earth.coords[2], q_earth.coords[3]);
+    let q_eo = [
+        e_c * q_old[0] - e_s * q_old[1],
+        e_c * q_old[1] + e_s * q_old[0],
+        e_c * q_old[2] + e_s * q_old[3],
+        e_c * q_old[3] - e_s * q_old[2],
+    ];
+    let q = hamilton(&q_eo, &q_body);
+    let n = ((q[0] * q[0] + q[2] * q[2]) + (q[1] * q[1] + q[3] * q[3])).sqrt();
+    let q_new = Quaternion::new(q[3] / n, q[0] / n, q[1] / n, q[2] / n);
+
+    // 2. Specific-force velocity increment in ECEF at t_{k-1}.
+    let avg = rotation_average_times_coords(&phi, &dv);
+    let dv_b = [avg[0] + sculling[0], avg[1] + sculling[1], avg[2] + sculling[2]];
+    let c_old_dv = rotate(&q_old, &dv);
+    let c_old_dv_b = rotate(&q_old, &dv_b);
+    let (h_t, e) = (0.5 * t_s, earth_rate_cross(&c_old_dv));
+    let dv_sf_e = [c_old_dv_b[0] - h_t * e[0], c_old_dv_b[1] - h_t * e[1], c_old_dv_b[2] - h_t * e[2]];
+
+    // 3. Velocity with gravity and Coriolis at the predicted mid-interval point.
+    let p0: V3 = state.pos_m.0.into();
+    let v0: V3 = state.vel_m_s.0.into();
+    let g0: V3 = match g_start {
+        Some(g) => (*g).into(),
+        None => gravity(&p0),
+    };
+    let cor0 = earth_rate_cross(&v0);
+    let v_mid_pred: V3 =
+        std::array::from_fn(|i| v0[i] + 0.5 * (dv_sf_e[i] + (g0[i] - 2.0 * cor0[i]) * t_s));
+    // p(T/2) = p0 + v0 T/2 + a T²/8 with a T/2 ≈ v_mid − v0.
+    let q_t = 0.25 * t_s;
+    let p_mid: V3 = std::array::from_fn(|i| p0[i] + h_t * v0[i] + q_t * (v_mid_pred[i] - v0[i]));
+    let g_mid = gravity(&p_mid);
+    let cor_mid = earth_rate_cross(&v_mid_pred);
+    let v1: V3 = std::array::from_fn(|i| v0[i] + dv_sf_e[i] + (g_mid[i] - 2.0 * cor_mid[i]) * t_s);
+
+    // 4. Position (trapezoid).
+    let p1: V3 = std::array::from_fn(|i| p0[i] + h_t * (v0[i] + v1[i]));
+
+    state.t = sample.t;
+    state.pos_m = Ecef(p1.into());
+    state.vel_m_s = Ecef(v1.into());
+    state.att_ecef_from_body = UnitQuaternion::new_unchecked(q_new);
+    Ok((Previous { dtheta: dtheta.into(), dv: dv.into() }, g_mid.into()))
+}
+
+type V3 = [f64; 3];
+
+/// a × b, nalgebra's `cross`.
+#[inline(always)]
+fn cross3(a: &V3, b: &V3) -> V3 {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+
+/// ω_ie × v for ω_ie = (0, 0, Ω) (`earth_rate_ecef_rad_s`): nalgebra's cross without the
+/// products with the two exact zeros.
+#[inline(always)]
+fn earth_rate_cross(v: &V3) -> V3 {
+    let w = wgs84::OMEGA_E_RAD_S;
+    [-(w * v[1]), w * v[0], 0.0]
+}
+
+/// The Hamilton product a ⊗ b of quaternions stored as nalgebra stores them, [i, j, k, w],
+/// summed as nalgebra's `Quaternion * Quaternion`.
+#[inline(always)]
+fn hamilton(a: &[f64; 4], b: &[f64; 4]) -> [f64; 4] {
+    [
+        a[3] * b[0] + a[0] * b[3] + a[1] * b[2] - a[2] * b[1],
+        a[3] * b[1] - a[0] * b[2] + a[1] * b[3] + a[2] * b[0],
+        a[3] * b[2] + a[0] * b[1] - a[1] * b[0] + a[2] * b[3],
+        a[3] * b[3] - a[0] * b[0] - a[1] * b[1] - a[2] * b[2],
+    ]
+}
+
+/// The unit quaternion `q` ([i, j, k, w]) applied to v, nalgebra's `UnitQuaternion * Vector3`:
+/// t = 2 (q_v × v), then w t + q_v × t + v.
+#[inline(always)]
+fn rotate(q: &[f64; 4], v: &V3) -> V3 {
+    let qv = [q[0], q[1], q[2]];
+    let c = cross3(&qv, v);
+    let t = [c[0] * 2.0, c[1] * 2.0, c[2] * 2.0];
+    let c2 = cross3(&qv, &t);
+    [t[0] * q[3] + c2[0] + v[0], t[1] * q[3] + c2[1] + v[1], t[2] * q[3] + c2[2] + v[2]]
+}
+
+/// Gravity (gravitation plus centrifugal), `frames::gravity_ecef_m_s2` with its
+/// ω_ie × (ω_ie × p) on the nonzero components: (−Ω(Ω x), −Ω(Ω y), 0).
+#[inline(always)]
+fn gravity(p: &V3) -> V3 {
+    let g = gravitation_ecef_m_s2(&Ecef(Vector3::from(*p))).0;
+    let w = wgs84::OMEGA_E_RAD_S;
+    [g.x + w * (w * p[0]), g.y + w * (w * p[1]), g.z]
+}
+
+/// [`small_rotation`] on the components, [i, j, k, w] (the same operations).
+#[inline(always)]
+fn small_rotation_coords(phi: &V3) -> [f64; 4] {
+    let th2 = (phi[0] * phi[0] + phi[1] * phi[1]) + phi[2] * phi[2];
+    if th2 >= 1e-2 {
+        return UnitQuaternion::from_scaled_axis(Vector3::from(*phi)).coords.into();
+    }
+    let h = 0.25 * th2;
+    let c = 1.0 - h * (0.5 - h * (1.0 / 24.0 - h * (1.0 / 720.0 - h / 40_320.0)));
+    let s = 0.5 * (1.0 - h * (1.0 / 6.0 - h * (1.0 / 120.0 - h * (1.0 / 5_040.0 - h / 362_880.0))));
+    [s * phi[0], s * phi[1], s * phi[2], c]
+}
+
+/// [`rotation_average_times`] on the components (the same operations).
+#[inline(always)]
+fn rotation_average_times_coords(phi: &V3, v: &V3) -> V3 {
+    let th2 = (phi[0] * phi[0] + phi[1] * phi[1]) + phi[2] * phi[2];
+    let (a, b) = if th2 < 1e-2 {
+        (
+            0.5 - th2 * (1.0 / 24.0 - th2 * (1.0 / 720.0 - th2 / 40_320.0)),
+            1.0 / 6.0 - th2 * (1.0 / 120.0 - th2 * (1.0 / 5_040.0 - th2 / 362_880.0)),
+        )
+    } else {
+        let th = th2.sqrt();
+        ((1.0 - th.cos()) / th2, (1.0 - th.sin() / th) / th2)
+    };
+    let c = cross3(phi, v);
+    let cc = cross3(phi, &c);
+    [v[0] + a * c[0] + b * cc[0], v[1] + a * c[1] + b * cc[1], v[2] + a * c[2] + b * cc[2]]
+}
+
+/// The unit quaternion of the rotation vector φ, (cos(θ/2), sin(θ/2)/θ · φ) with θ = |φ|,
+/// as nalgebra's `from_scaled_axis`. For θ < 0.1 rad (20 rad/s at 200 Hz) both factors are
+/// their Taylor series in h = θ²/4 to h⁴, whose omitted h⁵ terms are below 3e-20: no square
+/// root and no sine or cosine per IMU sample. The result is a unit quaternion to rounding
+/// (the attitude update renormalizes it anyway).
+#[cfg(test)]
+fn small_rotation(phi: &Vector3<f64>) -> UnitQuaternion<f64> {
+    let th2 = phi.norm_squared();
+    if th2 >= 1e-2 {
+        return UnitQuaternion::from_scaled_axis(*phi);
+    }
+    let h = 0.25 * th2;
+    let c = 1.0 - h * (0.5 - h * (1.0 / 24.0 - h * (1.0 / 720.0 - h / 40_320.0)));
+    let s = 0.5 * (1.0 - h * (1.0 / 6.0 - h * (1.0 / 120.0 - h * (1.0 / 5_040.0 - h / 362_880.0))));
+    UnitQuaternion::new_unchecked(Quaternion::new(c, s * phi.x, s * phi.y, s * phi.z))
+}
+
+/// `(1/T)∫₀ᵀ exp([φ τ/T ×]) dτ · v = v + a [φ×] v + b [φ×]² v` with
+/// `a = (1−cos θ)/θ²`, `b = (1 − sin θ/θ)/θ²`: the average body-attitude change over an
+/// interval of constant rate (Groves eq. 5.97) applied to `v` by two cross products. For
+/// θ < 0.1 rad (20 rad/s at 200 Hz) a and b are their Taylor series to θ⁶, whose omitted
+/// θ⁸ terms are below 6e-15 relative; the closed forms lose ~1e-16/θ² relative to
+/// cancellation there (2e-11 at a car's 0.5 rad/s).
+#[cfg(test)]
+fn rotation_average_times(phi: &Vector3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+    let th2 = phi.norm_squared();
+    let (a, b) = if th2 < 1e-2 {
+        (
+            0.5 - th2 * (1.0 / 24.0 - th2 * (1.0 / 720.0 - th2 / 40_320.0)),
+            1.0 / 6.0 - th2 * (1.0 / 120.0 - th2 * (1.0 / 5_040.0 - th2 / 362_880.0)),
+        )
+    } else {
+        let th = th2.sqrt();
+        ((1.0 - th.cos()) / th2, (1.0 - th.sin() / th) / th2)
+    };
+    let c = phi.cross(v);
+    v + a * c + b * phi.cross(&c)
+}
+
+/// The step as nalgebra's operators wrote it until session 18 (the reference [`advance_impl`]
+/// equals bit for bit; tests only). One step; also returns the gravity at the mid-interval point. `g_start` stands in for the
 /// gravity at the start of the interval, which only predicts the mid-interval point: the
 /// previous step's mid-interval gravity, half an interval (and any injected correction δp)
 /// away, differs from it by |Γ|·|Δp| ≤ 3e-6 s⁻² × |Δp| and moves the predicted point by T²/8
@@ -222,7 +502,7 @@ fn earth_turn(t_s: f64) -> UnitQuaternion<f64> {
 /// Δp — far below the ADIS16360's 0.05 m/s² of noise per sample — for one gravity evaluation
 /// per step instead of two. Inlined into [`Strapdown::step`]: as a call it passed the state,
 /// the sample and the result (≈ 200 bytes) through memory at every IMU sample.
-#[inline]
+#[cfg(test)]
 fn step_impl(
     state: &NavState,
     prev: Option<&Previous>,
@@ -277,44 +557,6 @@ fn step_impl(
 
     let next = NavState { t: sample.t, pos_m: Ecef(p1), vel_m_s: Ecef(v1), att_ecef_from_body: q_new };
     Ok((next, Previous { dtheta, dv }, g_mid))
-}
-
-/// The unit quaternion of the rotation vector φ, (cos(θ/2), sin(θ/2)/θ · φ) with θ = |φ|,
-/// as nalgebra's `from_scaled_axis`. For θ < 0.1 rad (20 rad/s at 200 Hz) both factors are
-/// their Taylor series in h = θ²/4 to h⁴, whose omitted h⁵ terms are below 3e-20: no square
-/// root and no sine or cosine per IMU sample. The result is a unit quaternion to rounding
-/// (the attitude update renormalizes it anyway).
-#[inline]
-fn small_rotation(phi: &Vector3<f64>) -> UnitQuaternion<f64> {
-    let th2 = phi.norm_squared();
-    if th2 >= 1e-2 {
-        return UnitQuaternion::from_scaled_axis(*phi);
-    }
-    let h = 0.25 * th2;
-    let c = 1.0 - h * (0.5 - h * (1.0 / 24.0 - h * (1.0 / 720.0 - h / 40_320.0)));
-    let s = 0.5 * (1.0 - h * (1.0 / 6.0 - h * (1.0 / 120.0 - h * (1.0 / 5_040.0 - h / 362_880.0))));
-    UnitQuaternion::new_unchecked(Quaternion::new(c, s * phi.x, s * phi.y, s * phi.z))
-}
-
-/// `(1/T)∫₀ᵀ exp([φ τ/T ×]) dτ · v = v + a [φ×] v + b [φ×]² v` with
-/// `a = (1−cos θ)/θ²`, `b = (1 − sin θ/θ)/θ²`: the average body-attitude change over an
-/// interval of constant rate (Groves eq. 5.97) applied to `v` by two cross products. For
-/// θ < 0.1 rad (20 rad/s at 200 Hz) a and b are their Taylor series to θ⁶, whose omitted
-/// θ⁸ terms are below 6e-15 relative; the closed forms lose ~1e-16/θ² relative to
-/// cancellation there (2e-11 at a car's 0.5 rad/s).
-fn rotation_average_times(phi: &Vector3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
-    let th2 = phi.norm_squared();
-    let (a, b) = if th2 < 1e-2 {
-        (
-            0.5 - th2 * (1.0 / 24.0 - th2 * (1.0 / 720.0 - th2 / 40_320.0)),
-            1.0 / 6.0 - th2 * (1.0 / 120.0 - th2 * (1.0 / 5_040.0 - th2 / 362_880.0)),
-        )
-    } else {
-        let th = th2.sqrt();
-        ((1.0 - th.cos()) / th2, (1.0 - th.sin() / th) / th2)
-    };
-    let c = phi.cross(v);
-    v + a * c + b * phi.cross(&c)
 }
 
 #[cfg(test)]
@@ -420,6 +662,61 @@ mod tests {
             assert_eq!(got, want, "step {k}, dt {dt}");
             (state, prev, g_mid) = (got, Some(cur), Some(g));
         }
+    }
+
+    /// The step on the components equals the operator form bit for bit over a run of
+    /// irregular samples: rotations across the series' 0.1 rad boundary, a first step without
+    /// the previous increments, a changing interval, biases, speeds of a car and beyond.
+    #[test]
+    fn advance_equals_the_operator_form_bit_for_bit() {
+        let pos = Geodetic::from_deg(33.97, -117.33, 250.0).to_ecef();
+        let q = UnitQuaternion::from_euler_angles(0.02, -0.01, 1.1);
+        let mut state = NavState {
+            t: GpsTime::from_week_tow(2100, 0.0),
+            pos_m: pos,
+            vel_m_s: Ecef::new(13.0, -21.0, 0.5),
+            att_ecef_from_body: q,
+        };
+        let (mut s, mut prev, mut g_mid) = (Strapdown::new(), None, None);
+        let bits = |n: &NavState| {
+            let c = n.att_ecef_from_body.coords;
+            [n.pos_m.x, n.pos_m.y, n.pos_m.z, n.vel_m_s.x, n.vel_m_s.y, n.vel_m_s.z, c[0], c[1], c[2], c[3]]
+                .map(f64::to_bits)
+        };
+        let mut big = 0;
+        for k in 0..3000u32 {
+            let x = f64::from(k);
+            let dt = if k % 500 == 7 { 0.0075 } else { 0.005 };
+            // Rotation rates up to ≈ 30 rad/s (φ up to ≈ 0.15 rad at 200 Hz) now and then.
+            let rate = if k % 97 < 3 { 30.0 } else { 1.5 };
+            let w = Vector3::new((0.37 * x).sin(), (0.21 * x + 1.0).cos(), (0.13 * x).sin() - 0.2) * rate;
+            let f = Vector3::new(2.0 * (0.05 * x).sin(), 3.0 * (0.11 * x).cos(), -9.8 + (0.7 * x).sin());
+            let sample = ImuSample::from_rates(state.t.add_seconds(dt), dt, Body(w), Body(f));
+            let (ba, bg) = (Body::new(1e-3, -2e-4, -2e-3), Body::new(3e-5, 1e-5, -4e-5));
+            big += usize::from((w * dt).norm_squared() >= 1e-2);
+            if k == 1500 {
+                // After a reset the step is single-sample again (no previous increments).
+                s.reset();
+                (prev, g_mid) = (None, None);
+            }
+            let fresh = earth_turn(dt);
+            let (want, cur, g) =
+                step_impl(&state, prev.as_ref(), &sample, &ba, &bg, &fresh, g_mid.as_ref()).unwrap();
+            let mut got = state;
+            s.advance(&mut got, &sample, &ba, &bg).unwrap();
+            assert_eq!(bits(&got), bits(&want), "step {k}");
+            assert_eq!(got.t, want.t);
+            (state, prev, g_mid) = (got, Some(cur), Some(g));
+        }
+        assert!(big > 50, "only {big} steps on the closed-form branch");
+        // The Earth turn's quaternion has the two exact zeros the step leaves out.
+        let e = earth_turn(0.005).coords;
+        assert!(e[0] == 0.0 && e[1] == 0.0 && e[2] < 0.0 && e[3] > 0.0);
+        // An error leaves the state as it was.
+        let bad = ImuSample { dt_s: f64::NAN, ..ImuSample::from_rates(state.t, 0.005, Body::zeros(), Body::zeros()) };
+        let before = state;
+        assert!(s.advance(&mut state, &bad, &Body::zeros(), &Body::zeros()).is_err());
+        assert_eq!(bits(&state), bits(&before));
     }
 
     #[test]

@@ -20,6 +20,28 @@ const OMEGA_SMOOTHING_S: f64 = 0.05;
 impl InsFilter {
     /// Process one IMU sample (increments over `[t − dt, t]`).
     pub fn process_imu_sample(&mut self, sample: &ImuSample) -> Result<(), FilterError> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            #[target_feature(enable = "avx2")]
+            fn wide(f: &mut InsFilter, sample: &ImuSample) -> Result<(), FilterError> {
+                f.imu_sample_body(sample)
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: `wide` is safe code compiled with AVX2 enabled; the CPU was just
+                // found to have AVX2, which is all that calling it requires.
+                #[allow(unsafe_code)]
+                let out = unsafe { wide(self, sample) };
+                return out;
+            }
+        }
+        self.imu_sample_body(sample)
+    }
+
+    /// [`Self::process_imu_sample`]'s body, compiled for baseline x86-64 and with AVX2 as
+    /// the strapdown step is ([`Strapdown::advance`](super::mechanization::Strapdown::advance)):
+    /// the same bits, without SSE2's register copies.
+    #[inline(always)]
+    fn imu_sample_body(&mut self, sample: &ImuSample) -> Result<(), FilterError> {
         if let Some(prev) = self.last_imu_t {
             if sample.t <= prev {
                 return Err(FilterError::TimeNotIncreasing { previous: prev, t: sample.t });
@@ -51,9 +73,8 @@ impl InsFilter {
             if let Some(hf) = self.heading_free.as_mut() {
                 hf.dv_m_s += lin.c_eb * lin.f_ib_b_m_s2 * sample.dt_s;
             }
-            match self.mech.step(&self.nav, sample, &Body(self.ba), &Body(self.bg)) {
-                Ok(next) => self.nav = next,
-                Err(_) => self.imu_fault = Some(Divergence::NonFiniteState { index: POS }),
+            if self.mech.advance(&mut self.nav, sample, &Body(self.ba), &Body(self.bg)).is_err() {
+                self.imu_fault = Some(Divergence::NonFiniteState { index: POS });
             }
             let (ea, eg) = self.bias_decay.factors(&self.cfg.imu, sample.dt_s);
             self.ba *= ea;
@@ -63,9 +84,8 @@ impl InsFilter {
                 self.leveller.push(sample.dt_s, &f_b, &w_b);
             }
             let Some(pv) = self.provisional.as_mut() else { return Ok(()) };
-            match self.mech.step(&pv.nav, sample, &Body::zeros(), &Body::zeros()) {
-                Ok(next) => pv.nav = next,
-                Err(_) => self.provisional = None,
+            if self.mech.advance(&mut pv.nav, sample, &Body::zeros(), &Body::zeros()).is_err() {
+                self.provisional = None;
             }
         }
         Ok(())
