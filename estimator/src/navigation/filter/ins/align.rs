@@ -502,6 +502,7 @@ impl StationarityDetector {
     }
 
     /// Add one sample (average rates of the interval, body axes).
+    #[inline]
     pub fn push(&mut self, f_b_m_s2: Vector3<f64>, omega_b_rad_s: Vector3<f64>) {
         if self.window.len() == self.capacity {
             // The oldest sample leaves the sums before the new one enters, as before.

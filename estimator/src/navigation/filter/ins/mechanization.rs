@@ -221,7 +221,7 @@ impl Strapdown {
     /// of the register copies that SSE2's two-operand ones cost (a quarter of the step's
     /// instructions on baseline x86-64, the ins_epoch bench).
     #[inline(always)]
-    fn advance_body(
+    pub(crate) fn advance_body(
         &mut self,
         state: &mut NavState,
         sample: &ImuSample,
@@ -305,7 +305,8 @@ fn advance_impl(
         (&sample.delta_theta_b_rad.0, &sample.delta_v_b_m_s.0, &bias_gyro_rad_s.0, &bias_accel_m_s2.0);
     let dtheta: V3 = [th.x - bg.x * t_s, th.y - bg.y * t_s, th.z - bg.z * t_s];
     let dv: V3 = [vv.x - ba.x * t_s, vv.y - ba.y * t_s, vv.z - ba.z * t_s];
-    if !(dtheta.iter().chain(dv.iter()).all(|x| x.is_finite())) {
+    // x · 0 is ±0 for a finite x, NaN otherwise: the sum is 0 exactly when all six are finite.
+    if dtheta.iter().chain(dv.iter()).fold(0.0, |acc, x| acc + x * 0.0) != 0.0 {
         return Err(InsMechError::NonFinite { t: sample.t });
     }
 

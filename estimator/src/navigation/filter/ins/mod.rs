@@ -177,6 +177,8 @@ pub struct InsFilter {
     w: Mat15,
     last_imu_t: Option<GpsTime>,
     last_omega_ib_b: Vector3<f64>,
+    /// The angular-rate low-pass factor of the last IMU interval (its bits, the factor).
+    omega_alpha: Option<(u64, f64)>,
     last_gnss_t: Option<GpsTime>,
     imu_fault: Option<Divergence>,
     ws: Workspace,
@@ -217,6 +219,7 @@ impl InsFilter {
             w: model::gqgt(&cfg.imu),
             last_imu_t: None,
             last_omega_ib_b: Vector3::zeros(),
+            omega_alpha: None,
             last_gnss_t: None,
             imu_fault: None,
             // The whitened gain, as the PVA's: a third of the expanded Joseph step's products,

@@ -17,6 +17,14 @@ use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, SVector, UnitQuaternion, Vect
 /// Time constant of the angular-rate low-pass used for the lever-arm velocity, s.
 const OMEGA_SMOOTHING_S: f64 = 0.05;
 
+/// Whether every value is finite: x · 0 is ±0 for a finite x and NaN for ±∞ or NaN, so the
+/// sum of the products is 0 exactly when all are finite (one compare instead of one per
+/// value; the same answer as `iter().all(is_finite)`).
+#[inline(always)]
+fn all_finite<const N: usize>(v: &[f64; N]) -> bool {
+    v.iter().fold(0.0, |acc, x| acc + x * 0.0) == 0.0
+}
+
 impl InsFilter {
     /// Process one IMU sample (increments over `[t − dt, t]`).
     pub fn process_imu_sample(&mut self, sample: &ImuSample) -> Result<(), FilterError> {
@@ -50,7 +58,7 @@ impl InsFilter {
         self.last_imu_t = Some(sample.t);
         let f_b = sample.f_ib_b_m_s2().0;
         let w_b = sample.omega_ib_b_rad_s().0;
-        if !(f_b.iter().chain(w_b.iter()).all(|v| v.is_finite()) && sample.dt_s.is_finite()) {
+        if !all_finite(&[f_b.x, f_b.y, f_b.z, w_b.x, w_b.y, w_b.z, sample.dt_s]) {
             // A corrupt sample is skipped (not integrated); the gap shows in the next epoch.
             self.mech.reset();
             self.leveller.clear();
@@ -61,7 +69,16 @@ impl InsFilter {
         // 5 ms gyro sample carries N/√τ ≈ 8e-3 rad/s of white noise (ADIS16360), i.e. ~1 cm/s
         // of spurious antenna velocity per metre of lever arm; a car's rates vary over
         // seconds, so 50 ms of smoothing costs nothing in lag.
-        let alpha = (sample.dt_s / OMEGA_SMOOTHING_S).min(1.0);
+        // A function of the interval alone, remembered for the last one (a division fewer at
+        // every sample of a fixed-rate IMU; the same value).
+        let alpha = match self.omega_alpha {
+            Some((bits, a)) if bits == sample.dt_s.to_bits() => a,
+            _ => {
+                let a = (sample.dt_s / OMEGA_SMOOTHING_S).min(1.0);
+                self.omega_alpha = Some((sample.dt_s.to_bits(), a));
+                a
+            }
+        };
         self.last_omega_ib_b += alpha * (w_b - self.bg - self.last_omega_ib_b);
         if self.running {
             let lin = Linearization {
@@ -73,7 +90,8 @@ impl InsFilter {
             if let Some(hf) = self.heading_free.as_mut() {
                 hf.dv_m_s += lin.c_eb * lin.f_ib_b_m_s2 * sample.dt_s;
             }
-            if self.mech.advance(&mut self.nav, sample, &Body(self.ba), &Body(self.bg)).is_err() {
+            // The step's body inlined here (this body is compiled for AVX2 already).
+            if self.mech.advance_body(&mut self.nav, sample, &Body(self.ba), &Body(self.bg)).is_err() {
                 self.imu_fault = Some(Divergence::NonFiniteState { index: POS });
             }
             let (ea, eg) = self.bias_decay.factors(&self.cfg.imu, sample.dt_s);
@@ -84,7 +102,7 @@ impl InsFilter {
                 self.leveller.push(sample.dt_s, &f_b, &w_b);
             }
             let Some(pv) = self.provisional.as_mut() else { return Ok(()) };
-            if self.mech.advance(&mut pv.nav, sample, &Body::zeros(), &Body::zeros()).is_err() {
+            if self.mech.advance_body(&mut pv.nav, sample, &Body::zeros(), &Body::zeros()).is_err() {
                 self.provisional = None;
             }
         }
@@ -477,5 +495,24 @@ impl RoverFilter for InsFilter {
         if let Some(lock) = self.lock.as_mut() {
             lock.clear();
         }
+    }
+}
+
+#[cfg(test)]
+mod finite_tests {
+    use super::all_finite;
+
+    /// The product test agrees with `is_finite` on every kind of value, in every position.
+    #[test]
+    fn all_finite_agrees_with_is_finite() {
+        let kinds = [0.0, -0.0, 1.5, -3e300, f64::MAX, f64::MIN_POSITIVE, 5e-324, f64::INFINITY, f64::NEG_INFINITY, f64::NAN];
+        for (i, &x) in kinds.iter().enumerate() {
+            for pos in 0..3 {
+                let mut v = [1.0, -2.0, 0.25];
+                v[pos] = x;
+                assert_eq!(all_finite(&v), v.iter().all(|y| y.is_finite()), "kind {i} at {pos}");
+            }
+        }
+        assert!(all_finite(&[f64::MAX, -f64::MAX, f64::MAX]));
     }
 }
