@@ -204,7 +204,11 @@ pub(crate) fn propagate<const N: usize>(
     #[cfg(target_arch = "x86_64")]
     {
         #[target_feature(enable = "avx2")]
-        fn wide<const N: usize>(phi: &SMatrix<f64, N, N>, p: &mut SMatrix<f64, N, N>, q: &SMatrix<f64, N, N>) {
+        fn wide<const N: usize>(
+            phi: &SMatrix<f64, N, N>,
+            p: &mut SMatrix<f64, N, N>,
+            q: &SMatrix<f64, N, N>,
+        ) {
             propagate_body(phi, p, q)
         }
         if std::arch::is_x86_feature_detected!("avx2") {
@@ -220,7 +224,11 @@ pub(crate) fn propagate<const N: usize>(
 }
 
 #[inline(always)]
-fn propagate_body<const N: usize>(phi: &SMatrix<f64, N, N>, p: &mut SMatrix<f64, N, N>, q: &SMatrix<f64, N, N>) {
+fn propagate_body<const N: usize>(
+    phi: &SMatrix<f64, N, N>,
+    p: &mut SMatrix<f64, N, N>,
+    q: &SMatrix<f64, N, N>,
+) {
     let phi_t = phi.transpose();
     SparseFactor::new(&phi_t).sandwich(p, q);
 }

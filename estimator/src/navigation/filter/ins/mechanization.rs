@@ -43,9 +43,9 @@
 //! Limitations: no vibration-rectification terms beyond the two-sample level (not needed for
 //! a 200 Hz car IMU); no size-effect or g-sensitivity compensation.
 
-use crate::types::frames::{earth_rate_ecef_rad_s, gravitation_ecef_m_s2, wgs84, Body, Ecef};
 #[cfg(test)]
 use crate::types::frames::gravity_ecef_m_s2;
+use crate::types::frames::{earth_rate_ecef_rad_s, gravitation_ecef_m_s2, wgs84, Body, Ecef};
 use crate::types::time::GpsTime;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -317,11 +317,7 @@ fn advance_impl(
             let coning = cross3(&pth, &dtheta);
             let (s1, s2) = (cross3(&pth, &dv), cross3(&pdv, &dtheta));
             (
-                [
-                    dtheta[0] + coning[0] / 12.0,
-                    dtheta[1] + coning[1] / 12.0,
-                    dtheta[2] + coning[2] / 12.0,
-                ],
+                [dtheta[0] + coning[0] / 12.0, dtheta[1] + coning[1] / 12.0, dtheta[2] + coning[2] / 12.0],
                 [(s1[0] + s2[0]) / 12.0, (s1[1] + s2[1]) / 12.0, (s1[2] + s2[2]) / 12.0],
             )
         }
@@ -357,8 +353,7 @@ fn advance_impl(
         None => gravity(&p0),
     };
     let cor0 = earth_rate_cross(&v0);
-    let v_mid_pred: V3 =
-        std::array::from_fn(|i| v0[i] + 0.5 * (dv_sf_e[i] + (g0[i] - 2.0 * cor0[i]) * t_s));
+    let v_mid_pred: V3 = std::array::from_fn(|i| v0[i] + 0.5 * (dv_sf_e[i] + (g0[i] - 2.0 * cor0[i]) * t_s));
     // p(T/2) = p0 + v0 T/2 + a T²/8 with a T/2 ≈ v_mid − v0.
     let q_t = 0.25 * t_s;
     let p_mid: V3 = std::array::from_fn(|i| p0[i] + h_t * v0[i] + q_t * (v_mid_pred[i] - v0[i]));
@@ -714,7 +709,10 @@ mod tests {
         let e = earth_turn(0.005).coords;
         assert!(e[0] == 0.0 && e[1] == 0.0 && e[2] < 0.0 && e[3] > 0.0);
         // An error leaves the state as it was.
-        let bad = ImuSample { dt_s: f64::NAN, ..ImuSample::from_rates(state.t, 0.005, Body::zeros(), Body::zeros()) };
+        let bad = ImuSample {
+            dt_s: f64::NAN,
+            ..ImuSample::from_rates(state.t, 0.005, Body::zeros(), Body::zeros())
+        };
         let before = state;
         assert!(s.advance(&mut state, &bad, &Body::zeros(), &Body::zeros()).is_err());
         assert_eq!(bits(&state), bits(&before));

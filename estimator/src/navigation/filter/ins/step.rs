@@ -505,7 +505,18 @@ mod finite_tests {
     /// The product test agrees with `is_finite` on every kind of value, in every position.
     #[test]
     fn all_finite_agrees_with_is_finite() {
-        let kinds = [0.0, -0.0, 1.5, -3e300, f64::MAX, f64::MIN_POSITIVE, 5e-324, f64::INFINITY, f64::NEG_INFINITY, f64::NAN];
+        let kinds = [
+            0.0,
+            -0.0,
+            1.5,
+            -3e300,
+            f64::MAX,
+            f64::MIN_POSITIVE,
+            5e-324,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
         for (i, &x) in kinds.iter().enumerate() {
             for pos in 0..3 {
                 let mut v = [1.0, -2.0, 0.25];
