@@ -953,16 +953,24 @@ fn leave_one_satellite_out_into(
     let d = m - 1;
     z.clear();
     sub.clear();
+    // Column by column through S's slice (the same elements and differences).
+    let ss = s.as_slice();
     if left_out < m {
         let keep = |a: usize| if a < left_out { a } else { a + 1 };
         z.extend((0..d).map(|a| dz[keep(a)]));
-        sub.extend((0..d * d).map(|i| s[(keep(i % d), keep(i / d))]));
+        for b in 0..d {
+            let col = &ss[keep(b) * m..(keep(b) + 1) * m];
+            sub.extend_from_slice(&col[..left_out]);
+            sub.extend_from_slice(&col[left_out + 1..]);
+        }
     } else {
         z.extend((0..d).map(|a| dz[a + 1] - dz[0]));
-        sub.extend((0..d * d).map(|i| {
-            let (a, b) = (i % d, i / d);
-            (s[(a + 1, b + 1)] - s[(0, b + 1)]) - (s[(a + 1, 0)] - s[(0, 0)])
-        }));
+        let first = &ss[..m];
+        for b in 0..d {
+            let col = &ss[(b + 1) * m..(b + 2) * m];
+            let (s0b, s00) = (col[0], first[0]);
+            sub.extend(col[1..].iter().zip(&first[1..]).map(|(&sab, &sa0)| (sab - s0b) - (sa0 - s00)));
+        }
     }
 }
 
@@ -2589,8 +2597,14 @@ mod tests {
                     })
                 };
                 let (z, sub) = leave_one_satellite_out(&dz, &s, left_out);
-                proptest::prop_assert_eq!(z, &t * &dz);
-                proptest::prop_assert_eq!(sub, &t * &s * t.transpose());
+                proptest::prop_assert_eq!(&z, &(&t * &dz));
+                proptest::prop_assert_eq!(&sub, &(&t * &s * t.transpose()));
+                // The buffered form: the same values, bit for bit.
+                let (mut zb, mut subb) = (vec![f64::NAN; 3], vec![f64::NAN; 5]);
+                leave_one_satellite_out_into(&dz, &s, left_out, &mut zb, &mut subb);
+                let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                proptest::prop_assert_eq!(bits(&zb), bits(z.as_slice()));
+                proptest::prop_assert_eq!(bits(&subb), bits(sub.as_slice()));
             }
         }
 

@@ -259,6 +259,7 @@ pub(crate) fn gemm(
 /// receives Xᵀ and `row` one row of C: each row of C is summed over all its k elements at
 /// once, down the contiguous rows of Xᵀ (one vector operation per lane group and term instead
 /// of a gather per element), each element's terms still added in the same order.
+#[cfg(test)]
 #[allow(clippy::too_many_arguments)]
 fn sparse_rows_times(
     c: &mut DMatrix<f64>,
@@ -270,19 +271,66 @@ fn sparse_rows_times(
     xt: &mut Vec<f64>,
     row: &mut Vec<f64>,
 ) {
-    let (m, n) = h.shape();
-    let k = x.ncols();
+    nonzero_terms(h, terms, ends);
+    sparse_rows_times_listed(c, r, h.ncols(), x, terms, ends, xt, row);
+}
+
+/// [`sparse_rows_times`] with H's nonzero terms already listed ([`nonzero_terms`]).
+#[allow(clippy::too_many_arguments)]
+fn sparse_rows_times_listed(
+    c: &mut DMatrix<f64>,
+    r: &DMatrix<f64>,
+    n: usize,
+    x: &DMatrix<f64>,
+    terms: &[(usize, f64)],
+    ends: &[usize],
+    xt: &mut Vec<f64>,
+    row: &mut Vec<f64>,
+) {
+    let (m, k) = (ends.len(), x.ncols());
     debug_assert!(c.shape() == (m, k) && r.shape() == (m, k) && x.nrows() == n);
-    terms.clear();
-    ends.clear();
-    for a in 0..m {
-        terms.extend((0..n).filter(|&col| h[(a, col)] != 0.0).map(|col| (col, h[(a, col)])));
-        ends.push(terms.len());
-    }
     transpose_into(x.as_slice(), n, k, xt);
     row.clear();
     row.resize(k, 0.0);
     rows_times_kernel(c.as_mut_slice(), r.as_slice(), m, k, terms, ends, xt, row);
+}
+
+/// H's nonzero (column, value) pairs row by row, each row's columns ascending, into `terms`,
+/// and each row's end in them into `ends`.
+fn nonzero_terms(h: &DMatrix<f64>, terms: &mut Vec<(usize, f64)>, ends: &mut Vec<usize>) {
+    let (m, n) = h.shape();
+    let hs = h.as_slice();
+    terms.clear();
+    ends.clear();
+    for a in 0..m {
+        for col in 0..n {
+            let v = hs[a + col * m];
+            if v != 0.0 {
+                terms.push((col, v));
+            }
+        }
+        ends.push(terms.len());
+    }
+}
+
+dispatched_kernel! {
+/// C = P Hᵀ (n × m, column-major) from H's listed nonzero terms ([`nonzero_terms`]):
+/// column a the sum over row a's terms (col, h), in column order from an exact zero, of P's
+/// column col times h, which is [`gemm`]'s arithmetic on P Hᵀ (α = 1, β = 0: the same
+/// terms, skipped zeros and order) bit for bit, with H's terms listed once per update for
+/// this product and S instead of once for each (`pht_from_terms_equals_gemm_bit_for_bit`).
+fn pht_from_terms(c: &mut [f64], p: &[f64], n: usize, terms: &[(usize, f64)], ends: &[usize]) {
+    let mut start = 0;
+    for (col, &end) in c.chunks_exact_mut(n).zip(ends) {
+        col.fill(0.0);
+        for &(k, hv) in &terms[start..end] {
+            for (y, &x) in col.iter_mut().zip(&p[k * n..(k + 1) * n]) {
+                *y += x * hv;
+            }
+        }
+        start = end;
+    }
+}
 }
 
 /// Xᵀ (k × n, column-major) of the n × k column-major `x`, into `xt`.
@@ -394,23 +442,15 @@ pub fn update(
     ws: &mut Workspace,
 ) -> Result<UpdateOutcome, KalmanError> {
     let (n, m) = check_dims(p, meas)?;
-    // P Hᵀ (n × m) and S = H P Hᵀ + R over all rows.
+    // P Hᵀ (n × m) and S = H P Hᵀ + R over all rows, both from one list of H's nonzero terms.
     fit(&mut ws.pht, n, m);
-    gemm(&mut ws.pht, 1.0, p, &meas.h, true, 0.0);
+    nonzero_terms(&meas.h, &mut ws.terms, &mut ws.ends);
+    pht_from_terms(ws.pht.as_mut_slice(), p.as_slice(), n, &ws.terms, &ws.ends);
     // S = R + H (P Hᵀ): each element R_ab + Σ_k H_ak (P Hᵀ)_kb over H's nonzero terms in
     // column order, the terms and order of `gemm` on the transposed product (Rᵀ + (P Hᵀ)ᵀ Hᵀ,
     // which put the sparse H on the right), without forming the transposes.
     let mut s_all = DMatrix::zeros(m, m);
-    sparse_rows_times(
-        &mut s_all,
-        &meas.r,
-        &meas.h,
-        &ws.pht,
-        &mut ws.terms,
-        &mut ws.ends,
-        &mut ws.xt,
-        &mut ws.row,
-    );
+    sparse_rows_times_listed(&mut s_all, &meas.r, n, &ws.pht, &ws.terms, &ws.ends, &mut ws.xt, &mut ws.row);
     let sigma_all: Vec<f64> = (0..m).map(|i| s_all[(i, i)].max(0.0).sqrt()).collect();
     ws.s_diag.clear();
     ws.s_diag.extend((0..m).map(|i| s_all[(i, i)]));
@@ -1344,6 +1384,30 @@ mod tests {
             let want = want.transpose();
             let mut got = DMatrix::zeros(m, k);
             sparse_rows_times(&mut got, &r, &h, &x, &mut Vec::new(), &mut Vec::new(), &mut Vec::new(), &mut Vec::new());
+            let bits = |s: &DMatrix<f64>| s.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            prop_assert_eq!(bits(&got), bits(&want));
+        }
+    }
+
+    proptest! {
+        /// P Hᵀ from H's listed nonzero terms equals `gemm`'s (the update's former product)
+        /// bit for bit, H with exact zeros.
+        #[test]
+        fn pht_from_terms_equals_gemm_bit_for_bit(
+            v in proptest::collection::vec(-1.0f64..1.0, 8..40),
+            m in 1usize..24, n in 1usize..30,
+        ) {
+            let h = DMatrix::from_fn(m, n, |i, j| {
+                let x = v[(5 * i + j + 1) % v.len()] * 1.5;
+                if x.abs() < 0.5 { 0.0 } else { x }
+            });
+            let p = DMatrix::from_fn(n, n, |i, j| v[(i + 3 * j) % v.len()]);
+            let mut want = DMatrix::zeros(n, m);
+            gemm(&mut want, 1.0, &p, &h, true, 0.0);
+            let (mut terms, mut ends) = (Vec::new(), Vec::new());
+            nonzero_terms(&h, &mut terms, &mut ends);
+            let mut got = DMatrix::from_element(n, m, f64::NAN);
+            pht_from_terms(got.as_mut_slice(), p.as_slice(), n, &terms, &ends);
             let bits = |s: &DMatrix<f64>| s.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             prop_assert_eq!(bits(&got), bits(&want));
         }
