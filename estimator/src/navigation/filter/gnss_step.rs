@@ -1198,34 +1198,39 @@ impl DopplerRows {
     /// result is the dense one bit for bit (`doppler_covariance_equals_the_dense_products_bit_for_bit`)
     /// at a fraction of its cost (|cols| of P's n rows). `pht` is the product's buffer.
     fn innovation_covariance_into(&self, p: &DMatrix<f64>, pht: &mut Vec<f64>, s: &mut DMatrix<f64>) {
-        let (k, c) = (self.ends.len(), self.cols.len());
-        // (P H_dᵀ) restricted to the rows `cols`: c × k, column-major.
+        let (k, c, n) = (self.ends.len(), self.cols.len(), p.nrows());
+        // (P H_dᵀ) restricted to the rows `cols`: c × k, column-major. Through the slices
+        // (the same products and sums, without a bounds-checked (row, column) index each).
         pht.clear();
         pht.resize(c * k, 0.0);
-        for a in 0..k {
+        let ps = p.as_slice();
+        for (a, out) in pht.chunks_exact_mut(c.max(1)).enumerate().take(k) {
             let terms = self.row(a);
-            for (ci, &i) in self.cols.iter().enumerate() {
+            for (o, &i) in out.iter_mut().zip(&self.cols) {
                 let mut v = 0.0;
                 for &(col, h) in terms {
-                    v += p[(i, col)] * h;
+                    v += ps[i + col * n] * h;
                 }
-                pht[ci + a * c] = v;
+                *o = v;
             }
         }
         if s.shape() != (k, k) {
             *s = DMatrix::zeros(k, k);
         }
-        for b in 0..k {
-            let start = if b == 0 { 0 } else { self.ends[b - 1] };
-            let terms = &self.terms[start..self.ends[b]];
-            let pos = &self.term_pos[start..self.ends[b]];
+        let (ss, rd) = (s.as_mut_slice(), self.rd.as_slice());
+        let mut start = 0;
+        for (b, &end) in self.ends.iter().enumerate() {
+            let terms = &self.terms[start..end];
+            let pos = &self.term_pos[start..end];
             for a in 0..k {
+                let pa = &pht[a * c..(a + 1) * c];
                 let mut v = 0.0;
                 for (&(_, h), &ci) in terms.iter().zip(pos) {
-                    v += pht[ci + a * c] * h;
+                    v += pa[ci] * h;
                 }
-                s[(a, b)] = v + self.rd[(a, b)];
+                ss[a + b * k] = v + rd[a + b * k];
             }
+            start = end;
         }
     }
 }
