@@ -998,8 +998,8 @@ const CANCELLATION_KEPT: f64 = 1.0 / 1024.0;
 /// subtraction would cancel beyond [`CANCELLATION_KEPT`] of the quadratic form (the set
 /// without a grossly outlying row) is factorized afresh, so a set's quadratic form keeps all
 /// but at most ten bits of its precision (`leave_one_out_log_likelihoods_match_the_fresh_ones`
-/// against [`log_likelihood`]); the pivot's re-differenced set is not a sub-block and is
-/// factorized too. An S that is not positive
+/// against [`log_likelihood`]); the pivot's re-differenced set, not a sub-block, likewise
+/// from the ones vector spanning the differencing's null space. An S that is not positive
 /// definite goes the per-set way of [`leave_one_out_by_factorization`].
 #[cfg(test)]
 fn leave_one_out_log_likelihoods(dz: &DVector<f64>, s: &DMatrix<f64>) -> Vec<f64> {
@@ -1058,8 +1058,26 @@ fn leave_one_out_log_likelihoods_into(
             out.push(log_likelihood_in(z, sub, y));
         }
     }
-    leave_one_satellite_out_into(dz, s, m, z, sub);
-    out.push(log_likelihood_in(z, sub, y));
+    // The pivot's set D z (row a: z_{a+1} − z_0) is not a sub-vector, but D's null space is
+    // the ones vector u: Dᵀ (D S Dᵀ)⁻¹ D = S⁻¹ − S⁻¹u uᵀS⁻¹ / uᵀS⁻¹u, so its quadratic form is
+    // zᵀS⁻¹z − (uᵀw)² / uᵀS⁻¹u, and det D S Dᵀ = det S · uᵀS⁻¹u · det DDᵀ / uᵀu = det S · uᵀS⁻¹u
+    // (DDᵀ = I + 11ᵀ: det m = uᵀu; the error-contrast identities of Harville, "Bayesian
+    // inference for variance components using only error contrasts", Biometrika 61(2),
+    // 1974): the same O(m) from L, w and uᵀS⁻¹u = ‖L⁻¹u‖², with the same cancellation guard,
+    // instead of a fresh (m − 1)² factorization per mode. Equal to the fresh value to
+    // rounding, not bit for bit.
+    e.clear();
+    e.resize(m, 1.0);
+    kalman::solve_lower_in_place(l, e);
+    let inv_uu = kalman::dot(e, e);
+    let uw: f64 = w.iter().sum();
+    let drop = uw * uw / inv_uu;
+    if quad - drop >= quad * CANCELLATION_KEPT && inv_uu.is_finite() && inv_uu > 0.0 {
+        out.push(-0.5 * ((quad - drop) + (log_det + inv_uu.ln())));
+    } else {
+        leave_one_satellite_out_into(dz, s, m, z, sub);
+        out.push(log_likelihood_in(z, sub, y));
+    }
 }
 
 /// [`log_likelihood`] of each of the m + 1 sets of [`leave_one_satellite_out`], in that
