@@ -953,16 +953,24 @@ fn leave_one_satellite_out_into(
     let d = m - 1;
     z.clear();
     sub.clear();
+    // Column by column through S's slice (the same elements and differences).
+    let ss = s.as_slice();
     if left_out < m {
         let keep = |a: usize| if a < left_out { a } else { a + 1 };
         z.extend((0..d).map(|a| dz[keep(a)]));
-        sub.extend((0..d * d).map(|i| s[(keep(i % d), keep(i / d))]));
+        for b in 0..d {
+            let col = &ss[keep(b) * m..(keep(b) + 1) * m];
+            sub.extend_from_slice(&col[..left_out]);
+            sub.extend_from_slice(&col[left_out + 1..]);
+        }
     } else {
         z.extend((0..d).map(|a| dz[a + 1] - dz[0]));
-        sub.extend((0..d * d).map(|i| {
-            let (a, b) = (i % d, i / d);
-            (s[(a + 1, b + 1)] - s[(0, b + 1)]) - (s[(a + 1, 0)] - s[(0, 0)])
-        }));
+        let first = &ss[..m];
+        for b in 0..d {
+            let col = &ss[(b + 1) * m..(b + 2) * m];
+            let (s0b, s00) = (col[0], first[0]);
+            sub.extend(col[1..].iter().zip(&first[1..]).map(|(&sab, &sa0)| (sab - s0b) - (sa0 - s00)));
+        }
     }
 }
 
@@ -990,8 +998,8 @@ const CANCELLATION_KEPT: f64 = 1.0 / 1024.0;
 /// subtraction would cancel beyond [`CANCELLATION_KEPT`] of the quadratic form (the set
 /// without a grossly outlying row) is factorized afresh, so a set's quadratic form keeps all
 /// but at most ten bits of its precision (`leave_one_out_log_likelihoods_match_the_fresh_ones`
-/// against [`log_likelihood`]); the pivot's re-differenced set is not a sub-block and is
-/// factorized too. An S that is not positive
+/// against [`log_likelihood`]); the pivot's re-differenced set, not a sub-block, likewise
+/// from the ones vector spanning the differencing's null space. An S that is not positive
 /// definite goes the per-set way of [`leave_one_out_by_factorization`].
 #[cfg(test)]
 fn leave_one_out_log_likelihoods(dz: &DVector<f64>, s: &DMatrix<f64>) -> Vec<f64> {
@@ -1050,8 +1058,26 @@ fn leave_one_out_log_likelihoods_into(
             out.push(log_likelihood_in(z, sub, y));
         }
     }
-    leave_one_satellite_out_into(dz, s, m, z, sub);
-    out.push(log_likelihood_in(z, sub, y));
+    // The pivot's set D z (row a: z_{a+1} − z_0) is not a sub-vector, but D's null space is
+    // the ones vector u: Dᵀ (D S Dᵀ)⁻¹ D = S⁻¹ − S⁻¹u uᵀS⁻¹ / uᵀS⁻¹u, so its quadratic form is
+    // zᵀS⁻¹z − (uᵀw)² / uᵀS⁻¹u, and det D S Dᵀ = det S · uᵀS⁻¹u · det DDᵀ / uᵀu = det S · uᵀS⁻¹u
+    // (DDᵀ = I + 11ᵀ: det m = uᵀu; the error-contrast identities of Harville, "Bayesian
+    // inference for variance components using only error contrasts", Biometrika 61(2),
+    // 1974): the same O(m) from L, w and uᵀS⁻¹u = ‖L⁻¹u‖², with the same cancellation guard,
+    // instead of a fresh (m − 1)² factorization per mode. Equal to the fresh value to
+    // rounding, not bit for bit.
+    e.clear();
+    e.resize(m, 1.0);
+    kalman::solve_lower_in_place(l, e);
+    let inv_uu = kalman::dot(e, e);
+    let uw: f64 = w.iter().sum();
+    let drop = uw * uw / inv_uu;
+    if quad - drop >= quad * CANCELLATION_KEPT && inv_uu.is_finite() && inv_uu > 0.0 {
+        out.push(-0.5 * ((quad - drop) + (log_det + inv_uu.ln())));
+    } else {
+        leave_one_satellite_out_into(dz, s, m, z, sub);
+        out.push(log_likelihood_in(z, sub, y));
+    }
 }
 
 /// [`log_likelihood`] of each of the m + 1 sets of [`leave_one_satellite_out`], in that
@@ -1190,34 +1216,39 @@ impl DopplerRows {
     /// result is the dense one bit for bit (`doppler_covariance_equals_the_dense_products_bit_for_bit`)
     /// at a fraction of its cost (|cols| of P's n rows). `pht` is the product's buffer.
     fn innovation_covariance_into(&self, p: &DMatrix<f64>, pht: &mut Vec<f64>, s: &mut DMatrix<f64>) {
-        let (k, c) = (self.ends.len(), self.cols.len());
-        // (P H_dᵀ) restricted to the rows `cols`: c × k, column-major.
+        let (k, c, n) = (self.ends.len(), self.cols.len(), p.nrows());
+        // (P H_dᵀ) restricted to the rows `cols`: c × k, column-major. Through the slices
+        // (the same products and sums, without a bounds-checked (row, column) index each).
         pht.clear();
         pht.resize(c * k, 0.0);
-        for a in 0..k {
+        let ps = p.as_slice();
+        for (a, out) in pht.chunks_exact_mut(c.max(1)).enumerate().take(k) {
             let terms = self.row(a);
-            for (ci, &i) in self.cols.iter().enumerate() {
+            for (o, &i) in out.iter_mut().zip(&self.cols) {
                 let mut v = 0.0;
                 for &(col, h) in terms {
-                    v += p[(i, col)] * h;
+                    v += ps[i + col * n] * h;
                 }
-                pht[ci + a * c] = v;
+                *o = v;
             }
         }
         if s.shape() != (k, k) {
             *s = DMatrix::zeros(k, k);
         }
-        for b in 0..k {
-            let start = if b == 0 { 0 } else { self.ends[b - 1] };
-            let terms = &self.terms[start..self.ends[b]];
-            let pos = &self.term_pos[start..self.ends[b]];
+        let (ss, rd) = (s.as_mut_slice(), self.rd.as_slice());
+        let mut start = 0;
+        for (b, &end) in self.ends.iter().enumerate() {
+            let terms = &self.terms[start..end];
+            let pos = &self.term_pos[start..end];
             for a in 0..k {
+                let pa = &pht[a * c..(a + 1) * c];
                 let mut v = 0.0;
                 for (&(_, h), &ci) in terms.iter().zip(pos) {
-                    v += pht[ci + a * c] * h;
+                    v += pa[ci] * h;
                 }
-                s[(a, b)] = v + self.rd[(a, b)];
+                ss[a + b * k] = v + rd[a + b * k];
             }
+            start = end;
         }
     }
 }
@@ -2589,8 +2620,14 @@ mod tests {
                     })
                 };
                 let (z, sub) = leave_one_satellite_out(&dz, &s, left_out);
-                proptest::prop_assert_eq!(z, &t * &dz);
-                proptest::prop_assert_eq!(sub, &t * &s * t.transpose());
+                proptest::prop_assert_eq!(&z, &(&t * &dz));
+                proptest::prop_assert_eq!(&sub, &(&t * &s * t.transpose()));
+                // The buffered form: the same values, bit for bit.
+                let (mut zb, mut subb) = (vec![f64::NAN; 3], vec![f64::NAN; 5]);
+                leave_one_satellite_out_into(&dz, &s, left_out, &mut zb, &mut subb);
+                let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                proptest::prop_assert_eq!(bits(&zb), bits(z.as_slice()));
+                proptest::prop_assert_eq!(bits(&subb), bits(sub.as_slice()));
             }
         }
 
