@@ -152,22 +152,35 @@ pub fn gm_smoothed_line_variance_factors(
         u[i] -= old[i];
     }
     if smoothing_tau_s > 0.0 {
-        let alpha = (dt_s / smoothing_tau_s).min(1.0);
-        let taps = ((20.0 * smoothing_tau_s / dt_s).ceil() as usize).max(1);
-        let h: Vec<f64> = (0..taps).map(|m| alpha * (1.0 - alpha).powi(m as i32)).collect();
-        let smooth = |w: &[f64]| {
-            let mut out = vec![0.0; w.len() + taps - 1];
-            for (i, wi) in w.iter().enumerate() {
-                for (m, hm) in h.iter().enumerate() {
-                    out[i + taps - 1 - m] += wi * hm;
-                }
-            }
-            out
-        };
-        (gm_quadratic_form(&smooth(&end), phi), gm_quadratic_form(&smooth(&u), phi))
+        let h = hatch_impulse_response(dt_s, smoothing_tau_s);
+        (
+            gm_quadratic_form(&smoothed_weights(&end, &h), phi),
+            gm_quadratic_form(&smoothed_weights(&u, &h), phi),
+        )
     } else {
         (gm_quadratic_form(&end, phi), gm_quadratic_form(&u, phi))
     }
+}
+
+/// The steady-state Hatch filter's weights α(1 − α)^m on the raw samples x_{k−m}, α = dt/τ_s,
+/// truncated at 20 τ_s (the tail weighs < e^{−20}).
+fn hatch_impulse_response(dt_s: f64, smoothing_tau_s: f64) -> Vec<f64> {
+    let alpha = (dt_s / smoothing_tau_s).min(1.0);
+    let taps = ((20.0 * smoothing_tau_s / dt_s).ceil() as usize).max(1);
+    (0..taps).map(|m| alpha * (1.0 - alpha).powi(m as i32)).collect()
+}
+
+/// Weights `w` on the smoothed samples carried back to the raw samples through the impulse
+/// response `h`: a convolution reaching `h.len() − 1` samples before the first.
+fn smoothed_weights(w: &[f64], h: &[f64]) -> Vec<f64> {
+    let taps = h.len();
+    let mut out = vec![0.0; w.len() + taps - 1];
+    for (i, wi) in w.iter().enumerate() {
+        for (m, hm) in h.iter().enumerate() {
+            out[i + taps - 1 - m] += wi * hm;
+        }
+    }
+    out
 }
 
 /// The correlation between the end values of two line fits whose windows (each `window_s`,
@@ -192,19 +205,8 @@ pub fn gm_smoothed_line_end_correlation(
     a[..n].copy_from_slice(&end);
     b[lag..lag + n].copy_from_slice(&end);
     let (a, b) = if smoothing_tau_s > 0.0 {
-        let alpha = (dt_s / smoothing_tau_s).min(1.0);
-        let taps = ((20.0 * smoothing_tau_s / dt_s).ceil() as usize).max(1);
-        let h: Vec<f64> = (0..taps).map(|m| alpha * (1.0 - alpha).powi(m as i32)).collect();
-        let smooth = |w: &[f64]| {
-            let mut out = vec![0.0; w.len() + taps - 1];
-            for (i, wi) in w.iter().enumerate() {
-                for (m, hm) in h.iter().enumerate() {
-                    out[i + taps - 1 - m] += wi * hm;
-                }
-            }
-            out
-        };
-        (smooth(&a), smooth(&b))
+        let h = hatch_impulse_response(dt_s, smoothing_tau_s);
+        (smoothed_weights(&a, &h), smoothed_weights(&b, &h))
     } else {
         (a, b)
     };
