@@ -43,6 +43,7 @@ where
     (phi, q)
 }
 
+dispatched_kernel! {
 /// (Φ, Q_d) to Taylor order `order` over `dt_s` with F held constant:
 /// Φ = Σ_{k=0}^{K} (FΔt)^k / k! and Q_d = Σ_{k=1}^{K} A_k with A_1 = WΔt,
 /// A_{k+1} = (FΔt A_k + A_k (FΔt)ᵀ)/(k + 1) — the Taylor series of Van Loan's integral, which
@@ -55,26 +56,8 @@ pub fn taylor<const N: usize>(
     dt_s: f64,
     order: usize,
 ) -> (SMatrix<f64, N, N>, SMatrix<f64, N, N>) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx2")]
-        fn wide<const N: usize>(
-            f: &SMatrix<f64, N, N>,
-            w: &SMatrix<f64, N, N>,
-            dt_s: f64,
-            order: usize,
-        ) -> (SMatrix<f64, N, N>, SMatrix<f64, N, N>) {
-            taylor_body(f, w, dt_s, order)
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: `wide` is safe code compiled with AVX2 enabled; the CPU was
-            // just found to have AVX2, which is all that calling it requires.
-            #[allow(unsafe_code)]
-            let out = unsafe { wide(f, w, dt_s, order) };
-            return out;
-        }
-    }
     taylor_body(f, w, dt_s, order)
+}
 }
 
 /// [`taylor`]'s body, compiled into both of its versions.
@@ -143,6 +126,7 @@ fn divide_exactly<const N: usize>(m: &mut SMatrix<f64, N, N>, d: usize) {
     }
 }
 
+dispatched_kernel! {
 /// Φ Q Φᵀ + Q_b and Φ Φ_acc for a sparse Φ, as nalgebra's `phi * q * phi.transpose() + q_b`
 /// and `phi * phi_acc` compute them, bit for bit ([`SparseFactor`]): the chaining step of
 /// the INS's block transitions, where Φ of a short block has about half of its entries
@@ -154,27 +138,8 @@ pub(crate) fn chain<const N: usize>(
     q: &mut SMatrix<f64, N, N>,
     phi_acc: &mut SMatrix<f64, N, N>,
 ) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx2")]
-        fn wide<const N: usize>(
-            phi: &SMatrix<f64, N, N>,
-            q_b: &SMatrix<f64, N, N>,
-            q: &mut SMatrix<f64, N, N>,
-            phi_acc: &mut SMatrix<f64, N, N>,
-        ) {
-            chain_body(phi, q_b, q, phi_acc)
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: as in [`taylor`].
-            #[allow(unsafe_code)]
-            unsafe {
-                wide(phi, q_b, q, phi_acc)
-            };
-            return;
-        }
-    }
     chain_body(phi, q_b, q, phi_acc)
+}
 }
 
 #[inline(always)]
@@ -193,6 +158,7 @@ fn chain_body<const N: usize>(
     x_t.transpose_to(phi_acc);
 }
 
+dispatched_kernel! {
 /// P ← Φ P Φᵀ + Q for a sparse Φ, bit for bit nalgebra's `phi * p * phi.transpose() + q`
 /// ([`SparseFactor`]): the INS's covariance propagation at the GNSS epoch, whose accumulated
 /// Φ keeps the block's zeros (attitude and biases do not depend on position or velocity).
@@ -201,26 +167,8 @@ pub(crate) fn propagate<const N: usize>(
     p: &mut SMatrix<f64, N, N>,
     q: &SMatrix<f64, N, N>,
 ) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx2")]
-        fn wide<const N: usize>(
-            phi: &SMatrix<f64, N, N>,
-            p: &mut SMatrix<f64, N, N>,
-            q: &SMatrix<f64, N, N>,
-        ) {
-            propagate_body(phi, p, q)
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: as in [`taylor`].
-            #[allow(unsafe_code)]
-            unsafe {
-                wide(phi, p, q)
-            };
-            return;
-        }
-    }
     propagate_body(phi, p, q)
+}
 }
 
 #[inline(always)]

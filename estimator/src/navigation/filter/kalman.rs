@@ -24,40 +24,6 @@ use crate::navigation::outlier::{NpTest, Screening};
 use crate::types::sat::SatId;
 use nalgebra::{DMatrix, DVector};
 
-/// A kernel compiled twice, for baseline x86-64 (SSE2: two f64 lanes) and with AVX2 enabled
-/// (four lanes), the second chosen at run time where the CPU has it
-/// (`is_x86_feature_detected!`, one cached load): the project's binaries stay portable to any
-/// x86-64 (no global `target-cpu`). AVX2 alone does not enable FMA, and Rust never contracts
-/// a multiply and an add into one, so both versions do the same IEEE operations on every
-/// element and give the same bits; only the number of elements per instruction differs
-/// (BENCHMARKS.md, session 17: the filters' kernels ran at about six instructions per
-/// multiply-add on SSE2). The body must be safe code; the kernels' bit-for-bit tests run
-/// the AVX2 version on an AVX2 machine against nalgebra's baseline build.
-macro_rules! dispatched_kernel {
-    ($(#[$attr:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? $body:block) => {
-        $(#[$attr])*
-        $vis fn $name($($arg: $ty),*) $(-> $ret)? {
-            #[inline(always)]
-            fn body($($arg: $ty),*) $(-> $ret)? $body
-            #[cfg(target_arch = "x86_64")]
-            {
-                #[target_feature(enable = "avx2")]
-                fn wide($($arg: $ty),*) $(-> $ret)? {
-                    body($($arg),*)
-                }
-                if std::arch::is_x86_feature_detected!("avx2") {
-                    // SAFETY: `wide` is safe code compiled with AVX2 enabled; the CPU was
-                    // just found to have AVX2, which is all that calling it requires.
-                    #[allow(unsafe_code)]
-                    let out = unsafe { wide($($arg),*) };
-                    return out;
-                }
-            }
-            body($($arg),*)
-        }
-    };
-}
-
 /// What a measurement row is (for reporting and for the outlier statistics).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct RowLabel {

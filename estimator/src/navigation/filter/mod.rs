@@ -15,6 +15,8 @@
 //!
 //! Frames: ECEF for the state; NED views are computed at the solution's own position.
 
+#[macro_use]
+mod dispatch;
 pub mod discretization;
 pub mod gnss_step;
 pub mod ins;

@@ -192,27 +192,7 @@ impl Strapdown {
         bias_accel_m_s2: &Body,
         bias_gyro_rad_s: &Body,
     ) -> Result<(), InsMechError> {
-        #[cfg(target_arch = "x86_64")]
-        {
-            #[target_feature(enable = "avx2")]
-            fn wide(
-                s: &mut Strapdown,
-                state: &mut NavState,
-                sample: &ImuSample,
-                ba: &Body,
-                bg: &Body,
-            ) -> Result<(), InsMechError> {
-                s.advance_body(state, sample, ba, bg)
-            }
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: `wide` is safe code compiled with AVX2 enabled; the CPU was just
-                // found to have AVX2, which is all that calling it requires.
-                #[allow(unsafe_code)]
-                let out = unsafe { wide(self, state, sample, bias_accel_m_s2, bias_gyro_rad_s) };
-                return out;
-            }
-        }
-        self.advance_body(state, sample, bias_accel_m_s2, bias_gyro_rad_s)
+        advance_dispatched(self, state, sample, bias_accel_m_s2, bias_gyro_rad_s)
     }
 
     /// [`Self::advance`]'s body, compiled for baseline x86-64 and with AVX2 (chosen at run
@@ -249,6 +229,20 @@ impl Strapdown {
         self.g_mid_prev = Some(g_mid);
         Ok(())
     }
+}
+
+dispatched_kernel! {
+/// [`Strapdown::advance`] by the receiver, so that the step's body is compiled for baseline
+/// x86-64 and with AVX2 ([`Strapdown::advance_body`]).
+fn advance_dispatched(
+    s: &mut Strapdown,
+    state: &mut NavState,
+    sample: &ImuSample,
+    bias_accel_m_s2: &Body,
+    bias_gyro_rad_s: &Body,
+) -> Result<(), InsMechError> {
+    s.advance_body(state, sample, bias_accel_m_s2, bias_gyro_rad_s)
+}
 }
 
 /// Single-sample mechanization step (no coning/sculling terms, which need the previous

@@ -28,6 +28,9 @@ fn all_finite<const N: usize>(v: &[f64; N]) -> bool {
 impl InsFilter {
     /// Process one IMU sample (increments over `[t − dt, t]`).
     pub fn process_imu_sample(&mut self, sample: &ImuSample) -> Result<(), FilterError> {
+        // The dispatch of `dispatched_kernel!` written out: through the macro's free function
+        // taking the filter, this body compiled to 8 % more instructions (302 → 327 M in
+        // `dgnss run`, callgrind, session 18), the same bits.
         #[cfg(target_arch = "x86_64")]
         {
             #[target_feature(enable = "avx2")]
